@@ -1,0 +1,1 @@
+"""Physics core: parameters, the valve-cylinder plant, faults, simulation."""

@@ -1,0 +1,204 @@
+"""Simulation of the plant, separate from the model (plant.py).
+
+The plant is integrated with LSODA (``scipy.integrate.odeint``), which
+switches between a non-stiff Adams and a stiff BDF method as the dynamics
+demand (a bulk modulus ×20 or a large leak make the pressures stiff). The
+integration is split at every breakpoint (command jumps, fault onsets, ramp
+ends and fault ends), so each of them is hit exactly, and stopped at end-stop
+contacts, which are located by bisection to 1e-10 s.
+
+End stops: when x reaches 0 or ``stroke_m`` the piston stops (v = 0) and stays
+clamped until the hydraulic force points away from the stop. The impact is
+plastic (no bounce).
+
+The sampled result carries what the sensors report (noise, quantisation and
+sensor faults included) and, separately, the true state for tests and charts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import odeint
+
+from hydrofdi.model import plant
+from hydrofdi.model.commands import Command
+from hydrofdi.model.faults import PLANT_FAULTS, SENSOR_FAULTS, Fault
+from hydrofdi.model.params import Params
+
+STATE_NAMES = ("v", "p_a", "p_b", "x_sp", "x")
+_RTOL = 1e-9
+_ATOL = np.array([1e-10, 1e-2, 1e-2, 1e-13, 1e-12])
+_EVENT_TOLERANCE_S = 1e-10
+_RELEASE_FORCE_N = 1e-3  # hysteresis so a piston resting at F ≈ 0 does not chatter
+
+
+@dataclass
+class SimulationResult:
+    """Samples of one run.
+
+    ``measured`` maps each recorded channel (``u, x, v, p_a, p_b, p_s``) to an
+    array in SI units; ``true_state`` has columns ``STATE_NAMES``.
+    """
+
+    params: Params
+    t_s: np.ndarray
+    measured: dict[str, np.ndarray]
+    true_state: np.ndarray
+    true_supply_pressure_pa: np.ndarray
+    faults: list[Fault] = field(default_factory=list)
+    end_stop_contacts: int = 0
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """``{"t": ..., channel: ...}`` as the recording contract spells them."""
+        return {"t": self.t_s, **self.measured}
+
+    def true(self, name: str) -> np.ndarray:
+        return self.true_state[:, STATE_NAMES.index(name)]
+
+
+def rest_state(params: Params, pressure_b_pa: float = 2e5) -> np.ndarray:
+    """A state at rest: v = 0, closed spool, pressures in force balance."""
+    p_a = pressure_b_pa * params.area_b_m2 / params.area_a_m2
+    return np.array([0.0, p_a, pressure_b_pa, 0.0, params.initial_position_m])
+
+
+def plant_vector(base: np.ndarray, params: Params, faults: list[Fault], t_s: float) -> np.ndarray:
+    """The packed plant parameters at ``t_s`` with every plant fault applied."""
+    vector = base
+    for fault in faults:
+        if fault.is_sensor_fault or fault.strength(t_s) == 0.0:
+            continue
+        name = PLANT_FAULTS[fault.kind][0]
+        index = plant.PARAM_FIELDS.index(name)
+        if vector is base:
+            vector = base.copy()
+        vector[index] = fault.apply(float(base[index]), t_s)
+    return vector
+
+
+class _Segments:
+    """Integrates between breakpoints, with end-stop events (see module docstring)."""
+
+    def __init__(self, params: Params, command: Command, faults: list[Fault]) -> None:
+        self.params = params
+        self.command = command
+        self.faults = faults
+        self.base = plant.pack(params)
+        self.contacts = 0
+
+    def _rhs(self, t: float, y: np.ndarray, u: float | None, vector: np.ndarray | None,
+             clamped: bool) -> np.ndarray:
+        p = vector if vector is not None else plant_vector(self.base, self.params, self.faults, t)
+        return plant.derivative(y, self.command.value(t) if u is None else u, p, clamped)
+
+    def _solve(self, y0: np.ndarray, times: list[float], mode: int, t_mid: float) -> np.ndarray:
+        """odeint over ``times`` inside one segment; constants are evaluated at ``t_mid``
+        so a jump at the segment's end never leaks into it (tcrit stops LSODA there)."""
+        ramping = any(0.0 < f.strength(t_mid) < 1.0 for f in self.faults if not f.is_sensor_fault)
+        vector = None if ramping else plant_vector(self.base, self.params, self.faults, t_mid)
+        u = self.command.value(t_mid) if self.command.piecewise_constant else None
+        return odeint(self._rhs, y0, times, args=(u, vector, mode != 0), tfirst=True,
+                      rtol=_RTOL, atol=_ATOL, mxstep=50000, tcrit=[times[-1]])
+
+    def _event(self, y: np.ndarray, mode: int) -> bool:
+        stroke = self.params.stroke_m
+        if mode == 0:
+            return y[4] < 0.0 or y[4] > stroke
+        force = plant.piston_force_n(y, self.base)
+        return force > _RELEASE_FORCE_N if mode < 0 else force < -_RELEASE_FORCE_N
+
+    def run(self, y0: np.ndarray, t0: float, t1: float, sample_times: np.ndarray,
+            mode: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """States at ``sample_times`` (all in (t0, t1]), the state at t1, and the mode."""
+        out = np.empty((len(sample_times), 5))
+        filled = 0
+        t, y = t0, y0
+        middle = 0.5 * (t0 + t1)
+        while True:
+            pending = sample_times[filled:]
+            times = [t, *pending.tolist()]
+            if times[-1] < t1:
+                times.append(t1)
+            states = self._solve(y, times, mode, middle)
+            hit = next((j for j in range(1, len(times)) if self._event(states[j], mode)), None)
+            if hit is None:
+                out[filled:] = states[1:1 + len(pending)]
+                return out, states[-1], mode
+            t_lo, y_lo, t_hi = times[hit - 1], states[hit - 1], times[hit]
+            while t_hi - t_lo > _EVENT_TOLERANCE_S:
+                t_half = 0.5 * (t_lo + t_hi)
+                y_half = self._solve(y_lo, [t_lo, t_half], mode, middle)[-1]
+                if self._event(y_half, mode):
+                    t_hi = t_half
+                else:
+                    t_lo, y_lo = t_half, y_half
+            done = hit - 1  # samples strictly before the event interval
+            out[filled:filled + done] = states[1:1 + done]
+            filled += done
+            t, y = t_lo, y_lo.copy()
+            if mode == 0:
+                mode = -1 if y[4] < 0.5 * self.params.stroke_m else 1
+                y[0], y[4] = 0.0, 0.0 if mode < 0 else self.params.stroke_m
+                self.contacts += 1
+            else:
+                mode = 0
+
+
+def simulate(params: Params, command: Command, faults: list[Fault] = (), duration_s: float = 2.0,
+             *, noise: bool = True, seed: int = 0, initial_state: np.ndarray | None = None,
+             ) -> SimulationResult:
+    """Integrate the plant and sample it at ``params.sample_rate_hz``.
+
+    Parameters
+    ----------
+    params : plant, sensor and channel settings (a preset, maybe overridden).
+    command : valve command u(t) in V.
+    faults : plant and sensor faults (onsets hit exactly).
+    duration_s : simulated time; samples are at k / rate for k = 0..floor(duration·rate).
+    noise : apply the per-channel sensor noise of ``params`` (quantisation always applies).
+    seed : seed of the noise generator, so a run is reproducible.
+    initial_state : [v, p_a, p_b, x_sp, x]; default :func:`rest_state`.
+    """
+    faults = list(faults)
+    n = int(np.floor(duration_s * params.sample_rate_hz + 1e-9)) + 1
+    t_s = np.arange(n) / params.sample_rate_hz
+    y = rest_state(params) if initial_state is None else np.asarray(initial_state, float).copy()
+    breaks = sorted({b for f in faults for b in f.breakpoints()} | set(command.breakpoints(duration_s)))
+    edges = [0.0] + [b for b in breaks if 0.0 < b < t_s[-1]] + [float(t_s[-1])]
+    states = np.empty((n, 5))
+    states[0] = y
+    segments = _Segments(params, command, faults)
+    mode = 0
+    for t0, t1 in zip(edges, edges[1:]):
+        first = int(np.searchsorted(t_s, t0, side="right"))
+        last = int(np.searchsorted(t_s, t1, side="right"))
+        states[first:last], y, mode = segments.run(y, t0, t1, t_s[first:last], mode)
+    supply = np.array([plant_vector(segments.base, params, faults, t)[plant.P_S] for t in t_s]) \
+        if any(f.kind == "supply-pressure" for f in faults) else np.full(n, params.supply_pressure_pa)
+    u = np.array([command.value(t) for t in t_s])
+    measured = measure(params, t_s, states, u, supply, faults, noise, seed)
+    return SimulationResult(params, t_s, measured, states, supply, faults, segments.contacts)
+
+
+def measure(params: Params, t_s: np.ndarray, states: np.ndarray, u_v: np.ndarray,
+            supply_pa: np.ndarray, faults: list[Fault], noise: bool, seed: int) -> dict[str, np.ndarray]:
+    """What the sensors report: sensor faults, then noise, then encoder quantisation."""
+    rng = np.random.default_rng(seed)
+    true = {"u": u_v, "x": states[:, 4], "v": states[:, 0], "p_a": states[:, 1],
+            "p_b": states[:, 2], "p_s": supply_pa}
+    sigma = {"u": params.noise_u_v, "x": params.noise_x_m, "v": params.noise_v_m_s,
+             "p_a": params.noise_p_pa, "p_b": params.noise_p_pa, "p_s": params.noise_p_pa}
+    out = {}
+    for channel in params.channels:
+        values = true[channel].copy()
+        for fault in faults:
+            if fault.is_sensor_fault and channel in SENSOR_FAULTS[fault.kind][0]:
+                values = np.array([fault.apply(value, t) for value, t in zip(values, t_s)])
+        if noise and sigma[channel] > 0:
+            values = values + rng.normal(0.0, sigma[channel], len(values))
+        if channel == "x" and params.encoder_resolution_m > 0:
+            values = np.round(values / params.encoder_resolution_m) * params.encoder_resolution_m
+        out[channel] = values
+    return out

@@ -1,0 +1,197 @@
+"""The nonlinear (Lipschitz) observer of thesis eq. 7.1, discretised.
+
+Estimate ``z = [v (m/s), p_a (Pa), p_b (Pa), x_sp (m)]`` obeys (eqs. 7.1, 7.3)
+
+    ż = A z + f(z, u) + K (y − z_1),      y = measured velocity,
+
+which is the plant model of eqs. 6.7-6.14 (``plant.derivative_terms``, both
+spool directions, the preset's nominal leakage) plus the output injection
+K (y − z_1), K = [K1, K2, K3, K4] of the preset.
+
+Decisions (see ``thesis-notes.md``):
+
+* The square roots of f are evaluated at the estimate z (eq. 7.3, the default;
+  note item 2). ``nonlinearity_at="measured"`` uses measured p_a, p_b where
+  the recording has them.
+* The chamber volumes (eqs. 6.5/6.6) use the measured position where the
+  recording has one; otherwise the position integrated from y, starting at
+  ``initial_position_m``.
+
+Discretisation: between samples k−1 and k the command holds u_{k−1} (a DAC
+holds its output), y and x are interpolated linearly between their samples,
+and the observer is advanced with classical RK4 in sub-steps of at most
+``max_substep_s``. Both inputs are known at time k, so the scheme is causal;
+the residual at k is y_k − z_1(t_k). Its error against the continuous plant
+is measured in ``tests/observe/test_observer.py`` (noise-free thesis-sim,
+fault-free: |r| below 1e-6 m/s once the start-up transient has died out).
+
+One compiled kernel (:func:`observer_kernel`) serves both the per-sample
+stream (:meth:`Observer.update`) and whole arrays (:meth:`Observer.run`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from hydrofdi.errors import ParameterError
+from hydrofdi.model import plant
+from hydrofdi.model.params import Params
+from hydrofdi.model.simulate import rest_state
+
+# Layout of the kernel's carried state between calls.
+_Z = slice(0, 4)
+_T_PREV, _U_PREV, _Y_PREV, _X_PREV, _STARTED = 4, 5, 6, 7, 8
+_CARRY = 9
+
+
+@njit(cache=True, error_model="numpy")
+def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k):
+    """ż of eq. 7.1 at one instant (4 floats)."""
+    if measured_nl:
+        q_a, q_b = plant.valve_flows(z3, pa_m, pb_m, p)
+        v_a, v_b = plant.chamber_volumes(x, p)
+        leak = p[plant.C_I] * (z1 - z2)
+        d1 = p[plant.BETA] / v_a * (q_a - leak - p[plant.A_A] * z0)
+        d2 = p[plant.BETA] / v_b * (p[plant.A_B] * z0 + leak - p[plant.C_O] * z2 - q_b)
+        d0 = (p[plant.A_A] * z1 - p[plant.A_B] * z2 - p[plant.F_D] * z0) / p[plant.MASS]
+        d3 = (p[plant.K_SP] * u - z3) / p[plant.TAU]
+    else:
+        d0, d1, d2, d3 = plant.derivative_terms(z0, z1, z2, z3, x, u, p)
+    e = y - z0
+    return d0 + k[0] * e, d1 + k[1] * e, d2 + k[2] * e, d3 + k[3] * e
+
+
+@njit(cache=True, error_model="numpy")
+def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt, z_out, r_out):
+    """Advance the observer over arrays of samples; see module docstring.
+
+    ``carry`` (length 9, updated in place): z (4), t_prev, u_prev, y_prev,
+    x_prev, started. ``x`` is used only when ``has_x``; ``pa``/``pb`` only
+    when ``measured_nl``. Writes z(t_k) to ``z_out[k]`` and y_k − z_1(t_k) to
+    ``r_out[k]``.
+    """
+    for i in range(t.shape[0]):
+        if carry[_STARTED] != 0.0:
+            dt = t[i] - carry[_T_PREV]
+            n = int(math.ceil(dt / max_dt - 1e-9))
+            if n < 1:
+                n = 1
+            h = dt / n
+            z0, z1, z2, z3 = carry[0], carry[1], carry[2], carry[3]
+            u0 = carry[_U_PREV]
+            y0, y1 = carry[_Y_PREV], y[i]
+            x0 = carry[_X_PREV]
+            x1 = x[i] if has_x else x0 + 0.5 * (y0 + y1) * dt
+            pa0 = pa[i]
+            pb0 = pb[i]
+            for j in range(n):
+                a = j / n
+                b = (j + 0.5) / n
+                c = (j + 1.0) / n
+                ya, yb, yc = y0 + (y1 - y0) * a, y0 + (y1 - y0) * b, y0 + (y1 - y0) * c
+                xa, xb, xc = x0 + (x1 - x0) * a, x0 + (x1 - x0) * b, x0 + (x1 - x0) * c
+                k10, k11, k12, k13 = _rates(z0, z1, z2, z3, xa, u0, ya, pa0, pb0, measured_nl, p, k)
+                k20, k21, k22, k23 = _rates(z0 + 0.5 * h * k10, z1 + 0.5 * h * k11, z2 + 0.5 * h * k12,
+                                            z3 + 0.5 * h * k13, xb, u0, yb, pa0, pb0, measured_nl, p, k)
+                k30, k31, k32, k33 = _rates(z0 + 0.5 * h * k20, z1 + 0.5 * h * k21, z2 + 0.5 * h * k22,
+                                            z3 + 0.5 * h * k23, xb, u0, yb, pa0, pb0, measured_nl, p, k)
+                k40, k41, k42, k43 = _rates(z0 + h * k30, z1 + h * k31, z2 + h * k32, z3 + h * k33,
+                                            xc, u0, yc, pa0, pb0, measured_nl, p, k)
+                z0 += h / 6.0 * (k10 + 2.0 * k20 + 2.0 * k30 + k40)
+                z1 += h / 6.0 * (k11 + 2.0 * k21 + 2.0 * k31 + k41)
+                z2 += h / 6.0 * (k12 + 2.0 * k22 + 2.0 * k32 + k42)
+                z3 += h / 6.0 * (k13 + 2.0 * k23 + 2.0 * k33 + k43)
+            carry[0], carry[1], carry[2], carry[3] = z0, z1, z2, z3
+            carry[_X_PREV] = x1
+        else:
+            carry[_STARTED] = 1.0
+            if has_x:
+                carry[_X_PREV] = x[i]
+        carry[_T_PREV] = t[i]
+        carry[_U_PREV] = u[i]
+        carry[_Y_PREV] = y[i]
+        z_out[i, 0], z_out[i, 1], z_out[i, 2], z_out[i, 3] = carry[0], carry[1], carry[2], carry[3]
+        r_out[i] = y[i] - carry[0]
+
+
+@dataclass(frozen=True)
+class ObserverTrace:
+    """Observer output over an array of samples: z columns [v, p_a, p_b, x_sp]."""
+
+    z: np.ndarray
+    velocity_residual_m_s: np.ndarray
+
+
+def thesis_initial_estimate(params: Params) -> np.ndarray:
+    """The thesis's initial estimate (§8.1.1): v = 0.3 m/s, p_a = p_b = 2e5 Pa, x_sp = 1 mm."""
+    return np.array([params.observer_initial_velocity_m_s, params.observer_initial_pressure_pa,
+                     params.observer_initial_pressure_pa, params.observer_initial_spool_m])
+
+
+def plant_initial_estimate(params: Params) -> np.ndarray:
+    """The plant's own rest state ("same initial conditions" in the thesis)."""
+    return rest_state(params)[:4].copy()
+
+
+class Observer:
+    """Streaming and batch front of :func:`observer_kernel`.
+
+    Parameters
+    ----------
+    params : the nominal model (a preset); its ``observer_gains`` are K.
+    initial_estimate : z(0) = [v, p_a, p_b, x_sp]; default the thesis's.
+    nonlinearity_at : "estimate" (eq. 7.3, default) or "measured".
+    max_substep_s : largest RK4 sub-step (default 1 ms: one step a sample at 1 kHz).
+
+    Example
+    -------
+    >>> obs = Observer(preset("thesis-sim"))
+    >>> trace = obs.run(t, u, v, x=x)   # arrays, continues the stream
+    """
+
+    def __init__(self, params: Params, initial_estimate: np.ndarray | None = None,
+                 nonlinearity_at: str = "estimate", max_substep_s: float = 1e-3) -> None:
+        if nonlinearity_at not in ("estimate", "measured"):
+            raise ParameterError("nonlinearity_at", nonlinearity_at, "estimate or measured")
+        if not max_substep_s > 0:
+            raise ParameterError("max_substep_s", max_substep_s, "a number > 0")
+        self.params = params
+        self.nonlinearity_at = nonlinearity_at
+        self.max_substep_s = float(max_substep_s)
+        self.initial_estimate = (thesis_initial_estimate(params) if initial_estimate is None
+                                 else np.asarray(initial_estimate, float).copy())
+        self._p = plant.pack(params)
+        self._k = np.asarray(params.observer_gains, float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._carry = np.zeros(_CARRY)
+        self._carry[_Z] = self.initial_estimate
+        self._carry[_X_PREV] = self.params.initial_position_m
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """Current z = [v, p_a, p_b, x_sp]."""
+        return self._carry[_Z].copy()
+
+    def run(self, t_s: np.ndarray, u_v: np.ndarray, velocity_m_s: np.ndarray,
+            x_m: np.ndarray | None = None, p_a_pa: np.ndarray | None = None,
+            p_b_pa: np.ndarray | None = None) -> ObserverTrace:
+        """Advance over arrays (continuing from the current state)."""
+        t_s = np.ascontiguousarray(t_s, float)
+        n = t_s.shape[0]
+        measured_nl = self.nonlinearity_at == "measured" and p_a_pa is not None and p_b_pa is not None
+        empty = np.zeros(n)
+        z = np.empty((n, 4))
+        r = np.empty(n)
+        observer_kernel(self._carry, t_s, np.ascontiguousarray(u_v, float),
+                        np.ascontiguousarray(velocity_m_s, float),
+                        empty if x_m is None else np.ascontiguousarray(x_m, float),
+                        np.ascontiguousarray(p_a_pa, float) if measured_nl else empty,
+                        np.ascontiguousarray(p_b_pa, float) if measured_nl else empty,
+                        x_m is not None, measured_nl, self._p, self._k, self.max_substep_s, z, r)
+        return ObserverTrace(z, r)
