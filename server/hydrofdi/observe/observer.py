@@ -18,7 +18,8 @@ Decisions (see ``thesis-notes.md``):
   ``initial_position_m``.
 
 Discretisation: between samples k−1 and k the command holds u_{k−1} (a DAC
-holds its output), y and x are interpolated linearly between their samples,
+holds its output), y is interpolated by the parabola through its last three
+samples and x linearly,
 and the observer is advanced with classical RK4 in sub-steps of at most
 ``max_substep_s``. Both inputs are known at time k, so the scheme is causal;
 the residual at k is y_k − z_1(t_k). Its error against the continuous plant
@@ -44,8 +45,8 @@ from hydrofdi.model.simulate import rest_state
 
 # Layout of the kernel's carried state between calls.
 _Z = slice(0, 4)
-_T_PREV, _U_PREV, _Y_PREV, _X_PREV, _STARTED = 4, 5, 6, 7, 8
-_CARRY = 9
+_T_PREV, _U_PREV, _Y_PREV, _X_PREV, _STARTED, _T_PREV2, _Y_PREV2 = 4, 5, 6, 7, 8, 9, 10
+_CARRY = 11
 
 
 @njit(cache=True, error_model="numpy")
@@ -69,8 +70,8 @@ def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k):
 def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt, z_out, r_out):
     """Advance the observer over arrays of samples; see module docstring.
 
-    ``carry`` (length 9, updated in place): z (4), t_prev, u_prev, y_prev,
-    x_prev, started. ``x`` is used only when ``has_x``; ``pa``/``pb`` only
+    ``carry`` (length 11, updated in place): z (4), t_prev, u_prev, y_prev,
+    x_prev, started (0 none, 1 one sample, 2 two or more), t_prev2, y_prev2. ``x`` is used only when ``has_x``; ``pa``/``pb`` only
     when ``measured_nl``. Writes z(t_k) to ``z_out[k]`` and y_k − z_1(t_k) to
     ``r_out[k]``.
     """
@@ -84,6 +85,14 @@ def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt,
             z0, z1, z2, z3 = carry[0], carry[1], carry[2], carry[3]
             u0 = carry[_U_PREV]
             y0, y1 = carry[_Y_PREV], y[i]
+            # Quadratic through (t_{k-2}, y_{k-2}), (t_{k-1}, y0), (t_k, y1) once three
+            # samples exist: y(t_{k-1} + s·dt) = y0 + s·(y1 − y0) + curve·s·(s − 1).
+            curve = 0.0
+            if carry[_STARTED] > 1.0:
+                dt0 = carry[_T_PREV] - carry[_T_PREV2]
+                slope_new = (y1 - y0) / dt
+                slope_old = (y0 - carry[_Y_PREV2]) / dt0
+                curve = (slope_new - slope_old) / (dt + dt0) * dt * dt
             x0 = carry[_X_PREV]
             x1 = x[i] if has_x else x0 + 0.5 * (y0 + y1) * dt
             pa0 = pa[i]
@@ -92,7 +101,9 @@ def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt,
                 a = j / n
                 b = (j + 0.5) / n
                 c = (j + 1.0) / n
-                ya, yb, yc = y0 + (y1 - y0) * a, y0 + (y1 - y0) * b, y0 + (y1 - y0) * c
+                ya = y0 + (y1 - y0) * a + curve * a * (a - 1.0)
+                yb = y0 + (y1 - y0) * b + curve * b * (b - 1.0)
+                yc = y0 + (y1 - y0) * c + curve * c * (c - 1.0)
                 xa, xb, xc = x0 + (x1 - x0) * a, x0 + (x1 - x0) * b, x0 + (x1 - x0) * c
                 k10, k11, k12, k13 = _rates(z0, z1, z2, z3, xa, u0, ya, pa0, pb0, measured_nl, p, k)
                 k20, k21, k22, k23 = _rates(z0 + 0.5 * h * k10, z1 + 0.5 * h * k11, z2 + 0.5 * h * k12,
@@ -107,10 +118,13 @@ def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt,
                 z3 += h / 6.0 * (k13 + 2.0 * k23 + 2.0 * k33 + k43)
             carry[0], carry[1], carry[2], carry[3] = z0, z1, z2, z3
             carry[_X_PREV] = x1
+            carry[_STARTED] = 2.0
         else:
             carry[_STARTED] = 1.0
             if has_x:
                 carry[_X_PREV] = x[i]
+        carry[_T_PREV2] = carry[_T_PREV]
+        carry[_Y_PREV2] = carry[_Y_PREV]
         carry[_T_PREV] = t[i]
         carry[_U_PREV] = u[i]
         carry[_Y_PREV] = y[i]
