@@ -1,0 +1,210 @@
+"""The ``hydrofdi`` command: simulate, scenarios, analyze, observer-check, reproduce, serve."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from hydrofdi.errors import HydroFDIError
+
+EPILOG = "Units are SI (s, m, m/s, Pa, V). See README.md for the data contract."
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from hydrofdi import recording
+    from hydrofdi.model.commands import parse_command
+    from hydrofdi.model.faults import parse_fault
+    from hydrofdi.model.params import preset
+    from hydrofdi.model.scenarios import load_scenario
+    from hydrofdi.model.simulate import simulate
+
+    extra = {}
+    if args.scenario:
+        sc = load_scenario(args.scenario)
+        params, command, faults, duration, noise, seed = (sc.params, sc.command, list(sc.faults),
+                                                          sc.duration_s, sc.noise, sc.seed)
+        extra = {"scenario": sc.name, "observer_start": sc.observer_start}
+    else:
+        params = preset(args.preset or "thesis-sim")
+        command = parse_command(args.command or "square:0.3:2.0")
+        faults, duration, noise, seed = [], 2.0, True, 0
+    if args.preset and args.scenario:
+        raise HydroFDIError("--preset and --scenario: a scenario names its own preset; "
+                            "change single parameters with --set NAME=VALUE")
+    if args.duration is not None:
+        duration = args.duration
+    if args.command and args.scenario:
+        command = parse_command(args.command)
+    faults += [parse_fault(text) for text in args.fault]
+    overrides = {}
+    if args.rate is not None:
+        overrides["sample_rate_hz"] = str(args.rate)
+    if args.initial_position is not None:
+        overrides["initial_position_m"] = str(args.initial_position)
+    if args.channels:
+        overrides["channels"] = args.channels
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise HydroFDIError(f"--set {item!r}: write NAME=VALUE, e.g. --set bulk_modulus_pa=2.5e8")
+        overrides[name.strip()] = value.strip()
+    params = params.replace_from_text(overrides) if overrides else params
+    if args.no_noise:
+        noise = False
+    if args.seed is not None:
+        seed = args.seed
+    started = time.perf_counter()
+    result = simulate(params, command, faults, duration, noise=noise, seed=seed)
+    recording.save(result, args.out, {"command": command.text, "seed": str(seed), **extra})
+    elapsed = time.perf_counter() - started
+    print(f"wrote {args.out}: {len(result.t_s)} samples, {duration:g} s at {params.sample_rate_hz:g} Hz, "
+          f"preset {params.name}, channels {','.join(params.channels)}, "
+          f"{len(faults)} fault(s) ({elapsed:.2f} s)")
+    return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from hydrofdi.model.scenarios import list_scenarios
+
+    rows = list_scenarios()
+    width = max(len(s.name) for s in rows)
+    for s in rows:
+        faults = ", ".join(f.spec() for f in s.faults) or "no fault"
+        print(f"{s.name:<{width}}  {s.params.name:<10}  {s.duration_s:>5g} s  {s.title} [{faults}]")
+    return 0
+
+
+def _observer_check(args: argparse.Namespace) -> int:
+    from hydrofdi.model.params import preset
+    from hydrofdi.observe.stability import check
+
+    print(f"preset {args.preset}: sufficient stability condition of thesis eqs. 7.5/7.6")
+    print(check(preset(args.preset)).text())
+    return 0
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from hydrofdi.analyze import analyze_file, write_results_csv, write_results_mcap
+    from hydrofdi.io import parse_channel_map
+    from hydrofdi.progress import ProgressBar
+
+    options = json.loads(args.options) if args.options else None
+    bar = ProgressBar(sys.stderr, label=f"analysing {args.file}", enabled=not args.quiet)
+    analysis = analyze_file(
+        args.file, preset=args.preset, detector=args.detector, options=options,
+        calibration_s=args.calibration_s, calibration_path=args.calibration,
+        channel_map=parse_channel_map(args.map) if args.map else None, progress=bar.update,
+        keep_traces=bool(args.out or args.csv))
+    bar.close()
+    if args.out:
+        write_results_mcap(analysis, args.out)
+    if args.csv:
+        write_results_csv(analysis, args.csv)
+    result = analysis.result
+    if args.json:
+        print(json.dumps(result, allow_nan=False, default=str))
+        return 0
+    print(f"{args.file}: {result['samples']} samples, {result['duration_s']:.3f} s at "
+          f"{result['sample_rate_hz']:g} Hz, preset {result['preset']}, detector {result['detector']['name']}")
+    print(f"residuals: {', '.join(result['residuals'])}")
+    for warning in result["warnings"]:
+        print(f"warning: {warning}")
+    if not result["detections"]:
+        print("no fault detected")
+    for d in result["detections"]:
+        print(f"FAULT at t = {d['t_s']:.4f} s (sample {d['sample']}), residual {d['channel']}: "
+              f"statistic {d['statistic']:.4g} >= threshold {d['threshold']:.4g}")
+    for path in (args.out, args.csv):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from hydrofdi.reproduce import reproduce
+
+    return reproduce(args.out_dir, only=args.only)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from hydrofdi.api.serve import run
+
+    run(host=args.host, port=args.port)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hydrofdi", epilog=EPILOG,
+                                     description="Fault detection for electro-hydraulic servo actuators.")
+    sub = parser.add_subparsers(dest="command_name", required=True, metavar="COMMAND")
+
+    sim = sub.add_parser("simulate", help="simulate the valve-cylinder plant and write an MCAP recording")
+    sim.add_argument("--preset", choices=["thesis-sim", "thesis-rig"], default=None)
+    sim.add_argument("--scenario", help="a named scenario (see `hydrofdi scenarios`)")
+    sim.add_argument("--duration", type=float, help="simulated time, s (default 2)")
+    sim.add_argument("--rate", type=float, help="sample rate, Hz (preset default)")
+    sim.add_argument("--command", help="step:AMP | square:AMP:PERIOD[:DUTY] | sine:AMP:FREQ | csv:PATH")
+    sim.add_argument("--fault", action="append", default=[], metavar="KIND:VALUE@ONSET[-END][~RAMP]")
+    sim.add_argument("--no-noise", action="store_true", help="noise-free sensors")
+    sim.add_argument("--seed", type=int, help="noise seed")
+    sim.add_argument("--initial-position", type=float, metavar="M")
+    sim.add_argument("--channels", help="recorded channels, e.g. u,x,p_a,p_b,p_s")
+    sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    sim.add_argument("--out", required=True, help="output .mcap")
+    sim.set_defaults(func=_simulate)
+
+    sub.add_parser("scenarios", help="list the named thesis scenarios").set_defaults(func=_scenarios)
+
+    chk = sub.add_parser("observer-check", help="the stability condition of thesis §7.2-7.3")
+    chk.add_argument("--preset", choices=["thesis-sim", "thesis-rig"], default="thesis-sim")
+    chk.set_defaults(func=_observer_check)
+
+    ana = sub.add_parser("analyze", help="detect faults in an MCAP recording")
+    ana.add_argument("file")
+    ana.add_argument("--json", action="store_true", help="print one JSON object")
+    ana.add_argument("--detector", choices=["monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt"])
+    ana.add_argument("--options", help='detector options as JSON, e.g. \'{"false_alarms_per_hour": 0.5}\'')
+    ana.add_argument("--preset", choices=["thesis-sim", "thesis-rig"])
+    cal = ana.add_mutually_exclusive_group()
+    cal.add_argument("--calibration-s", type=float, default=10.0,
+                     help="fault-free seconds at the start (default 10)")
+    cal.add_argument("--calibration", metavar="HEALTHY.mcap", help="calibrate on a healthy recording")
+    ana.add_argument("--map", action="append", default=[], metavar="FIELD=TOPIC.PATH")
+    ana.add_argument("--out", help="write results as /fdi/... MCAP topics")
+    ana.add_argument("--csv", help="write results as CSV")
+    ana.add_argument("--quiet", action="store_true", help="no progress bar")
+    ana.set_defaults(func=_analyze)
+
+    rep = sub.add_parser("reproduce", help="run every thesis scenario, write Fig. 8.x charts")
+    rep.add_argument("--out-dir", default="reproduction")
+    rep.add_argument("--only", action="append", help="scenario name (repeatable)")
+    rep.set_defaults(func=_reproduce)
+
+    srv = sub.add_parser("serve", help="start the web server (built-in simulated rig by default)")
+    srv.add_argument("--host", default="127.0.0.1")
+    srv.add_argument("--port", type=int, default=8000)
+    srv.set_defaults(func=_serve)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except HydroFDIError as error:
+        print(f"hydrofdi {args.command_name}: {error}", file=sys.stderr)
+        return 2
+    except json.JSONDecodeError as error:
+        print(f"hydrofdi {args.command_name}: --options is not valid JSON: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # e.g. `hydrofdi scenarios | head`
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,388 @@
+"""The monitor: one batch of samples in, one frame out (live and file analysis).
+
+    samples -> validate -> residuals (observer) -> per-channel detectors
+            -> fault state (calibrating | normal | fault) -> Frame
+
+Detector names (``Monitor.set_detector``):
+
+``monitor`` (default)  mean CUSUM + variance CUSUM on every residual channel
+``cusum``              two-sided mean CUSUM on every channel
+``variance-cusum``     variance CUSUM on every channel
+``sprt``               restarted two-sided Wald SPRT on every channel
+``thesis-sprt``        eqs. 7.25/7.26 on the raw velocity residual, verbatim,
+                       to reproduce thesis Figs. 8.7-8.18 (no calibration)
+
+The calibrated detectors learn each channel from the first ``calibration_s``
+of data after a ``startup_s`` the observer needs to converge (state
+``calibrating`` meanwhile), or from a healthy recording
+(:meth:`Monitor.calibrate_from`). A stream too short to calibrate is judged
+against the preset's sensor noise instead, with a warning.
+
+The fault state turns to ``fault`` at the first alarm and back to ``normal``
+once ``clear_after_s`` has passed without one. Independently of the active
+detector, every frame carries the thesis's chart: the cumulative velocity
+residual between the lines of eqs. 7.25/7.26 (restarted after each decision
+when ``restart_thesis_chart``, so a long live run stays readable).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydrofdi.channel_detector import (
+    ChannelCalibration, calibrate_channel, harden_thresholds, make_detectors, prior_channel,
+)
+from hydrofdi.detect import ThesisSPRT
+from hydrofdi.errors import ParameterError
+from hydrofdi.model.params import Params
+from hydrofdi.residuals import ResidualGenerator
+from hydrofdi.validate import DROP_REASONS, FIELDS, as_arrays, clean
+
+DETECTOR_NAMES = ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
+CALIBRATED_OPTIONS = {"false_alarms_per_hour": 0.1, "shift": 1.0, "variance_ratio": 4.0, "clip": 4.0}
+THESIS_OPTIONS = ("alpha", "beta", "sigma", "theta0", "theta1")
+SIGMA_FLOORS = {"v": 1e-4, "p_a": 2e3, "p_b": 2e3, "p_s": 2e3, "xv": 2e-5}
+
+
+def thesis_options(params: Params) -> dict:
+    return {"alpha": params.sprt_alpha, "beta": params.sprt_beta, "sigma": params.sprt_sigma,
+            "theta0": params.sprt_theta0, "theta1": params.sprt_theta1}
+
+
+def detector_options(name: str, options: dict | None, params: Params) -> dict:
+    """Validated options of detector ``name``, defaults filled in."""
+    if name not in DETECTOR_NAMES:
+        raise ParameterError("detector", name, f"one of {', '.join(DETECTOR_NAMES)}")
+    defaults = thesis_options(params) if name == "thesis-sprt" else dict(CALIBRATED_OPTIONS)
+    merged = dict(defaults)
+    for key, value in (options or {}).items():
+        if key not in defaults:
+            raise ParameterError(key, value, f"an option of {name}: {', '.join(defaults)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ParameterError(key, value, "a finite number")
+        merged[key] = float(value)
+    if name == "thesis-sprt":
+        ThesisSPRT(**merged)  # validates alpha, beta, sigma, theta0 != theta1
+    else:
+        for key in ("false_alarms_per_hour", "shift", "clip"):
+            if merged[key] <= 0:
+                raise ParameterError(key, merged[key], "a number > 0")
+        if merged["variance_ratio"] <= 1:
+            raise ParameterError("variance_ratio", merged["variance_ratio"], "a ratio > 1")
+        make_detectors(name, merged, params.sample_rate_hz)  # validates the rest
+    return merged
+
+
+@dataclass
+class Frame:
+    """What one batch produced; arrays are per accepted sample."""
+
+    t_s: np.ndarray
+    u_v: np.ndarray
+    measured: dict[str, np.ndarray]  # v (or its estimate), p_a, p_b where recorded
+    observed: dict[str, np.ndarray]  # v, p_a, p_b, x_sp from the observer
+    residuals: dict[str, np.ndarray]
+    residual_sum: np.ndarray
+    line_lower: np.ndarray
+    line_upper: np.ndarray
+    statistic: np.ndarray
+    threshold: np.ndarray
+    alarm: np.ndarray
+    fired: list[str]  # per sample: the channel whose detector leads ("" when calibrating)
+    state: list[str]
+    events: list[dict] = field(default_factory=list)
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def to_json(self) -> dict:
+        """A JSON-ready dict (NaN -> None) for WebSocket frames."""
+        def listed(a: np.ndarray) -> list:
+            return [None if not math.isfinite(x) else x for x in a.tolist()]
+
+        out = {"t": self.t_s.tolist(), "u": self.u_v.tolist()}
+        for name in ("v", "p_a", "p_b"):
+            out[f"{name}_measured"] = listed(self.measured[name]) if name in self.measured else None
+            out[f"{name}_observed"] = listed(self.observed[name])
+        out.update(residual=listed(self.residuals["v"]), residual_sum=listed(self.residual_sum),
+                   line_lower=listed(self.line_lower), line_upper=listed(self.line_upper),
+                   statistic=listed(self.statistic), threshold=listed(self.threshold),
+                   alarm=self.alarm.tolist(), channel=self.fired, decision=self.state,
+                   events=self.events, dropped=self.dropped)
+        return out
+
+
+class Monitor:
+    """Streaming fault monitor for one rig (see module docstring).
+
+    Parameters
+    ----------
+    params : nominal model and sensors (a preset, maybe overridden).
+    detector, options : see :data:`DETECTOR_NAMES`, :func:`detector_options`.
+    calibration_s : fault-free time to learn from, after ``startup_s``.
+    startup_s : observer start-up transient skipped before calibrating.
+    clear_after_s : alarm-free time after which a fault counts as cleared.
+    initial_estimate : observer start z(0); ``None`` (default) starts from the first
+        sample; pass ``observer.thesis_initial_estimate(params)`` to reproduce Fig. 8.2.
+    """
+
+    def __init__(self, params: Params, detector: str = "monitor", options: dict | None = None,
+                 calibration_s: float = 10.0, startup_s: float = 1.0, clear_after_s: float = 2.0,
+                 initial_estimate: np.ndarray | None = None, restart_thesis_chart: bool = True,
+                 nonlinearity_at: str = "estimate") -> None:
+        for name, value in (("calibration_s", calibration_s), ("startup_s", startup_s),
+                            ("clear_after_s", clear_after_s)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ParameterError(name, value, "a number of seconds >= 0")
+        self.params = params
+        self.calibration_s = calibration_s
+        self.startup_s = startup_s
+        self.clear_after_s = clear_after_s
+        self.initial_estimate = initial_estimate
+        self.nonlinearity_at = nonlinearity_at
+        self.restart_thesis_chart = restart_thesis_chart
+        self.warnings: list[str] = []
+        self.dropped = dict.fromkeys(DROP_REASONS, 0)
+        self.samples = 0
+        self.channels: tuple[str, ...] | None = None
+        self.generator: ResidualGenerator | None = None
+        self.calibrations: dict[str, ChannelCalibration] = {}
+        self._cal_buffer: dict[str, list[np.ndarray]] = {}
+        self._t0: float | None = None
+        self._last_t = -math.inf
+        self._state, self._since, self._last_alarm_t = "calibrating", None, -math.inf
+        self._last_stat, self._last_threshold, self._last_fired = 0.0, math.nan, ""
+        self.set_detector(detector, options)
+
+    # --- configuration ---------------------------------------------------------
+    def set_detector(self, name: str, options: dict | None = None) -> None:
+        """Switch the active detector (validated; raises ParameterError)."""
+        self.options = detector_options(name, options, self.params)
+        self.detector = name
+        thesis = self.options if name == "thesis-sprt" else thesis_options(self.params)
+        self._thesis = ThesisSPRT(**thesis)
+        self._channel_detectors: dict[str, list] = {}
+        self._whiteners: dict[str, object] = {}
+        self.thresholds: dict[str, list[tuple[float, float]]] = {}
+        if name == "thesis-sprt":
+            if self._state == "calibrating":
+                self._state, self._since = "normal", None
+        elif self.calibrations:
+            self._build_detectors(None)
+
+    def calibrate_from(self, samples: dict[str, np.ndarray]) -> None:
+        """Calibrate from a healthy recording's samples instead of this stream's start."""
+        probe = Monitor(self.params, "monitor", None, math.inf, self.startup_s,
+                        initial_estimate=self.initial_estimate, nonlinearity_at=self.nonlinearity_at)
+        probe.process(samples)
+        if not probe._cal_buffer or len(probe._cal_buffer.get("u", [])) == 0:
+            raise ParameterError("calibration", "recording", f"longer than startup_s={self.startup_s} s")
+        self._fit(probe._cal_buffer, probe.params.sample_rate_hz)
+
+    # --- processing ----------------------------------------------------------------
+    def process(self, batch: dict) -> Frame:
+        """Validate, generate residuals, detect; returns the frame of accepted samples."""
+        arrays, n = as_arrays(batch)
+        if self.channels is None and n:
+            self.channels = tuple(k for k in FIELDS if k in arrays)
+            self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
+                                               self.nonlinearity_at)
+        kept, counts = clean(arrays, n, self._last_t, self.channels)
+        for key, value in counts.items():
+            self.dropped[key] += value
+        if not len(kept.get("t", ())):
+            return self._empty_frame(counts)
+        t = kept["t"]
+        self._last_t = float(t[-1])
+        if self._t0 is None:
+            self._t0 = float(t[0])
+        res = self.generator.run(kept)
+        first_index = self.samples
+        self.samples += len(t)
+        thesis = self._thesis.run(res.residuals["v"])
+        lower, upper, total = thesis.lower, thesis.upper, thesis.statistic
+        if self.restart_thesis_chart and self.detector != "thesis-sprt" and np.any(thesis.decision != 0):
+            total, lower, upper = self._restarted_thesis(res.residuals["v"])
+        stat, threshold, alarm, fired = self._detect(res, thesis)
+        states, events = self._advance_state(t, alarm, fired, first_index, stat, threshold, res)
+        measured = {"v": res.velocity_m_s, **{k: kept[k] for k in ("p_a", "p_b") if k in kept}}
+        observed = {"v": res.estimate[:, 0], "p_a": res.estimate[:, 1], "p_b": res.estimate[:, 2],
+                    "x_sp": res.estimate[:, 3]}
+        return Frame(t, res.u_v, measured, observed, res.residuals, total, lower, upper, stat,
+                     threshold, alarm, fired, states, events, counts)
+
+    def _restarted_thesis(self, r: np.ndarray):
+        """The chart's thesis test, restarted after every decision (per-sample path)."""
+        n = len(r)
+        total, lower, upper = np.empty(n), np.empty(n), np.empty(n)
+        self._thesis.reset()
+        for i, value in enumerate(r.tolist()):
+            result = self._thesis.update(value)
+            total[i], lower[i], upper[i] = result.statistic, result.lower, result.upper
+            if result.decision != "continue":
+                self._thesis.reset()
+        return total, lower, upper
+
+    def _detect(self, res, thesis):
+        n = len(res.t_s)
+        if self.detector == "thesis-sprt":
+            return (thesis.statistic, thesis.upper, thesis.alarm.astype(bool), ["v" if a else "" for a in thesis.alarm])
+        stat = np.zeros(n)
+        threshold = np.full(n, np.nan)
+        alarm = np.zeros(n, bool)
+        fired = [""] * n
+        if not self.calibrations:
+            start = self._collect(res)
+            if not self.calibrations:
+                return stat, threshold, alarm, fired
+        else:  # calibrated beforehand: still skip the observer's start-up transient
+            start = int(np.searchsorted(res.t_s, self._t0 + self.startup_s))
+        if start >= n:
+            return stat, threshold, alarm, fired
+        ratios, stats, thresholds, alarms, names = [], [], [], [], []
+        for name, detectors in self._channel_detectors.items():
+            z = self.calibrations[name].standardise(self._whiteners[name], res.u_v[start:],
+                                                    res.residuals[name][start:], self.options["clip"])
+            for det in detectors:
+                trace = det.run(z)
+                stats.append(trace.statistic)
+                thresholds.append(trace.upper)
+                alarms.append(trace.alarm)
+                ratios.append(trace.statistic / trace.upper)
+                names.append(name)
+        ratios = np.vstack(ratios)
+        lead = np.argmax(ratios, axis=0)
+        cols = np.arange(n - start)
+        stat[start:] = np.vstack(stats)[lead, cols]
+        threshold[start:] = np.vstack(thresholds)[lead, cols]
+        any_alarm = np.vstack(alarms)
+        alarm[start:] = any_alarm.any(axis=0)
+        # The channel that fired: the first alarming detector, else the leading one.
+        first_alarm = np.argmax(any_alarm, axis=0)
+        lead = np.where(alarm[start:], first_alarm, lead)
+        fired[start:] = [names[i] for i in lead]
+        return stat, threshold, alarm, fired
+
+    def _collect(self, res) -> int:
+        """Buffer calibration data; calibrate once enough has arrived. Returns the
+        index in this batch from which detection runs (len(batch) if not yet)."""
+        t = res.t_s
+        begin, end = self._t0 + self.startup_s, self._t0 + self.startup_s + self.calibration_s
+        inside = (t >= begin) & (t < end)
+        if inside.any():
+            for name, values in [("u", res.u_v), *res.residuals.items()]:
+                self._cal_buffer.setdefault(name, []).append(values[inside])
+        if t[-1] >= end:
+            self._fit(self._cal_buffer, self.params.sample_rate_hz)
+            return int(np.searchsorted(t, end))
+        return len(t)
+
+    def _fit(self, buffer: dict[str, list[np.ndarray]], rate: float) -> None:
+        u = np.concatenate(buffer["u"]) if buffer.get("u") else np.empty(0)
+        if len(u) < 50:
+            self.finish_short()
+            return
+        self.calibrations = {}
+        for name in self.generator.names:
+            r = np.concatenate(buffer[name])
+            self.calibrations[name] = calibrate_channel(name, u, r, rate, SIGMA_FLOORS[name])
+        self._build_detectors((u, {k: np.concatenate(v) for k, v in buffer.items() if k != "u"}))
+        self._cal_buffer = {}
+        self.warnings.extend(w for c in self.calibrations.values() for w in c.warnings)
+
+    def finish_short(self) -> None:
+        """Called at the end of a recording too short to calibrate: use prior noise levels."""
+        if self.calibrations or self.detector == "thesis-sprt" or self.generator is None:
+            return
+        p = self.params
+        n_fit = p.velocity_fit_samples
+        ls_sigma = (p.encoder_resolution_m / math.sqrt(12) + p.noise_x_m) * math.sqrt(
+            12 / (n_fit * (n_fit * n_fit - 1))) * p.sample_rate_hz
+        sigmas = {"v": p.noise_v_m_s if "v" in self.channels else ls_sigma, "p_a": p.noise_p_pa,
+                  "p_b": p.noise_p_pa, "p_s": p.noise_p_pa, "xv": p.noise_x_m + p.encoder_resolution_m}
+        self.calibrations = {name: prior_channel(name, sigmas[name], p.sample_rate_hz, SIGMA_FLOORS[name])
+                             for name in self.generator.names}
+        self._build_detectors(None)
+        self.warnings.append(
+            f"the recording is shorter than startup_s + calibration_s = {self.startup_s + self.calibration_s:g} s, "
+            "so the detectors were not calibrated on it: they use the preset's sensor noise levels "
+            "(give a healthy recording with --calibration to calibrate properly)")
+
+    def _build_detectors(self, healthy) -> None:
+        for name, cal in self.calibrations.items():
+            detectors = make_detectors(self.detector, self.options, self.params.sample_rate_hz)
+            whitener = cal.calibration.prewhitener()
+            if healthy is not None:
+                u, residuals = healthy
+                z = cal.standardise(cal.calibration.prewhitener(), u, residuals[name], self.options["clip"])
+                self.thresholds[name] = harden_thresholds(detectors, z)
+                self._healthy = healthy
+            elif getattr(self, "_healthy", None) is not None:
+                u, residuals = self._healthy
+                z = cal.standardise(cal.calibration.prewhitener(), u, residuals[name], self.options["clip"])
+                self.thresholds[name] = harden_thresholds(detectors, z)
+            else:
+                self.thresholds[name] = [(d.threshold, d.threshold) for d in detectors]
+            self._channel_detectors[name] = detectors
+            self._whiteners[name] = whitener
+        if self._state == "calibrating":
+            self._state, self._since = "normal", None
+
+    # --- state ---------------------------------------------------------------------
+    def _advance_state(self, t, alarm, fired, first_index, stat, threshold, res):
+        states = [self._state] * len(t)
+        events: list[dict] = []
+        if self._state == "calibrating" and (self.calibrations or self.detector == "thesis-sprt"):
+            self._state = "normal"
+        alarm_idx = np.flatnonzero(alarm)
+        cursor = 0
+        for i in alarm_idx.tolist() + [None]:
+            stop = len(t) if i is None else i
+            # Clear between alarms once clear_after_s passed without one.
+            if self._state == "fault":
+                clear_t = self._last_alarm_t + self.clear_after_s
+                j = int(np.searchsorted(t, clear_t))
+                if cursor <= j < stop:
+                    states[cursor:j] = ["fault"] * (j - cursor)
+                    self._state, self._since = "normal", float(t[j])
+                    events.append({"type": "fault-cleared", "t_s": float(t[j]), "sample": first_index + j})
+                    cursor = j
+            states[cursor:stop] = [self._state] * (stop - cursor)
+            if i is None:
+                break
+            if self._state != "fault":
+                self._state, self._since = "fault", float(t[i])
+                events.append({"type": "fault-detected", "t_s": float(t[i]), "sample": first_index + i,
+                               "channel": fired[i], "residual": float(res.residuals[fired[i] or "v"][i]),
+                               "statistic": float(stat[i]), "threshold": float(threshold[i])})
+            self._last_alarm_t = float(t[i])
+            states[i] = "fault"
+            cursor = i + 1
+        if len(t):
+            self._last_stat, self._last_threshold, self._last_fired = float(stat[-1]), float(threshold[-1]), fired[-1]
+        return states, events
+
+    def state(self) -> dict:
+        """The current fault state, as ``GET /api/streams/{id}/state`` reports it."""
+        return {"state": self._state, "since_t_s": self._since, "detector": self.detector,
+                "statistic": self._last_stat,
+                "threshold": None if not math.isfinite(self._last_threshold) else self._last_threshold,
+                "channel": self._last_fired or None,
+                "last_t_s": None if self._last_t == -math.inf else self._last_t,
+                "samples": self.samples, "dropped": dict(self.dropped)}
+
+    def calibration_summary(self) -> dict:
+        return {"source": next(iter(self.calibrations.values())).source if self.calibrations else None,
+                "startup_s": self.startup_s, "calibration_s": self.calibration_s,
+                "channels": {name: {**cal.to_dict(), "thresholds": [
+                    {"h_theory": a, "h": b} for a, b in self.thresholds.get(name, [])]}
+                    for name, cal in self.calibrations.items()}}
+
+    def _empty_frame(self, counts) -> Frame:
+        e = np.empty(0)
+        return Frame(e, e, {}, {"v": e, "p_a": e, "p_b": e, "x_sp": e}, {"v": e}, e, e, e, e, e,
+                     np.empty(0, bool), [], [], [], counts)

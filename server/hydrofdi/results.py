@@ -1,0 +1,93 @@
+"""Analysis results as files: MCAP ``/fdi/...`` topics (Foxglove) and CSV.
+
+MCAP topics (JSON, one JSON Schema each, log time = recording start + t):
+
+``/fdi/observer``     ``{t, v, p_a, p_b, x_sp}`` observed state (s, m/s, Pa, Pa, m)
+``/fdi/residual``     ``{t, v, p_a, p_b, p_s, xv}`` residuals, measured − observed
+                      (m/s, Pa, Pa, Pa, m; only the channels the recording had)
+``/fdi/thesis_sprt``  ``{t, sum, lower, upper}`` the thesis's cumulative velocity
+                      residual and the lines of eqs. 7.25/7.26 (m/s summed)
+``/fdi/detector``     ``{t, statistic, threshold, alarm}`` the active detector
+``/fdi/detection``    ``{t, sample, channel, residual, statistic, threshold}`` one
+                      message per detected fault episode
+
+The CSV has one row per sample with the same quantities as columns.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from hydrofdi.io import RecordingWriter
+
+_SLICE = 8192
+_UNITS = {"t": "s", "v": "m/s", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa", "x_sp": "m", "xv": "m",
+          "sum": "m/s (summed)", "lower": "m/s (summed)", "upper": "m/s (summed)",
+          "statistic": "detector units", "threshold": "detector units", "alarm": "1 = alarm"}
+
+
+def _schema(title: str, names: list[str]) -> dict:
+    return {"title": title, "type": "object",
+            "description": "; ".join(f"{n}: {_UNITS.get(n, '')}" for n in names),
+            "properties": {n: {"type": ["number", "null"], "description": _UNITS.get(n, "")}
+                           for n in names}}
+
+
+def _topics(traces: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
+    residuals = {name[2:]: traces[name] for name in traces if name.startswith("r_")}
+    return {
+        "/fdi/observer": {"t": traces["t"], "v": traces["v_observed"], "p_a": traces["p_a_observed"],
+                          "p_b": traces["p_b_observed"]},
+        "/fdi/residual": {"t": traces["t"], **residuals},
+        "/fdi/thesis_sprt": {"t": traces["t"], "sum": traces["residual_sum"],
+                             "lower": traces["line_lower"], "upper": traces["line_upper"]},
+        "/fdi/detector": {"t": traces["t"], "statistic": traces["statistic"],
+                          "threshold": traces["threshold"], "alarm": traces["alarm"].astype(float)},
+    }
+
+
+def write_results_mcap(analysis, path: str | Path) -> None:
+    """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``) as /fdi topics."""
+    result, traces = analysis.result, analysis.traces
+    meta = {"preset": result["preset"], "sample_rate_hz": f"{result['sample_rate_hz']:g}",
+            "generator": "hydrofdi analyze", "source": str(result.get("file", "")),
+            "detector": result["detector"]["name"]}
+    topics = _topics(traces) if traces else {}
+    with RecordingWriter(path, meta) as writer:
+        ids = {topic: writer.add_topic(topic, f"hydrofdi.fdi.{topic.rsplit('/', 1)[-1]}",
+                                       _schema(topic, list(cols))) for topic, cols in topics.items()}
+        n = len(traces.get("t", ()))
+        for lo in range(0, n, _SLICE):
+            for topic, cols in topics.items():
+                writer.write_rows(ids[topic], {k: v[lo:lo + _SLICE] for k, v in cols.items()})
+        names = ["t", "sample", "channel", "residual", "statistic", "threshold"]
+        detection = writer.add_topic("/fdi/detection", "hydrofdi.fdi.detection", {
+            "title": "/fdi/detection", "type": "object",
+            "description": "one message per detected fault episode",
+            "properties": {k: {"type": "string" if k == "channel" else "number"} for k in names}})
+        for d in result["detections"]:
+            writer.write_message(detection, d["t_s"], {"t": d["t_s"], "sample": d["sample"],
+                                                       "channel": d["channel"], "residual": d["residual"],
+                                                       "statistic": d["statistic"],
+                                                       "threshold": d["threshold"]})
+
+
+def write_results_csv(analysis, path: str | Path) -> None:
+    """One row per sample: time, measured/observed states, residuals, lines, detector, state."""
+    traces = analysis.traces
+    columns = [k for k in ("t", "u", "v_measured", "v_observed", "p_a_measured", "p_a_observed",
+                           "p_b_measured", "p_b_observed") if k in traces]
+    columns += sorted(k for k in traces if k.startswith("r_"))
+    columns += ["residual_sum", "line_lower", "line_upper", "statistic", "threshold", "alarm", "state"]
+    columns = [c for c in columns if c in traces]
+    with open(path, "w", newline="") as handle:
+        out = csv.writer(handle)
+        out.writerow(columns)
+        n = len(traces.get("t", ()))
+        for lo in range(0, n, _SLICE):
+            block = [traces[c][lo:lo + _SLICE] for c in columns]
+            block = [b.astype(int) if b.dtype == bool else b for b in block]
+            out.writerows(zip(*(b.tolist() for b in block)))
