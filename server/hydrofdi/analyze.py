@@ -92,9 +92,7 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
 
 
 def _prepare_short(monitor: Monitor) -> None:
-    from hydrofdi.residuals import ResidualGenerator
-    monitor.generator = ResidualGenerator(monitor.params, monitor.channels, monitor.initial_estimate,
-                                          monitor.nonlinearity_at)
+    monitor._start_stream()
     monitor.finish_short()
 
 

@@ -11,11 +11,13 @@ command reversal as a "fault".
 :class:`RegimeBaseline` learns, from fault-free data, the residual's mean as a
 function of the valve command,
 
-    r̄(u) = b0 + b1·max(u, 0) + b2·min(u, 0),
+    r̄(u, v) = b0 + b1·max(u, 0) + b2·min(u, 0) + b3·max(v, 0) + b4·min(v, 0),
 
-(one line per spool direction, eqs. 6.1/6.2 being linear in the opening) by
-ridge-regularised least squares, so commands never seen during calibration
-are interpolated sensibly. Detectors then judge r − r̄(u).
+(one line per spool direction in the command and in the measured velocity:
+eqs. 6.1/6.2 are linear in the opening, and a wrong orifice coefficient or
+area shows in proportion to the flow) by ridge-regularised least squares, so
+operating points never seen during calibration are interpolated sensibly.
+Detectors then judge r − r̄(u, v).
 """
 
 from __future__ import annotations
@@ -25,33 +27,36 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def features(u_v: np.ndarray) -> np.ndarray:
-    """Columns [1, u⁺, u⁻] of the baseline regression (u in V)."""
-    u = np.asarray(u_v, float)
-    return np.column_stack([np.ones_like(u), np.maximum(u, 0.0), np.minimum(u, 0.0)])
+def features(u_v: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
+    """Columns [1, v⁺, v⁻] of the baseline regression (m/s)."""
+    v = np.asarray(v_m_s, float)
+    return np.column_stack([np.ones_like(v), np.maximum(v, 0.0), np.minimum(v, 0.0)])
 
 
 @dataclass(frozen=True)
 class RegimeBaseline:
-    """Coefficients [b0 (residual unit), b1, b2 (residual unit per V)]."""
+    """Coefficients [b0, b1, b2 (per V), b3, b4 (per m/s)] in residual units."""
 
-    coefficients: tuple[float, float, float]
+    coefficients: tuple[float, ...]
 
     @classmethod
-    def fit(cls, u_v: np.ndarray, residual: np.ndarray, ridge: float = 1e-6) -> "RegimeBaseline":
-        """Least squares of ``residual`` on :func:`features` (``ridge`` keeps the
-        fit defined when calibration saw only one direction)."""
-        x = features(u_v)
-        scale = max(float(np.mean(x * x)), 1e-12)
-        gram = x.T @ x + ridge * scale * len(x) * np.eye(3)
+    def fit(cls, u_v: np.ndarray, v_m_s: np.ndarray, residual: np.ndarray,
+            ridge: float = 1e-6) -> "RegimeBaseline":
+        """Least squares of ``residual`` on :func:`features`; ``ridge`` (relative to
+        each column's scale) keeps it defined when calibration saw one direction only."""
+        x = features(u_v, v_m_s)
+        scale = np.maximum(np.mean(x * x, axis=0), 1e-12)
+        gram = x.T @ x + ridge * len(x) * np.diag(scale)
         beta = np.linalg.solve(gram, x.T @ np.asarray(residual, float))
         return cls(tuple(float(b) for b in beta))
 
-    def predict(self, u_v: np.ndarray) -> np.ndarray:
-        b0, b1, b2 = self.coefficients
-        u = np.asarray(u_v, float)
-        return b0 + b1 * np.maximum(u, 0.0) + b2 * np.minimum(u, 0.0)
+    @classmethod
+    def zero(cls) -> "RegimeBaseline":
+        return cls((0.0,) * 3)
+
+    def predict(self, u_v: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
+        return features(u_v, v_m_s) @ np.asarray(self.coefficients)
 
     def to_dict(self) -> dict:
-        return {"b0": self.coefficients[0], "b_extend": self.coefficients[1],
-                "b_retract": self.coefficients[2]}
+        names = ("b0", "per_v_extend", "per_v_retract")
+        return dict(zip(names, self.coefficients))

@@ -2,8 +2,10 @@
 
 For a calibrated channel the chain is
 
-    r  ->  r − r̄(u)  (baseline.RegimeBaseline)  ->  AR prewhitening
-       ->  z = clip(e/σ_e, ±clip)  ->  CUSUM(s) on z (μ0 = 0, σ = 1).
+    r  ->  r − r̄(u, v)  (baseline.RegimeBaseline)  ->  AR prewhitening
+       ->  z = clip(e/σ_e, ±clip)  ->  CUSUM(s) on z (μ0 = 0, σ = 1),
+
+applied to the settled samples only (``settle.py``).
 
 The clip (a Huber-type bound, default 4σ) stops one outlier, a sensor spike
 or a short transient the model does not know, from deciding alone, while a
@@ -42,9 +44,9 @@ class ChannelCalibration:
     source: str  # "data" or "prior"
     warnings: list[str] = field(default_factory=list)
 
-    def standardise(self, prewhitener: Prewhitener, u_v: np.ndarray, residual: np.ndarray,
-                    clip: float) -> np.ndarray:
-        e = prewhitener.run(residual - self.baseline.predict(u_v))
+    def standardise(self, prewhitener: Prewhitener, u_v: np.ndarray, v_m_s: np.ndarray,
+                    residual: np.ndarray, clip: float) -> np.ndarray:
+        e = prewhitener.run(residual - self.baseline.predict(u_v, v_m_s))
         return np.clip(e / self.calibration.innovation_sigma, -clip, clip)
 
     def to_dict(self) -> dict:
@@ -52,17 +54,17 @@ class ChannelCalibration:
                 **self.calibration.to_dict()}
 
 
-def calibrate_channel(name: str, u_v: np.ndarray, residual: np.ndarray, sample_rate_hz: float,
-                      sigma_floor: float) -> ChannelCalibration:
-    baseline = RegimeBaseline.fit(u_v, residual)
-    cal = calibrate(residual - baseline.predict(u_v), sample_rate_hz, sigma_floor)
+def calibrate_channel(name: str, u_v: np.ndarray, v_m_s: np.ndarray, residual: np.ndarray,
+                      sample_rate_hz: float, sigma_floor: float) -> ChannelCalibration:
+    baseline = RegimeBaseline.fit(u_v, v_m_s, residual)
+    cal = calibrate(residual - baseline.predict(u_v, v_m_s), sample_rate_hz, sigma_floor)
     return ChannelCalibration(name, baseline, cal, "data", [f"{name}: {w}" for w in cal.warnings])
 
 
 def prior_channel(name: str, sigma: float, sample_rate_hz: float, sigma_floor: float) -> ChannelCalibration:
     """A calibration from the preset's sensor noise, for recordings too short to calibrate."""
     cal = calibrate(np.zeros(MIN_SAMPLES), sample_rate_hz, max(sigma, sigma_floor))
-    return ChannelCalibration(name, RegimeBaseline((0.0, 0.0, 0.0)), cal, "prior", [])
+    return ChannelCalibration(name, RegimeBaseline.zero(), cal, "prior", [])
 
 
 def make_detectors(kind: str, options: dict, sample_rate_hz: float) -> list[Detector]:

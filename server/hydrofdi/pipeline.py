@@ -39,6 +39,7 @@ from hydrofdi.detect import ThesisSPRT
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params
 from hydrofdi.residuals import ResidualGenerator
+from hydrofdi.settle import MIN_SETTLED_FRACTION, SettleTracker
 from hydrofdi.validate import DROP_REASONS, FIELDS, as_arrays, clean
 
 DETECTOR_NAMES = ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
@@ -131,7 +132,7 @@ class Monitor:
     """
 
     def __init__(self, params: Params, detector: str = "monitor", options: dict | None = None,
-                 calibration_s: float = 10.0, startup_s: float = 1.0, clear_after_s: float = 2.0,
+                 calibration_s: float = 10.0, startup_s: float = 0.5, clear_after_s: float = 2.0,
                  initial_estimate: np.ndarray | None = None, restart_thesis_chart: bool = True,
                  nonlinearity_at: str = "estimate") -> None:
         for name, value in (("calibration_s", calibration_s), ("startup_s", startup_s),
@@ -156,6 +157,7 @@ class Monitor:
         self._last_t = -math.inf
         self._state, self._since, self._last_alarm_t = "calibrating", None, -math.inf
         self._last_stat, self._last_threshold, self._last_fired = 0.0, math.nan, ""
+        self._healthy: dict[str, np.ndarray] | None = None
         self.set_detector(detector, options)
 
     # --- configuration ---------------------------------------------------------
@@ -172,7 +174,7 @@ class Monitor:
             if self._state == "calibrating":
                 self._state, self._since = "normal", None
         elif self.calibrations:
-            self._build_detectors(None)
+            self._build_detectors()
 
     def calibrate_from(self, samples: dict[str, np.ndarray]) -> None:
         """Calibrate from a healthy recording's samples instead of this stream's start."""
@@ -183,14 +185,18 @@ class Monitor:
             raise ParameterError("calibration", "recording", f"longer than startup_s={self.startup_s} s")
         self._fit(probe._cal_buffer, probe.params.sample_rate_hz)
 
+    def _start_stream(self) -> None:
+        self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
+                                           self.nonlinearity_at)
+        self.settle = SettleTracker(self.params.stroke_m)
+
     # --- processing ----------------------------------------------------------------
     def process(self, batch: dict) -> Frame:
         """Validate, generate residuals, detect; returns the frame of accepted samples."""
         arrays, n = as_arrays(batch)
         if self.channels is None and n:
             self.channels = tuple(k for k in FIELDS if k in arrays)
-            self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
-                                               self.nonlinearity_at)
+            self._start_stream()
         kept, counts = clean(arrays, n, self._last_t, self.channels)
         for key, value in counts.items():
             self.dropped[key] += value
@@ -201,13 +207,14 @@ class Monitor:
         if self._t0 is None:
             self._t0 = float(t[0])
         res = self.generator.run(kept)
+        settled = self.settle.run(t, res.u_v, kept.get("x"))
         first_index = self.samples
         self.samples += len(t)
         thesis = self._thesis.run(res.residuals["v"])
         lower, upper, total = thesis.lower, thesis.upper, thesis.statistic
         if self.restart_thesis_chart and self.detector != "thesis-sprt" and np.any(thesis.decision != 0):
             total, lower, upper = self._restarted_thesis(res.residuals["v"])
-        stat, threshold, alarm, fired = self._detect(res, thesis)
+        stat, threshold, alarm, fired = self._detect(res, thesis, settled)
         states, events = self._advance_state(t, alarm, fired, first_index, stat, threshold, res)
         measured = {"v": res.velocity_m_s, **{k: kept[k] for k in ("p_a", "p_b") if k in kept}}
         observed = {"v": res.estimate[:, 0], "p_a": res.estimate[:, 1], "p_b": res.estimate[:, 2],
@@ -227,26 +234,31 @@ class Monitor:
                 self._thesis.reset()
         return total, lower, upper
 
-    def _detect(self, res, thesis):
+    def _detect(self, res, thesis, settled):
         n = len(res.t_s)
         if self.detector == "thesis-sprt":
-            return (thesis.statistic, thesis.upper, thesis.alarm.astype(bool), ["v" if a else "" for a in thesis.alarm])
+            fired = ["v" if a else "" for a in thesis.alarm]
+            return thesis.statistic, thesis.upper, thesis.alarm.astype(bool), fired
         stat = np.zeros(n)
         threshold = np.full(n, np.nan)
         alarm = np.zeros(n, bool)
         fired = [""] * n
         if not self.calibrations:
-            start = self._collect(res)
+            start = self._collect(res, settled)
             if not self.calibrations:
                 return stat, threshold, alarm, fired
         else:  # calibrated beforehand: still skip the observer's start-up transient
             start = int(np.searchsorted(res.t_s, self._t0 + self.startup_s))
-        if start >= n:
-            return stat, threshold, alarm, fired
+        if not self.settle.enabled:
+            settled = np.ones(n, bool)
+        idx = start + np.flatnonzero(settled[start:])
+        if start >= n or not len(idx):
+            return stat, np.full(n, self._last_threshold), alarm, fired
         ratios, stats, thresholds, alarms, names = [], [], [], [], []
         for name, detectors in self._channel_detectors.items():
-            z = self.calibrations[name].standardise(self._whiteners[name], res.u_v[start:],
-                                                    res.residuals[name][start:], self.options["clip"])
+            z = self.calibrations[name].standardise(self._whiteners[name], res.u_v[idx],
+                                                    res.velocity_m_s[idx], res.residuals[name][idx],
+                                                    self.options["clip"])
             for det in detectors:
                 trace = det.run(z)
                 stats.append(trace.statistic)
@@ -254,27 +266,34 @@ class Monitor:
                 alarms.append(trace.alarm)
                 ratios.append(trace.statistic / trace.upper)
                 names.append(name)
-        ratios = np.vstack(ratios)
-        lead = np.argmax(ratios, axis=0)
-        cols = np.arange(n - start)
-        stat[start:] = np.vstack(stats)[lead, cols]
-        threshold[start:] = np.vstack(thresholds)[lead, cols]
+        cols = np.arange(len(idx))
+        lead = np.argmax(np.vstack(ratios), axis=0)
         any_alarm = np.vstack(alarms)
-        alarm[start:] = any_alarm.any(axis=0)
+        alarm[idx] = any_alarm.any(axis=0)
         # The channel that fired: the first alarming detector, else the leading one.
-        first_alarm = np.argmax(any_alarm, axis=0)
-        lead = np.where(alarm[start:], first_alarm, lead)
-        fired[start:] = [names[i] for i in lead]
+        lead = np.where(alarm[idx], np.argmax(any_alarm, axis=0), lead)
+        # Unsettled samples hold the last settled values (the detectors pause there).
+        holder = np.maximum.accumulate(np.where(settled[start:], np.arange(n - start), -1))
+        have = holder >= 0
+        pos = np.searchsorted(idx, start + holder[have])
+        stat[start:][have] = np.vstack(stats)[lead, cols][pos]
+        threshold[start:][have] = np.vstack(thresholds)[lead, cols][pos]
+        threshold[start:][~have] = self._last_threshold
+        names_at = [names[i] for i in lead]
+        for j, p in zip(np.flatnonzero(have).tolist(), pos.tolist()):
+            fired[start + j] = names_at[p]
         return stat, threshold, alarm, fired
 
-    def _collect(self, res) -> int:
+    def _collect(self, res, settled) -> int:
         """Buffer calibration data; calibrate once enough has arrived. Returns the
         index in this batch from which detection runs (len(batch) if not yet)."""
         t = res.t_s
         begin, end = self._t0 + self.startup_s, self._t0 + self.startup_s + self.calibration_s
         inside = (t >= begin) & (t < end)
         if inside.any():
-            for name, values in [("u", res.u_v), *res.residuals.items()]:
+            columns = [("u", res.u_v), ("velocity", res.velocity_m_s), ("settled", settled),
+                       *res.residuals.items()]
+            for name, values in columns:
                 self._cal_buffer.setdefault(name, []).append(values[inside])
         if t[-1] >= end:
             self._fit(self._cal_buffer, self.params.sample_rate_hz)
@@ -282,16 +301,24 @@ class Monitor:
         return len(t)
 
     def _fit(self, buffer: dict[str, list[np.ndarray]], rate: float) -> None:
-        u = np.concatenate(buffer["u"]) if buffer.get("u") else np.empty(0)
-        if len(u) < 50:
+        data = {k: np.concatenate(v) for k, v in buffer.items()}
+        self._cal_buffer = {}
+        if len(data.get("u", ())) < 50:
             self.finish_short()
             return
-        self.calibrations = {}
-        for name in self.generator.names:
-            r = np.concatenate(buffer[name])
-            self.calibrations[name] = calibrate_channel(name, u, r, rate, SIGMA_FLOORS[name])
-        self._build_detectors((u, {k: np.concatenate(v) for k, v in buffer.items() if k != "u"}))
-        self._cal_buffer = {}
+        settled = data["settled"].astype(bool)
+        if settled.mean() < MIN_SETTLED_FRACTION or settled.sum() < 50:
+            self.settle.enabled = False
+            settled = np.ones(len(settled), bool)
+            self.warnings.append(
+                f"only {data['settled'].mean():.0%} of the calibration data is settled (the command "
+                "changes too often), so transients are not excluded from detection")
+        healthy = {k: v[settled] for k, v in data.items()}
+        self.calibrations = {name: calibrate_channel(name, healthy["u"], healthy["velocity"], healthy[name],
+                                                     rate, SIGMA_FLOORS[name])
+                             for name in self.generator.names}
+        self._healthy = healthy
+        self._build_detectors()
         self.warnings.extend(w for c in self.calibrations.values() for w in c.warnings)
 
     def finish_short(self) -> None:
@@ -306,29 +333,25 @@ class Monitor:
                   "p_b": p.noise_p_pa, "p_s": p.noise_p_pa, "xv": p.noise_x_m + p.encoder_resolution_m}
         self.calibrations = {name: prior_channel(name, sigmas[name], p.sample_rate_hz, SIGMA_FLOORS[name])
                              for name in self.generator.names}
-        self._build_detectors(None)
+        self._build_detectors()
         self.warnings.append(
             f"the recording is shorter than startup_s + calibration_s = {self.startup_s + self.calibration_s:g} s, "
             "so the detectors were not calibrated on it: they use the preset's sensor noise levels "
             "(give a healthy recording with --calibration to calibrate properly)")
 
-    def _build_detectors(self, healthy) -> None:
+    def _build_detectors(self) -> None:
+        """Fresh detectors per channel, thresholds hardened on the healthy data if any."""
+        healthy = self._healthy
         for name, cal in self.calibrations.items():
             detectors = make_detectors(self.detector, self.options, self.params.sample_rate_hz)
-            whitener = cal.calibration.prewhitener()
             if healthy is not None:
-                u, residuals = healthy
-                z = cal.standardise(cal.calibration.prewhitener(), u, residuals[name], self.options["clip"])
-                self.thresholds[name] = harden_thresholds(detectors, z)
-                self._healthy = healthy
-            elif getattr(self, "_healthy", None) is not None:
-                u, residuals = self._healthy
-                z = cal.standardise(cal.calibration.prewhitener(), u, residuals[name], self.options["clip"])
+                z = cal.standardise(cal.calibration.prewhitener(), healthy["u"], healthy["velocity"],
+                                    healthy[name], self.options["clip"])
                 self.thresholds[name] = harden_thresholds(detectors, z)
             else:
                 self.thresholds[name] = [(d.threshold, d.threshold) for d in detectors]
             self._channel_detectors[name] = detectors
-            self._whiteners[name] = whitener
+            self._whiteners[name] = cal.calibration.prewhitener()
         if self._state == "calibrating":
             self._state, self._since = "normal", None
 

@@ -1,0 +1,162 @@
+"""Server settings, read from environment variables (and an optional TOML file).
+
+==========================  ==========================================================
+variable                    meaning (default)
+==========================  ==========================================================
+``HYDROFDI_DATA_DIR``       folder for uploads, analyses and live recordings
+                            (``./data``; created when needed)
+``HYDROFDI_MAX_UPLOAD_MB``  largest accepted upload, MiB (``512``); a larger
+                            ``POST /api/analyses`` is answered 413
+``HYDROFDI_STREAMS``        live streams started with the server, a comma list
+                            (``sim:demo``; empty = none):
+                            ``sim:SCENARIO[@SPEED]`` a simulated scenario, looped,
+                            paced by the wall clock (``@10`` = ten times real time);
+                            ``replay:FILE.mcap[@SPEED]`` a recording, looped;
+                            ``replay-once:FILE.mcap[@SPEED]`` played once
+``HYDROFDI_RECORD``         ``1`` records every live stream to MCAP in
+                            ``DATA_DIR/live/`` (64 KiB chunks: a crash loses
+                            about a second); ``0`` does not (``0``)
+``HYDROFDI_INGEST_TOKEN``   when set, ``/ws/ingest/{id}`` needs ``?token=...``
+                            equal to it (unset: anyone may write)
+``HYDROFDI_WEB_DIR``        the browser page served at ``/`` (the repo's ``web/``)
+``HYDROFDI_CONFIG``         a TOML file with the same settings in lower case
+                            without the prefix (``data_dir = "/data"``,
+                            ``streams = ["sim:demo"]``, ``record = true``, ...);
+                            environment variables override it
+==========================  ==========================================================
+
+Scenario files come from ``HYDROFDI_SCENARIO_DIR`` (see
+:func:`hydrofdi.model.scenarios.scenario_dir`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hydrofdi.errors import ParameterError, SpecError
+
+STREAM_KINDS = ("sim", "replay", "replay-once")
+_KEYS = ("data_dir", "max_upload_mb", "streams", "record", "ingest_token", "web_dir")
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    """One live stream to start: ``kind`` (sim, replay, replay-once), ``target``
+    (scenario name or file path), ``speed`` (× real time)."""
+
+    kind: str
+    target: str
+    speed: float = 1.0
+
+    @property
+    def loop(self) -> bool:
+        return self.kind != "replay-once"
+
+
+def parse_stream(text: str) -> StreamSpec:
+    """``sim:demo``, ``sim:fig8.8a@5``, ``replay:run.mcap@10``, ``replay-once:run.mcap``."""
+    kind, sep, rest = text.strip().partition(":")
+    if not sep or kind not in STREAM_KINDS or not rest:
+        raise SpecError("stream", text, "KIND:TARGET[@SPEED] with KIND one of "
+                        f"{', '.join(STREAM_KINDS)}, e.g. sim:demo or replay:run.mcap@10")
+    target, speed = rest, 1.0
+    head, at, tail = rest.rpartition("@")
+    if at:
+        try:
+            speed = float(tail)
+        except ValueError:
+            raise SpecError("stream", text, "a speed after @ (a number, e.g. @10)") from None
+        target = head
+    if not (math.isfinite(speed) and speed > 0):
+        raise SpecError("stream", text, "a speed > 0 (1 = real time)")
+    return StreamSpec(kind, target, speed)
+
+
+def parse_streams(value: str | list[str]) -> tuple[StreamSpec, ...]:
+    """A comma list (or a TOML list) of stream specs; empty gives none."""
+    items = value.split(",") if isinstance(value, str) else list(value)
+    return tuple(parse_stream(item) for item in items if item.strip())
+
+
+def default_web_dir() -> Path:
+    """The repo's ``web/`` folder (found relative to the package, like ``scenario_dir``)."""
+    return Path(__file__).resolve().parents[2] / "web"
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the server needs to know; see the module docstring for each value."""
+
+    data_dir: Path = Path("data")
+    max_upload_bytes: int = 512 * 1024 * 1024
+    streams: tuple[StreamSpec, ...] = (StreamSpec("sim", "demo"),)
+    record: bool = False
+    ingest_token: str | None = None
+    web_dir: Path = field(default_factory=default_web_dir)
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
+        """Settings from ``HYDROFDI_*`` variables over ``HYDROFDI_CONFIG`` over defaults."""
+        env = os.environ if environ is None else environ
+        values: dict[str, object] = {}
+        if env.get("HYDROFDI_CONFIG"):
+            values.update(_read_toml(Path(env["HYDROFDI_CONFIG"])))
+        for key in _KEYS:
+            name = f"HYDROFDI_{key.upper()}"
+            if name in env:
+                values[key] = env[name]
+        return cls._from_values(values)
+
+    @classmethod
+    def _from_values(cls, values: Mapping[str, object]) -> Settings:
+        out: dict[str, object] = {}
+        if "data_dir" in values:
+            out["data_dir"] = Path(str(values["data_dir"]))
+        if "max_upload_mb" in values:
+            out["max_upload_bytes"] = _upload_bytes(values["max_upload_mb"])
+        if "streams" in values:
+            out["streams"] = parse_streams(values["streams"])  # type: ignore[arg-type]
+        if "record" in values:
+            out["record"] = _flag("record", values["record"])
+        if values.get("ingest_token"):
+            out["ingest_token"] = str(values["ingest_token"])
+        if values.get("web_dir"):
+            out["web_dir"] = Path(str(values["web_dir"]))
+        return cls(**out)  # type: ignore[arg-type]
+
+
+def _read_toml(path: Path) -> dict[str, object]:
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise SpecError("config file", str(path), f"cannot read TOML: {error}") from None
+    unknown = sorted(set(data) - set(_KEYS))
+    if unknown:
+        raise SpecError("config file", str(path), f"unknown keys {unknown}; allowed {list(_KEYS)}")
+    return data
+
+
+def _upload_bytes(value: object) -> int:
+    try:
+        mb = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError("HYDROFDI_MAX_UPLOAD_MB", value, "a number of MiB > 0") from None
+    if not (math.isfinite(mb) and mb > 0):
+        raise ParameterError("HYDROFDI_MAX_UPLOAD_MB", value, "a number of MiB > 0")
+    return int(mb * 1024 * 1024)
+
+
+def _flag(name: str, value: object) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("1", "true", "yes", "on"):
+        return True
+    if text in ("0", "false", "no", "off", ""):
+        return False
+    raise ParameterError(f"HYDROFDI_{name.upper()}", value, "0 or 1")

@@ -1,0 +1,25 @@
+"""MCAP recordings of the rig: the public entry points of ``hydrofdi.io``.
+
+Writing lives in ``writer.py``, reading in ``reader.py`` (policies for damaged
+files and bad samples are documented there), the binary format in
+``records.py``, bulk JSON decoding in ``decode.py``, channel maps and
+multi-topic alignment in ``channels.py`` and ``plan.py``.
+"""
+
+from hydrofdi.io.channels import (
+    FAULT_SCHEMA,
+    FAULT_TOPIC,
+    FIELDS,
+    SAMPLE_SCHEMA,
+    SAMPLE_TOPIC,
+    parse_channel_map,
+    sample_schema,
+)
+from hydrofdi.io.reader import METADATA_NAME, Recording, open_recording, read_faults
+from hydrofdi.io.writer import RecordingWriter, write_recording
+
+__all__ = [
+    "FAULT_SCHEMA", "FAULT_TOPIC", "FIELDS", "METADATA_NAME", "SAMPLE_SCHEMA", "SAMPLE_TOPIC",
+    "Recording", "RecordingWriter", "open_recording", "parse_channel_map", "read_faults",
+    "sample_schema", "write_recording",
+]

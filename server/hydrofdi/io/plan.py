@@ -1,0 +1,183 @@
+"""Decide where each rig field of a recording comes from, or say why it cannot.
+
+Without a channel map the fields are the keys of the first ``/rig/sample``
+message. A channel map overrides fields one by one (``u=/valve/cmd.data``);
+fields it does not name still come from ``/rig/sample`` if the file has it.
+The topic of ``u`` defines the samples. ``t`` is the message's own ``t`` when
+it comes from that topic, else the log time relative to the first sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from hydrofdi.errors import MissingChannelError, RecordingError, SpecError
+from hydrofdi.io.channels import FIELDS, SAMPLE_TOPIC, missing_fields, parse_channel_map, split_target
+from hydrofdi.io.decode import PayloadError, _decode_one, leaf_paths
+from hydrofdi.io.scan import Scan, walk
+
+if TYPE_CHECKING:
+    from hydrofdi.io.reader import Recording
+
+Source = tuple[str, tuple[str, ...]]  # (topic, path inside the JSON message)
+_NOT_JSON = ("hydrofdi reads JSON messages only (message encoding json, as Foxglove and "
+             "the MCAP CLI write them); convert the topics to JSON, then name the fields "
+             "with --map FIELD=TOPIC.PATH, e.g. --map u=/valve/cmd.data")
+
+
+@dataclass
+class Plan:
+    primary: str  # topic whose messages are the samples
+    sources: dict[str, Source]  # field -> source; no "t" when t comes from log time
+    t_from_log: bool
+    _by_topic: dict[str, list[tuple[str, tuple[str, ...]]]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._by_topic = {self.primary: []}
+        for name, (topic, path) in self.sources.items():
+            self._by_topic.setdefault(topic, []).append((name, path))
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self._by_topic)
+
+    @property
+    def channels(self) -> list[str]:
+        return [f for f in FIELDS if f in self.sources or f == "t"]
+
+    def fields_of(self, topic: str) -> list[tuple[str, tuple[str, ...]]]:
+        return self._by_topic.get(topic, [])
+
+
+def damage_text(sc: Scan) -> str:
+    if sc.damage == "truncated":
+        return f"the file is truncated at byte {sc.damaged_at} of {sc.size}"
+    return f"the file is damaged at byte {sc.damaged_at} of {sc.size} ({sc.damage})"
+
+
+class _Peek:
+    """First messages of each channel, found by walking blocks from the start."""
+
+    def __init__(self, recording: Recording) -> None:
+        self.rec, self.sc = recording, recording._scan
+        self.first: dict[int, bytes] = {}
+        self.walked = 0
+
+    def until(self, done: Callable[[], bool], max_blocks: int | None = None) -> None:
+        sc = self.sc
+        with open(self.rec.path, "rb") as f:
+            while self.walked < len(sc.blocks) and not (self.walked and done()):
+                if max_blocks is not None and self.walked >= max_blocks:
+                    return
+                block = sc.blocks[self.walked]
+                sinks = {cid: ([], []) for cid in sc.channels if cid not in self.first}
+
+                def on_record(opcode, body, sinks=sinks):
+                    channel = sc.register(opcode, body)
+                    if channel is not None and channel.id not in self.first:
+                        sinks.setdefault(channel.id, ([], []))
+
+                buf, located = self.rec._load(f, block)
+                try:
+                    walk(buf, sinks, on_record, located)
+                except ValueError as error:
+                    raise self.rec._corrupt(block, error) from None
+                for cid, (payloads, _) in sinks.items():
+                    if payloads:
+                        self.first[cid] = bytes(payloads[0])
+                self.walked += 1
+
+    def has(self, topic: str) -> bool:
+        return any(c.topic == topic and c.id in self.first for c in self.sc.channels.values())
+
+    def message(self, topic: str) -> dict | None:
+        for channel in self.sc.channels.values():
+            if channel.topic == topic and channel.id in self.first:
+                try:
+                    return _decode_one(self.first[channel.id], 0)
+                except PayloadError as error:
+                    raise RecordingError(self.rec.path, f"the first message of {topic} {error}") from None
+        return None
+
+    def found(self) -> list[str]:
+        """What the file offers, for error messages: topics with their fields."""
+        self.until(lambda: all(c in self.first for c in self.sc.channels), max_blocks=32)
+        out = []
+        for topic, encoding in self.rec.topics.items():
+            if encoding != "json":
+                out.append(f"{topic} ({encoding} messages, not JSON)")
+                continue
+            obj = self.message(topic)
+            fields = " ".join(leaf_paths(obj)) if obj else ""
+            out.append(f"{topic} (fields: {fields})" if obj else f"{topic} (no messages seen)")
+        return out
+
+
+def make_plan(recording: Recording, channel_map: dict[str, str]) -> Plan:
+    """Resolve the sources of every field; raises with what was found if one is missing."""
+    cmap = parse_channel_map(channel_map)
+    peek, path = _Peek(recording), recording.path
+
+    def ready() -> bool:
+        topics = recording.topics
+        for target in cmap.values():
+            hit = split_target(target, topics)
+            if hit is None or not peek.has(hit[0]):
+                return False
+        return peek.has(SAMPLE_TOPIC) if (SAMPLE_TOPIC in topics or not cmap) else True
+
+    peek.until(ready)
+    topics = recording.topics
+    sources: dict[str, Source] = {}
+    if SAMPLE_TOPIC in topics and topics[SAMPLE_TOPIC] != "json" and not cmap:
+        raise RecordingError(path, f"{SAMPLE_TOPIC} holds {topics[SAMPLE_TOPIC]} messages; {_NOT_JSON}")
+    first = peek.message(SAMPLE_TOPIC) if topics.get(SAMPLE_TOPIC) == "json" else None
+    if first is not None:
+        sources = {f: (SAMPLE_TOPIC, (f,)) for f in FIELDS if f in first}
+    elif not cmap and topics and all(e != "json" for e in topics.values()):
+        profile = f" (profile {recording._scan.profile})" if recording._scan.profile else ""
+        encodings = ", ".join(sorted(set(topics.values())))
+        raise RecordingError(path, f"its topics hold {encodings} messages{profile}; {_NOT_JSON}")
+    elif SAMPLE_TOPIC in topics and not cmap:
+        why = damage_text(recording._scan) if recording._scan.damaged_at is not None else ""
+        raise RecordingError(path, f"{SAMPLE_TOPIC} has no readable message"
+                             + (f": {why} and its first chunk is incomplete" if why else ""))
+    for name, target in cmap.items():
+        sources[name] = _resolve(recording, peek, name, target)
+    missing = missing_fields(list(sources) + (["t"] if cmap else []))
+    if missing:
+        raise MissingChannelError(path, missing, peek.found())
+    primary = sources["u"][0]
+    if "t" in cmap and sources["t"][0] != primary:
+        raise SpecError("channel map", f"t={cmap['t']}",
+                        f"t must come from the topic of u ({primary}); leave t out to use log time")
+    t_from_log = "t" not in sources or sources["t"][0] != primary
+    if t_from_log:
+        sources.pop("t", None)
+    return Plan(primary, sources, t_from_log)
+
+
+def _resolve(recording: Recording, peek: _Peek, name: str, target: str) -> Source:
+    topics, path = recording.topics, recording.path
+    hit = split_target(target, topics)
+    if hit is None:
+        raise MissingChannelError(path, [f"{name}={target} (no such topic)"], peek.found())
+    topic, keys = hit
+    if topics[topic] != "json":
+        raise RecordingError(path, f"{name}={target}: {topic} holds {topics[topic]} messages; "
+                             + _NOT_JSON)
+    value: object = peek.message(topic)
+    if value is None:
+        raise MissingChannelError(path, [f"{name}={target} (topic has no messages)"], peek.found())
+    for key in keys:
+        if not isinstance(value, dict) or key not in value:
+            raise MissingChannelError(path, [f"{name}={target} (no such field)"], peek.found())
+        value = value[key]
+    if type(value) not in (int, float) and value is not None:
+        here = f"{topic}." + ".".join(keys)
+        leaves = ", ".join(f"{here}.{p}" for p in leaf_paths(value)[:4]) or "a numeric field"
+        raise RecordingError(path, f"{name}={target} is a JSON {type(value).__name__}, not a "
+                             f"number; map a numeric field such as {leaves}")
+    return topic, keys

@@ -1,0 +1,283 @@
+"""Read rig recordings (MCAP) into float64 arrays, fast and defensively.
+
+:func:`open_recording` scans the file, reads the ``hydrofdi.rig`` metadata,
+finds the fields and checks the required ones; :meth:`Recording.iter_batches`
+then streams parallel arrays ``{"t": s, "u": V, "x": m, "v": m/s, "p_a": Pa,
+...}`` in file order. The data section is read chunk by chunk in file order
+(never through the footer), each chunk decoded in bulk (see ``decode.py``).
+
+Policies (rig-data.md):
+
+- Samples with a missing field, a NaN/null/inf value or a ``t`` not greater
+  than every earlier ``t`` are dropped and counted in :attr:`Recording.dropped`
+  (keys ``missing_field``, ``nan``, ``non_increasing_t``), with a warning.
+- A file cut short (crashed recorder) yields every complete chunk, then a
+  warning saying how much was lost; if not one sample can be read it raises.
+- A chunk that fails to decompress or whose CRC does not match raises
+  :class:`RecordingError` naming the chunk and its byte offset. Batches before
+  it have been yielded, but the file is not read past it: skipping a chunk
+  would leave a silent gap that the observer would integrate across.
+- ``/rig/fault`` is never read here; use :func:`read_faults`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Mapping
+
+import numpy as np
+
+from hydrofdi.errors import ParameterError, RecordingError
+from hydrofdi.io import plan as planning
+from hydrofdi.io.channels import FAULT_TOPIC, Aligner
+from hydrofdi.io.decode import PayloadError, column, decode_objects
+from hydrofdi.io.scan import Block, NotMcap, Scan, prepare, scan, walk
+
+from hydrofdi.io.writer import METADATA_NAME
+_DROP_TEXT = {"missing_field": "lacking a field", "nan": "with a NaN, null, inf or non-number",
+              "non_increasing_t": "with a t not after the previous sample"}
+
+
+class Recording:
+    """An opened recording; build it with :func:`open_recording`.
+
+    Attributes: ``path``; ``metadata`` (the ``hydrofdi.rig`` record, ``{}`` if
+    absent); ``preset``; ``channels`` (fields found, canonical order);
+    ``topics`` (topic -> message encoding); ``message_count`` (samples in the
+    file per its summary, else None); ``warnings``; ``dropped`` (counts of
+    the last read); ``file_size`` and ``bytes_read`` in bytes.
+    """
+
+    def __init__(self, path: str, found: Scan, fast: bool, validate_crc: bool) -> None:
+        self.path, self._scan, self._fast, self._crc = path, found, fast, validate_crc
+        self.file_size = found.size
+        self.bytes_read = 0
+        self.metadata: dict[str, str] = dict(found.metadata.get(METADATA_NAME, {}))
+        self.warnings: list[str] = list(found.problems)
+        self._open_warnings = len(self.warnings)
+        self.dropped: dict[str, int] = {}
+        self.message_count: int | None = None
+        self.preset = ""
+        self.channels: list[str] = []
+        self._plan: planning.Plan | None = None
+
+    @property
+    def topics(self) -> dict[str, str]:
+        return {c.topic: c.encoding for c in self._scan.channels.values()}
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the file read so far, 0 to 1 (for progress bars)."""
+        return self.bytes_read / self.file_size if self.file_size else 1.0
+
+    def iter_batches(self, batch_size: int = 65536) -> Iterator[dict[str, np.ndarray]]:
+        """Parallel float64 arrays per field, ``batch_size`` samples each (the last fewer)."""
+        if batch_size < 1:
+            raise ParameterError("batch_size", batch_size, "a positive number of samples")
+        plan = self._plan
+        assert plan is not None
+        del self.warnings[self._open_warnings:]
+        self.dropped = dict.fromkeys(_DROP_TEXT, 0)
+        self._last_t, self._t0, self._read, self.bytes_read = -np.inf, None, 0, 0
+        pending: list[dict[str, np.ndarray]] = []
+        held = 0
+        aligner = Aligner(plan.primary, {t: [f for f, _ in plan.fields_of(t)]
+                                         for t in plan.topics[1:]})
+        for log, values, missing in self._runs(plan, aligner):
+            part = self._clean(plan, log, values, missing)
+            pending.append(part)
+            held += len(part["t"])
+            while held >= batch_size:
+                merged = _concat(pending)
+                yield {k: v[:batch_size] for k, v in merged.items()}
+                pending, held = [{k: v[batch_size:] for k, v in merged.items()}], held - batch_size
+        if held:
+            yield _concat(pending)
+        self.bytes_read = self.file_size
+        self._finish_warnings()
+
+    def read_all(self) -> dict[str, np.ndarray]:
+        """Every sample as parallel float64 arrays (see :meth:`iter_batches`)."""
+        batches = list(self.iter_batches(batch_size=1 << 62))
+        return batches[0] if batches else {f: np.empty(0) for f in self.channels}
+
+    # ---------------------------------------------------------------- reading
+    def _load(self, f, block: Block):
+        """(records, located) of a block, see ``scan.prepare``; corrupt -> RecordingError."""
+        try:
+            return prepare(f, block, self._crc)
+        except ValueError as error:
+            raise self._corrupt(block, error) from None
+
+    def _corrupt(self, block: Block, error: Exception) -> RecordingError:
+        what = f"chunk {block.number}" if block.is_chunk else f"record run {block.number}"
+        return RecordingError(self.path, f"{what} at byte {block.offset} is corrupt: {error}. "
+                              "Data before it is intact, none after it can be trusted; "
+                              "re-export or re-record the file")
+
+    def _runs(self, plan: planning.Plan, aligner: Aligner):
+        """Yield (log_time_ns, {field: values}, missing) as chunks are decoded."""
+        sc = self._scan
+        by_topic: dict[str, tuple[list, list]] = {t: ([], []) for t in plan.topics}
+        sinks = {c.id: by_topic[c.topic] for c in sc.channels.values() if c.topic in by_topic}
+
+        def on_record(opcode: int, body: memoryview) -> None:
+            channel = sc.register(opcode, body)
+            if channel is not None and channel.topic in by_topic:
+                sinks.setdefault(channel.id, by_topic[channel.topic])
+
+        with open(self.path, "rb") as f:
+            for block in sc.blocks:
+                buf, located = self._load(f, block)
+                try:
+                    walk(buf, sinks, on_record, located)
+                except ValueError as error:
+                    raise self._corrupt(block, error) from None
+                self.bytes_read = block.end
+                for topic, (payloads, times) in by_topic.items():
+                    if payloads:
+                        log, values, missing = self._decode(plan, topic, payloads, times, block)
+                        payloads.clear()
+                        times.clear()
+                        if topic == plan.primary:
+                            self._read += len(log)
+                        aligner.add(topic, log, values, missing)
+                yield aligner.emit()
+                del buf
+        yield aligner.emit(final=True)
+
+    def _decode(self, plan: planning.Plan, topic: str, payloads: list, times: list, block: Block):
+        try:
+            objects = decode_objects(payloads, self._fast)
+        except PayloadError as error:
+            what = "chunk" if block.is_chunk else "record run"
+            raise RecordingError(self.path, f"message {error.index} of {topic} in {what} "
+                                 f"{block.number} (byte {block.offset}) {error}") from None
+        values, missing = {}, np.zeros(len(objects), bool)
+        for field, path in plan.fields_of(topic):
+            values[field], lacking = column(objects, path, self._fast)
+            missing |= lacking
+        return np.array(times, np.int64), values, missing
+
+    def _clean(self, plan: planning.Plan, log: np.ndarray, values: dict, missing: np.ndarray):
+        if plan.t_from_log and len(log):
+            self._t0 = int(log[0]) if self._t0 is None else self._t0
+            values["t"] = (log - self._t0) / 1e9
+        if not len(log):
+            return {f: np.empty(0) for f in self.channels}
+        finite = np.ones(len(log), bool)
+        for field in self.channels:
+            finite &= np.isfinite(values[field])
+        keep = finite & ~missing
+        t = values["t"][keep]
+        before = np.maximum.accumulate(np.concatenate(([self._last_t], t)))[:-1]
+        later = t > before
+        self.dropped["missing_field"] += int(missing.sum())
+        self.dropped["nan"] += int((~finite & ~missing).sum())
+        self.dropped["non_increasing_t"] += int(len(t) - later.sum())
+        if len(t):
+            self._last_t = max(self._last_t, float(t.max()))
+        rows = np.flatnonzero(keep)[later]
+        return {f: values[f][rows] for f in self.channels}
+
+    def _finish_warnings(self) -> None:
+        sc, read = self._scan, f"{self._read:,}".replace(",", " ")
+        total = sum(self.dropped.values())
+        if total:
+            parts = [f"{n} {_DROP_TEXT[k]}" for k, n in self.dropped.items() if n]
+            self.warnings.append(f"dropped {total} of {self._read} samples: " + ", ".join(parts)
+                                 + " (rig-data.md: such samples are counted and dropped)")
+        if sc.damaged_at is not None:
+            lost = sc.size - sc.damaged_at
+            if not self._read:
+                raise RecordingError(self.path, planning.damage_text(sc) + "; not one complete "
+                                     "chunk of samples precedes it, so nothing can be read")
+            head = "file truncated" if sc.damage == "truncated" else f"file damaged ({sc.damage})"
+            self.warnings.append(
+                f"{head}: read {read} messages, the last {100 * lost / sc.size:.0f} % of the file "
+                f"({_size(lost)}) could not be read; was the recorder stopped without closing it?")
+        elif not sc.data_end:
+            self.warnings.append(f"the file has no summary or footer (the writer did not finish); "
+                                 f"all {read} messages of its data section were read")
+
+
+def open_recording(path: str | os.PathLike[str], channel_map: Mapping[str, str] | None = None,
+                   preset_fallback: str = "thesis-sim", *, fast: bool = True,
+                   validate_crc: bool = True) -> Recording:
+    """Open an MCAP recording for reading; see the module docstring for the policies.
+
+    ``channel_map`` sends fields to ``TOPIC.PATH`` of a foreign file (see
+    ``channels.py``); ``preset_fallback`` is used when the metadata names no
+    preset; ``fast=False`` decodes message by message (same result, slower).
+    Raises ``RecordingError`` (or ``MissingChannelError``) with what to do.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            found = scan(f, os.fstat(f.fileno()).st_size)
+    except FileNotFoundError:
+        raise RecordingError(path, "no such file; check the path") from None
+    except NotMcap as error:
+        raise RecordingError(path, f"{error.args[0]}. hydrofdi reads MCAP recordings "
+                             "(.mcap files written by hydrofdi or converted with the mcap CLI)") from None
+    except OSError as error:
+        raise RecordingError(path, f"cannot be read ({error.strerror or error})") from None
+    recording = Recording(path, found, fast, validate_crc)
+    recording._plan = plan = planning.make_plan(recording, dict(channel_map or {}))
+    recording.channels = plan.channels
+    if found.counts is not None:
+        recording.message_count = sum(n for cid, n in found.counts.items()
+                                      if cid in found.channels
+                                      and found.channels[cid].topic == plan.primary)
+    recording.preset = recording.metadata.get("preset", preset_fallback)
+    if "preset" not in recording.metadata:
+        recording.warnings.append(f"no preset in a {METADATA_NAME} metadata record; "
+                                  f"analysing with preset {preset_fallback}")
+    recording._open_warnings = len(recording.warnings)
+    return recording
+
+
+def read_faults(path: str | os.PathLike[str]) -> list[dict]:
+    """Ground-truth faults ``{"t": s, "kind": str, "value": SI}`` from ``/rig/fault`` (tests, charts)."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            found = scan(f, os.fstat(f.fileno()).st_size)
+    except (OSError, NotMcap) as error:
+        raise RecordingError(path, f"cannot be read: {error}") from None
+    reader = Recording(path, found, True, True)
+    sink: tuple[list, list] = ([], [])
+    sinks = {c.id: sink for c in found.channels.values() if c.topic == FAULT_TOPIC}
+    out: list[dict] = []
+
+    def on_record(opcode: int, body: memoryview) -> None:
+        channel = found.register(opcode, body)
+        if channel is not None and channel.topic == FAULT_TOPIC:
+            sinks[channel.id] = sink
+
+    with open(path, "rb") as f:
+        for block in found.blocks:
+            buf, located = reader._load(f, block)
+            try:
+                walk(buf, sinks, on_record, located)
+            except ValueError as error:
+                raise reader._corrupt(block, error) from None
+            try:
+                out += decode_objects(sink[0])
+            except PayloadError as error:
+                raise RecordingError(path, f"fault message {error.index}: {error}") from None
+            sink[0].clear()
+    return out
+
+
+def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    if len(parts) == 1:
+        return parts[0]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _size(n: int) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n} bytes"

@@ -1,0 +1,230 @@
+"""The MCAP binary format, as far as hydrofdi writes and reads it.
+
+Every record is ``opcode (uint8) | length (uint64 LE) | body``; strings are a
+uint32 byte length then UTF-8, maps a uint32 byte length then entries. See the
+MCAP specification (mcap.dev/spec). Times are uint64 ns (``log_time_ns``).
+
+This module only packs and unpacks bytes; it knows nothing about rig data.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import lz4.frame
+import zstandard
+
+MAGIC = b"\x89MCAP0\r\n"
+
+HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT, ATTACHMENT_INDEX = 0x06, 0x07, 0x08, 0x09, 0x0A
+STATISTICS, METADATA, METADATA_INDEX, SUMMARY_OFFSET, DATA_END = 0x0B, 0x0C, 0x0D, 0x0E, 0x0F
+KNOWN_OPCODES = frozenset(range(0x01, 0x10))
+
+RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
+MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
+MESSAGE_WALK = struct.Struct("<BQHIQ")  # the first 23 bytes, enough to route a message
+CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression len
+FOOTER_SIZE = 9 + 20  # record head + summary_start, summary_offset_start, crc
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+
+
+# --------------------------------------------------------------------------- packing
+def pack_str(text: str) -> bytes:
+    raw = text.encode()
+    return _U32.pack(len(raw)) + raw
+
+
+def pack_map(data: Mapping[str, str]) -> bytes:
+    body = b"".join(pack_str(k) + pack_str(v) for k, v in data.items())
+    return _U32.pack(len(body)) + body
+
+
+def record(opcode: int, body: bytes) -> bytes:
+    return RECORD_HEAD.pack(opcode, len(body)) + body
+
+
+def header(profile: str, library: str) -> bytes:
+    return record(HEADER, pack_str(profile) + pack_str(library))
+
+
+def schema(schema_id: int, name: str, encoding: str, data: bytes) -> bytes:
+    body = _U16.pack(schema_id) + pack_str(name) + pack_str(encoding) + _U32.pack(len(data))
+    return record(SCHEMA, body + data)
+
+
+def channel(channel_id: int, schema_id: int, topic: str, encoding: str) -> bytes:
+    body = struct.pack("<HH", channel_id, schema_id) + pack_str(topic) + pack_str(encoding)
+    return record(CHANNEL, body + pack_map({}))
+
+
+def metadata(name: str, data: Mapping[str, str]) -> bytes:
+    return record(METADATA, pack_str(name) + pack_map(data))
+
+
+def chunk(start_ns: int, end_ns: int, content: bytes, compressed: bytes, compression: str) -> bytes:
+    fixed = struct.pack("<QQQI", start_ns, end_ns, len(content), zlib.crc32(content))
+    return record(CHUNK, fixed + pack_str(compression) + _U64.pack(len(compressed)) + compressed)
+
+
+def message_index(channel_id: int, pairs: bytes) -> bytes:
+    """``pairs``: packed (log_time_ns uint64, offset uint64) entries."""
+    return record(MESSAGE_INDEX, _U16.pack(channel_id) + _U32.pack(len(pairs)) + pairs)
+
+
+def chunk_index(start_ns: int, end_ns: int, offset: int, length: int,
+                index_offsets: Mapping[int, int], index_length: int,
+                compression: str, compressed_size: int, uncompressed_size: int) -> bytes:
+    offsets = b"".join(struct.pack("<HQ", k, v) for k, v in index_offsets.items())
+    body = (struct.pack("<QQQQ", start_ns, end_ns, offset, length) + _U32.pack(len(offsets))
+            + offsets + _U64.pack(index_length) + pack_str(compression)
+            + struct.pack("<QQ", compressed_size, uncompressed_size))
+    return record(CHUNK_INDEX, body)
+
+
+def statistics(message_count: int, schema_count: int, channel_count: int, metadata_count: int,
+               chunk_count: int, start_ns: int, end_ns: int, per_channel: Mapping[int, int]) -> bytes:
+    counts = b"".join(struct.pack("<HQ", k, v) for k, v in per_channel.items())
+    body = struct.pack("<QHIIIIQQ", message_count, schema_count, channel_count, 0,
+                       metadata_count, chunk_count, start_ns, end_ns)
+    return record(STATISTICS, body + _U32.pack(len(counts)) + counts)
+
+
+def summary_and_footer(start: int, groups: list[tuple[int, list[bytes]]]) -> bytes:
+    """Summary section at file offset ``start`` (record groups by opcode), offsets, footer, magic."""
+    body, offsets, pos = [], [], start
+    for opcode, items in groups:
+        data = b"".join(items)
+        if data:
+            body.append(data)
+            offsets.append(record(SUMMARY_OFFSET, struct.pack("<BQQ", opcode, pos, len(data))))
+            pos += len(data)
+    summary = b"".join(body) + b"".join(offsets)
+    head = RECORD_HEAD.pack(FOOTER, 20) + struct.pack("<QQ", start, pos)
+    crc = zlib.crc32(head, zlib.crc32(summary))  # summary bytes, then the footer up to its crc
+    return summary + head + _U32.pack(crc) + MAGIC
+
+
+def compress(content: bytes, compression: str) -> bytes:
+    if compression == "zstd":
+        return zstandard.ZstdCompressor().compress(content)
+    if compression == "lz4":
+        return lz4.frame.compress(content)
+    return content
+
+
+# --------------------------------------------------------------------------- unpacking
+class Cursor:
+    """Reads fields from a record body; raises ``ValueError`` past its end."""
+
+    def __init__(self, body: bytes | memoryview) -> None:
+        self.body, self.pos = memoryview(body), 0
+
+    def take(self, size: int) -> memoryview:
+        if self.pos + size > len(self.body):
+            raise ValueError("field runs past the end of its record")
+        out = self.body[self.pos:self.pos + size]
+        self.pos += size
+        return out
+
+    def u16(self) -> int:
+        return _U16.unpack(self.take(2))[0]
+
+    def u32(self) -> int:
+        return _U32.unpack(self.take(4))[0]
+
+    def u64(self) -> int:
+        return _U64.unpack(self.take(8))[0]
+
+    def str(self) -> str:
+        return str(self.take(self.u32()), "utf-8")
+
+    def map(self) -> dict[str, str]:
+        end = self.u32() + self.pos
+        out = {}
+        while self.pos < end:
+            key = self.str()
+            out[key] = self.str()
+        return out
+
+    def id_map(self) -> dict[int, int]:
+        end = self.u32() + self.pos
+        out = {}
+        while self.pos < end:
+            key = self.u16()
+            out[key] = self.u64()
+        return out
+
+
+@dataclass(frozen=True)
+class SchemaInfo:
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    id: int
+    schema_id: int
+    topic: str
+    encoding: str
+
+
+def parse_schema(body: bytes | memoryview) -> SchemaInfo:
+    cur = Cursor(body)
+    sid, name, encoding = cur.u16(), cur.str(), cur.str()
+    return SchemaInfo(sid, name, encoding, bytes(cur.take(cur.u32())))
+
+
+def parse_channel(body: bytes | memoryview) -> ChannelInfo:
+    cur = Cursor(body)
+    cid, sid = cur.u16(), cur.u16()
+    return ChannelInfo(cid, sid, cur.str(), cur.str())
+
+
+def parse_metadata(body: bytes | memoryview) -> tuple[str, dict[str, str]]:
+    cur = Cursor(body)
+    return cur.str(), cur.map()
+
+
+def parse_header(body: bytes | memoryview) -> str:
+    """The profile string (``""``, ``"ros1"``, ``"ros2"``, ...)."""
+    return Cursor(body).str()
+
+
+def parse_statistics(body: bytes | memoryview) -> tuple[int, dict[int, int]]:
+    """(message_count, {channel_id: message_count})."""
+    cur = Cursor(body)
+    count = cur.u64()
+    cur.take(2 + 4 + 4 + 4 + 4 + 8 + 8)
+    return count, cur.id_map()
+
+
+def unpack_chunk(body: bytes | memoryview, validate_crc: bool = True) -> bytes:
+    """Decompress a Chunk record body to its records; ``ValueError`` if damaged."""
+    _, _, size, crc, name_len = CHUNK_FIXED.unpack_from(body, 0)
+    cur = Cursor(body)
+    cur.pos = CHUNK_FIXED.size
+    compression = str(cur.take(name_len), "utf-8")
+    data = cur.take(cur.u64())
+    try:
+        if compression == "zstd":
+            content = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        elif compression == "lz4":
+            content = lz4.frame.decompress(data)
+        elif compression == "":
+            content = bytes(data)
+        else:
+            raise ValueError(f"unsupported compression {compression!r} (zstd, lz4 or none)")
+    except (zstandard.ZstdError, RuntimeError, OverflowError) as error:
+        raise ValueError(f"{compression} decompression failed ({error})") from error
+    if len(content) != size:
+        raise ValueError(f"decompressed to {len(content)} bytes, the chunk says {size}")
+    if validate_crc and crc and zlib.crc32(content) != crc:
+        raise ValueError(f"CRC mismatch (stored {crc:#010x}, computed {zlib.crc32(content):#010x})")
+    return content

@@ -1,0 +1,270 @@
+"""Find the blocks of an MCAP file and route the records inside them.
+
+:func:`scan` walks the top-level records once, reading only their 9-byte
+heads (and the small Metadata, Header and summary records), so it costs
+milliseconds even for a large file. It never trusts the footer: the data
+section is read in file order, which is how a file cut short by a crashed
+recorder is still read up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+from dataclasses import dataclass, field, replace
+from typing import BinaryIO
+
+from hydrofdi.io import records as rec
+
+
+@dataclass(frozen=True)
+class Block:
+    """A run of records in the data section: one Chunk, or top-level messages."""
+
+    number: int  # 0-based: the chunk number among chunks, or the run number among runs
+    offset: int  # file offset of the first record, bytes
+    length: int  # bytes
+    is_chunk: bool
+    index_end: int = 0  # end of the Message Index records right after the chunk, if any
+
+    @property
+    def end(self) -> int:
+        return self.offset + self.length
+
+
+@dataclass
+class Scan:
+    size: int  # file size, bytes
+    profile: str = ""
+    blocks: list[Block] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    schemas: dict[int, rec.SchemaInfo] = field(default_factory=dict)
+    channels: dict[int, rec.ChannelInfo] = field(default_factory=dict)
+    counts: dict[int, int] | None = None  # per channel, from the summary's Statistics
+    data_end: bool = False  # the DataEnd record was reached
+    damaged_at: int | None = None  # offset of the first unreadable record
+    damage: str = ""
+    problems: list[str] = field(default_factory=list)
+    numbered: dict[bool, int] = field(default_factory=lambda: {True: 0, False: 0})
+
+    def register(self, opcode: int, body: bytes | memoryview) -> rec.ChannelInfo | None:
+        """Note a Schema or Channel record; returns the channel if it is one."""
+        if opcode == rec.SCHEMA:
+            info = rec.parse_schema(body)
+            self.schemas.setdefault(info.id, info)
+            return None
+        channel = rec.parse_channel(body)
+        self.channels.setdefault(channel.id, channel)
+        return channel
+
+
+class NotMcap(Exception):
+    """The file is not MCAP; ``args[0]`` says why."""
+
+
+def scan(f: BinaryIO, size: int) -> Scan:
+    """Index the blocks of an open file of ``size`` bytes (see module docstring)."""
+    if size == 0:
+        raise NotMcap("the file is empty (0 bytes)")
+    magic = f.read(8)
+    if magic != rec.MAGIC:
+        raise NotMcap(f"not an MCAP file: it starts with {magic[:8]!r}, an MCAP file starts "
+                      f"with {rec.MAGIC!r}")
+    out = Scan(size)
+    pos, raw_start = 8, None
+    while pos < size:
+        f.seek(pos)
+        head = f.read(9)
+        if len(head) < 9:
+            out.damaged_at, out.damage = pos, "truncated"
+            break
+        opcode, length = rec.RECORD_HEAD.unpack(head)
+        end = pos + 9 + length
+        if opcode not in rec.KNOWN_OPCODES and opcode < 0x80:
+            out.damaged_at, out.damage = pos, f"invalid record (opcode {opcode:#04x})"
+            break
+        if end > size:
+            out.damaged_at, out.damage = pos, "truncated"
+            break
+        if opcode in (rec.SCHEMA, rec.CHANNEL, rec.MESSAGE):
+            raw_start = pos if raw_start is None else raw_start
+            pos = end
+            continue
+        if raw_start is not None:
+            out.blocks.append(Block(_count(out, False), raw_start, pos - raw_start, False))
+            raw_start = None
+        if opcode == rec.CHUNK:
+            out.blocks.append(Block(_count(out, True), pos, end - pos, True))
+        elif opcode in (rec.METADATA, rec.HEADER):
+            body = f.read(length)
+            try:
+                if opcode == rec.HEADER:
+                    out.profile = rec.parse_header(body)
+                else:
+                    name, data = rec.parse_metadata(body)
+                    out.metadata.setdefault(name, data)
+            except (ValueError, UnicodeDecodeError):
+                out.problems.append(f"unreadable {'header' if opcode == 1 else 'metadata'} "
+                                    f"record at byte {pos} was skipped")
+        elif opcode == rec.MESSAGE_INDEX and out.blocks and out.blocks[-1].is_chunk:
+            last = out.blocks[-1]
+            if (last.index_end or last.end) == pos:
+                out.blocks[-1] = replace(last, index_end=end)
+        elif opcode == rec.DATA_END:
+            out.data_end = True
+            _summary(f, end, size, out)
+            break
+        elif opcode == rec.FOOTER:
+            break
+        pos = end
+    if raw_start is not None:
+        out.blocks.append(Block(_count(out, False), raw_start, pos - raw_start, False))
+    return out
+
+
+def _count(out: Scan, chunks: bool) -> int:
+    """Number the next chunk (or run of top-level records) among its kind."""
+    out.numbered[chunks] += 1
+    return out.numbered[chunks] - 1
+
+
+def _summary(f: BinaryIO, start: int, size: int, out: Scan) -> None:
+    """Read Schema, Channel and Statistics records after DataEnd, if intact."""
+    f.seek(start)
+    data = f.read(size - start)
+    if not data.endswith(rec.MAGIC):
+        out.problems.append("the footer is missing or damaged; the data section was read anyway")
+    pos = 0
+    try:
+        while pos + 9 <= len(data):
+            opcode, length = rec.RECORD_HEAD.unpack_from(data, pos)
+            body = memoryview(data)[pos + 9:pos + 9 + length]
+            if len(body) < length or opcode == rec.FOOTER:
+                break
+            if opcode in (rec.SCHEMA, rec.CHANNEL):
+                out.register(opcode, body)
+            elif opcode == rec.STATISTICS:
+                out.counts = rec.parse_statistics(body)[1]
+            pos += 9 + length
+    except (ValueError, UnicodeDecodeError, struct.error):
+        out.problems.append("the summary section is damaged; the data section was read anyway")
+
+
+def load(f: BinaryIO, block: Block, validate_crc: bool = True) -> tuple[bytes, bytes]:
+    """(records of a block, decompressed; its Message Index records or b"").
+
+    ``ValueError`` says what is damaged.
+    """
+    f.seek(block.offset)
+    stop = block.index_end or block.end
+    data = f.read(stop - block.offset)
+    if len(data) != stop - block.offset:
+        raise ValueError("the file changed while it was read")
+    if not block.is_chunk:
+        return data, b""
+    try:
+        content = rec.unpack_chunk(memoryview(data)[9:block.length], validate_crc)
+    except struct.error as error:
+        raise ValueError(f"chunk header is damaged ({error})") from None
+    return content, data[block.length:]
+
+
+_LEN_BYTES, _LOG_BYTES = np.arange(1, 9), np.arange(15, 23)
+
+
+def _indexed(buf: bytes, index: bytes):
+    """Message offsets from the Message Index, if they account for every byte of ``buf``.
+
+    Returns (channel ids, payload starts, payload ends, log times ns) in file
+    order, or None (no usable index, or the chunk also holds other records).
+    """
+    try:
+        return _from_index(buf, index)
+    except (ValueError, IndexError, struct.error):  # a damaged index: walk the chunk instead
+        return None
+
+
+def _from_index(buf: bytes, index: bytes):
+    pos, parts = 0, []
+    while pos + 15 <= len(index):
+        opcode, length = rec.RECORD_HEAD.unpack_from(index, pos)
+        if opcode == rec.MESSAGE_INDEX:
+            cid, nbytes = struct.unpack_from("<HI", index, pos + 9)
+            if nbytes > length - 6:
+                return None
+            pairs = np.frombuffer(index, "<u8", count=nbytes // 8, offset=pos + 15)
+            parts.append((cid, pairs[1::2].astype(np.int64)))
+        pos += 9 + length
+    if not parts or not any(len(o) for _, o in parts):
+        return None
+    offs = np.concatenate([o for _, o in parts])
+    chans = np.concatenate([np.full(len(o), c, np.int64) for c, o in parts])
+    order = np.argsort(offs, kind="stable")
+    offs, chans = offs[order], chans[order]
+    a = np.frombuffer(buf, np.uint8)
+    if offs[0] != 0 or offs[-1] + 31 > len(a):
+        return None
+    lens = a[offs[:, None] + _LEN_BYTES].view("<u8").ravel().astype(np.int64)
+    ends = offs + 9 + lens
+    if (ends[-1] != len(a) or (ends[:-1] != offs[1:]).any() or (a[offs] != rec.MESSAGE).any()
+            or (lens < 22).any()
+            or ((a[offs + 9].astype(np.int64) | (a[offs + 10].astype(np.int64) << 8)) != chans).any()):
+        return None
+    logs = a[offs[:, None] + _LOG_BYTES].view("<u8").ravel()
+    return chans, offs + 31, ends, logs
+
+
+def prepare(f: BinaryIO, block: Block, validate_crc: bool = True):
+    """:func:`load` a block and locate its messages from the index: (records, located).
+
+    (Loading one block ahead in a worker thread was measured: no gain.)
+    """
+    buf, index = load(f, block, validate_crc)
+    return buf, (_indexed(buf, index) if index else None)
+
+
+def walk(buf: bytes, sinks: dict[int, tuple[list, list]], on_record, located=None) -> None:
+    """Route every Message of a channel in ``sinks`` to (payloads, log_times_ns).
+
+    Schema and Channel records go to ``on_record(opcode, body)``, which may add
+    a sink for a channel it has just learnt. With ``located`` (from
+    :func:`prepare`: the chunk holds only messages, all in its Message Index)
+    the payloads are sliced from vectorised offsets; otherwise the records are
+    walked one by one. ``ValueError`` if a record is cut.
+    """
+    mv = memoryview(buf)
+    if located is not None:
+        chans, starts, ends, logs = located
+        ids = [int(c) for c in np.unique(chans)]
+        used = [sinks[c] for c in ids if c in sinks]
+        if len({id(s) for s in used}) == len(used):  # no two channels share a sink
+            for cid in ids:
+                sink = sinks.get(cid)
+                if sink is None:
+                    continue
+                sel = slice(None) if len(ids) == 1 else chans == cid
+                sink[0].extend([mv[s:e] for s, e in zip(starts[sel].tolist(), ends[sel].tolist())])
+                sink[1].extend(logs[sel].tolist())
+            return
+    n, pos = len(buf), 0
+    walk23, head = rec.MESSAGE_WALK.unpack_from, rec.RECORD_HEAD.unpack_from
+    try:
+        while pos < n:
+            if pos + 31 <= n:
+                opcode, length, channel_id, _, log_ns = walk23(buf, pos)
+            else:
+                (opcode, length), channel_id = head(buf, pos), -1
+            end = pos + 9 + length
+            if end > n:
+                raise ValueError(f"a record at byte {pos} of the chunk runs past its end")
+            if opcode == 5:
+                sink = sinks.get(channel_id)
+                if sink is not None:
+                    sink[0].append(mv[pos + 31:end])
+                    sink[1].append(log_ns)
+            elif opcode == 3 or opcode == 4:
+                on_record(opcode, mv[pos + 9:end])
+            pos = end
+    except struct.error as error:
+        raise ValueError(f"a record head at byte {pos} of the chunk is cut ({error})") from None

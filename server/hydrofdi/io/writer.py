@@ -1,0 +1,330 @@
+"""Write rig recordings as MCAP files that follow ``rig-data.md``.
+
+Samples go to ``/rig/sample`` as JSON objects (schema ``hydrofdi.RigSample``,
+encoding ``jsonschema``), ground-truth faults to ``/rig/fault``
+(``hydrofdi.RigFault``), analysis results to topics added with
+:meth:`RecordingWriter.add_topic`. ``log_time`` = ``publish_time`` =
+``start_time_ns + round(t * 1e9)``. Schemas and channels are written as
+top-level records before the first message that uses them, so a file cut
+short keeps them; every finished chunk is flushed to the OS, so a crash loses
+at most the chunk in memory (use ``chunk_size=64 * 1024`` for live recording).
+
+A NaN or infinite value is written as JSON ``null`` (the reader counts and
+drops it); an absent field is never written.
+
+Example::
+
+    with RecordingWriter("run.mcap", {"preset": "thesis-sim", "sample_rate_hz": "1000"}) as w:
+        w.write_batch({"t": t, "u": u, "x": x, "v": v})
+        w.write_fault(2.0, "internal_leakage", 1e-9)
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from collections.abc import Iterable, Mapping
+from types import TracebackType
+
+import numpy as np
+import orjson
+
+from hydrofdi.errors import ParameterError, RecordingError, SampleError
+from hydrofdi.io import records as rec
+from hydrofdi.io.channels import (
+    FAULT_JSON_SCHEMA,
+    FAULT_SCHEMA,
+    FAULT_TOPIC,
+    FIELDS,
+    SAMPLE_SCHEMA,
+    SAMPLE_TOPIC,
+    missing_fields,
+    sample_schema,
+)
+
+METADATA_NAME = "hydrofdi.rig"
+_ROWS_PER_SLICE = 50_000  # bounds the Python objects alive while serializing
+_HEAD33 = np.dtype([("close", "u1"), ("op", "u1"), ("len", "<u8"), ("ch", "<u2"),
+                    ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8"), ("open", "u1")])
+
+
+class RecordingWriter:
+    """Context manager writing one MCAP recording; see the module docstring.
+
+    Parameters: ``path``; ``metadata`` str->str with at least ``preset`` and
+    ``sample_rate_hz``; ``start_time_ns`` (log time of t = 0 s);
+    ``chunk_size`` in bytes of uncompressed records (1 MiB for files, ~64 KiB
+    live); ``compression`` ``"zstd"``, ``"lz4"`` or ``""``; ``fields`` of the
+    samples, else taken from the first sample or batch.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, str], *,
+                 start_time_ns: int = 0, chunk_size: int = 1 << 20,
+                 compression: str = "zstd", fields: Iterable[str] | None = None) -> None:
+        meta = {str(k): str(v) for k, v in metadata.items()}
+        for key in ("preset", "sample_rate_hz"):
+            if key not in meta:
+                raise ParameterError(f"metadata[{key!r}]", None, "the hydrofdi.rig record "
+                                     "needs preset (thesis-sim or thesis-rig) and sample_rate_hz")
+        if compression not in ("zstd", "lz4", ""):
+            raise ParameterError("compression", compression, 'one of "zstd", "lz4", ""')
+        if chunk_size < 1024:
+            raise ParameterError("chunk_size", chunk_size, "at least 1024 bytes")
+        if fields is not None:
+            fields = _checked_fields(list(fields))
+        self.start_time_ns, self.chunk_size, self.compression = int(start_time_ns), chunk_size, compression
+        try:
+            self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as error:
+            raise RecordingError(os.fspath(path), f"cannot be written ({error.strerror or error}); "
+                                 "check that the folder exists and is writable") from None
+        self._offset = self._crc = 0
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._topics: list[str] = []
+        self._counts: dict[int, int] = {}
+        self._chunk_indexes: list[bytes] = []
+        self._span: list[int] = []  # [first, last] log_time_ns of the whole file
+        self._last_log = self.start_time_ns
+        self._new_chunk()
+        self._write(rec.MAGIC + rec.header("", "hydrofdi"))
+        offset, meta_record = self._offset, rec.metadata(METADATA_NAME, meta)
+        self._write(meta_record)
+        self._metadata_index = rec.record(rec.METADATA_INDEX, np.array(
+            [offset, len(meta_record)], "<u8").tobytes() + rec.pack_str(METADATA_NAME))
+        self._fields = list(fields) if fields is not None else None
+        self._sample_channel = self._fault_channel = 0
+        self.closed = False
+        if self._fields is not None:
+            self._open_samples(self._fields)
+
+    # ---------------------------------------------------------------- public
+    def add_topic(self, topic: str, schema_name: str, json_schema: dict) -> int:
+        """Register a JSON topic (e.g. ``/fdi/residual``); returns its channel id."""
+        if topic in self._topics:
+            raise ParameterError("topic", topic, f"a topic not yet in the file ({self._topics})")
+        self._topics.append(topic)
+        schema_id = len(self._schemas) + 1
+        self._schemas.append(rec.schema(schema_id, schema_name, "jsonschema",
+                                        orjson.dumps(json_schema)))
+        channel_id = len(self._channels) + 1
+        self._channels.append(rec.channel(channel_id, schema_id, topic, "json"))
+        self._write(self._schemas[-1] + self._channels[-1])
+        self._counts[channel_id] = 0
+        return channel_id
+
+    def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object]) -> None:
+        """Write one JSON message at ``t_s`` (s since start) on a channel from add_topic."""
+        if channel_id not in self._counts:
+            raise ParameterError("channel_id", channel_id, f"one of {sorted(self._counts)}")
+        payload = orjson.dumps(message, option=orjson.OPT_SERIALIZE_NUMPY)
+        self._add_one(channel_id, self._log_ns(t_s, self._counts[channel_id]), payload)
+
+    def write_rows(self, channel_id: int, columns: Mapping[str, np.ndarray]) -> None:
+        """Write many flat numeric messages at once: parallel arrays including ``t`` (s).
+
+        NaN becomes JSON null. For the analysis's ``/fdi/...`` result topics.
+        """
+        if channel_id not in self._counts:
+            raise ParameterError("channel_id", channel_id, f"one of {sorted(self._counts)}")
+        names = list(columns)
+        cols = [np.asarray(columns[k], dtype=np.float64).reshape(-1) for k in names]
+        if "t" not in names or len({len(c) for c in cols}) > 1:
+            raise ParameterError("columns", names, "parallel arrays of one length, including t")
+        for lo in range(0, len(cols[0]), _ROWS_PER_SLICE):
+            self._add_rows(channel_id, names, [c[lo:lo + _ROWS_PER_SLICE] for c in cols])
+
+    def write_sample(self, sample: Mapping[str, float]) -> None:
+        """Write one sample ``{"t": s, "u": V, "x": m, ...}`` (floats, SI units)."""
+        fields = self._check_fields(sample.keys(), self._counts.get(self._sample_channel, 0))
+        payload = orjson.dumps({f: float(sample[f]) for f in fields})
+        cid = self._sample_channel
+        self._add_one(cid, self._log_ns(float(sample["t"]), self._counts[cid]), payload)
+
+    def write_batch(self, samples: Mapping[str, np.ndarray]) -> None:
+        """Write parallel arrays ``{"t": [...], "u": [...], ...}`` (SI units), in time order."""
+        cols = {k: np.asarray(v, dtype=np.float64).reshape(-1) for k, v in samples.items()}
+        lengths = {len(c) for c in cols.values()}
+        if len(lengths) > 1:
+            raise ParameterError("samples", {k: len(c) for k, c in cols.items()},
+                                 "arrays of one length (parallel arrays, one entry per sample)")
+        first = self._counts.get(self._sample_channel, 0)
+        fields = self._check_fields(cols.keys(), first)
+        n = lengths.pop() if lengths else 0
+        for lo in range(0, n, _ROWS_PER_SLICE):
+            part = [cols[f][lo:lo + _ROWS_PER_SLICE] for f in fields]
+            self._add_rows(self._sample_channel, fields, part)
+
+    def write_fault(self, t_s: float, kind: str, value: float) -> None:
+        """Write a ground-truth fault onset ``{t (s), kind, value (SI)}`` on ``/rig/fault``."""
+        if not self._fault_channel:
+            self._fault_channel = self.add_topic(FAULT_TOPIC, FAULT_SCHEMA, FAULT_JSON_SCHEMA)
+        self.write_message(self._fault_channel, t_s, {"t": t_s, "kind": kind, "value": value})
+
+    def flush(self) -> None:
+        """Finish the chunk in progress and hand everything to the OS."""
+        self._finish_chunk()
+        self._file.flush()
+
+    def close(self) -> None:
+        """Write the last chunk, the summary and the footer, then close the file."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._finish_chunk()
+            self._write(rec.record(rec.DATA_END, np.uint32(self._crc).tobytes()))
+            self._write_summary()
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- samples
+    def _open_samples(self, fields: list[str]) -> None:
+        self._fields = _checked_fields(fields)
+        self._sample_channel = self.add_topic(SAMPLE_TOPIC, SAMPLE_SCHEMA,
+                                              sample_schema(self._fields))
+
+    def _check_fields(self, keys: Iterable[str], index: int) -> list[str]:
+        keys = list(keys)
+        if not self._sample_channel:
+            self._open_samples(keys)
+        if set(keys) != set(self._fields):
+            raise SampleError(index, f"has fields {sorted(keys)}, the recording has "
+                              f"{self._fields}; every sample must carry the same fields")
+        return self._fields
+
+    def _log_ns(self, t_s: float, index: int) -> int:
+        log = self.start_time_ns + round(t_s * 1e9) if np.isfinite(t_s) else self._last_log
+        if log < 0:
+            raise SampleError(index, f"t={t_s} s is before the start (log time < 0); "
+                              "raise start_time_ns or shift t")
+        return log
+
+    # ---------------------------------------------------------------- chunks
+    def _write(self, data: bytes) -> None:
+        self._file.write(data)
+        self._crc = zlib.crc32(data, self._crc)
+        self._offset += len(data)
+
+    def _new_chunk(self) -> None:
+        self._parts: list[bytes | memoryview] = []
+        self._size = 0
+        self._index: dict[int, tuple[list[int], list[int]]] = {}
+        self._chunk_span: list[int] = []
+
+    def _note(self, channel_id: int, logs: list[int], offsets: list[int]) -> None:
+        times, offs = self._index.setdefault(channel_id, ([], []))
+        times.extend(logs)
+        offs.extend(offsets)
+        self._counts[channel_id] += len(logs)
+        lo, hi = min(logs), max(logs)
+        for span in (self._chunk_span, self._span):
+            span[:] = [min(span[0], lo), max(span[1], hi)] if span else [lo, hi]
+        self._last_log = logs[-1]
+
+    def _add_one(self, channel_id: int, log_ns: int, payload: bytes) -> None:
+        seq = self._counts[channel_id] & 0xFFFFFFFF
+        head = rec.MESSAGE_HEAD.pack(rec.MESSAGE, 22 + len(payload), channel_id, seq, log_ns, log_ns)
+        self._note(channel_id, [log_ns], [self._size])
+        self._parts += (head, payload)
+        self._size += len(head) + len(payload)
+        if self._size >= self.chunk_size:
+            self._finish_chunk()
+
+    def _add_rows(self, channel_id: int, fields: list[str], cols: list[np.ndarray]) -> None:
+        """Serialize rows in one orjson call and build their records vectorised."""
+        n = len(cols[0])
+        js = orjson.dumps([dict(zip(fields, row)) for row in np.column_stack(cols).tolist()])
+        pieces = js[2:-2].split(b"},{")  # flat objects of numbers: "},{" only between them
+        assert len(pieces) == n
+        t = cols[fields.index("t")]
+        ok = np.isfinite(t)
+        log = self.start_time_ns + np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64)
+        if not ok.all():  # NaN t: reuse the previous message's log time
+            prev = np.maximum.accumulate(np.where(ok, np.arange(n), -1))
+            log = np.where(prev >= 0, log[np.maximum(prev, 0)], self._last_log)
+        if (log < 0).any():
+            first = int(np.flatnonzero(log < 0)[0])
+            self._log_ns(float(t[first]), self._counts[channel_id] + first)  # raises
+        plen = np.fromiter(map(len, pieces), np.int64, count=n) + 2
+        heads = np.zeros(n, _HEAD33)
+        heads["close"], heads["op"], heads["open"] = ord("}"), rec.MESSAGE, ord("{")
+        heads["len"], heads["ch"] = plen + 22, channel_id
+        heads["seq"] = (self._counts[channel_id] + np.arange(n)) & 0xFFFFFFFF
+        heads["log"] = heads["pub"] = log
+        hb = memoryview(heads.tobytes())
+        size = plen + 31
+        ends = np.cumsum(size)
+        lo = 0
+        while lo < n:  # one group per chunk: fill up to chunk_size, then finish it
+            base = ends[lo - 1] if lo else 0
+            hi = int(np.searchsorted(ends, base + self.chunk_size - self._size, side="left")) + 1
+            hi = min(hi, n)
+            parts: list[bytes | memoryview] = [None] * (2 * (hi - lo))  # type: ignore[list-item]
+            parts[0::2] = [hb[33 * lo + 1:33 * lo + 33]] + [hb[33 * i:33 * i + 33]
+                                                          for i in range(lo + 1, hi)]
+            parts[1::2] = pieces[lo:hi]
+            parts.append(b"}")
+            starts = (self._size + ends[lo:hi] - size[lo:hi] - base).tolist()
+            self._note(channel_id, log[lo:hi].tolist(), starts)
+            self._parts += parts
+            self._size += int(ends[hi - 1] - base)
+            if self._size >= self.chunk_size:
+                self._finish_chunk()
+            lo = hi
+
+    def _finish_chunk(self) -> None:
+        if not self._index:
+            return
+        content = b"".join(self._parts)
+        compressed = rec.compress(content, self.compression)
+        start, end = self._chunk_span
+        chunk_offset = self._offset
+        record = rec.chunk(start, end, content, compressed, self.compression)
+        self._write(record)
+        index_offsets, index_start = {}, self._offset
+        for cid, (times, offsets) in sorted(self._index.items()):
+            pairs = np.column_stack([np.array(times, np.int64), np.array(offsets, np.int64)])
+            index_offsets[cid] = self._offset
+            self._write(rec.message_index(cid, pairs.astype("<u8").tobytes()))
+        self._chunk_indexes.append(rec.chunk_index(
+            start, end, chunk_offset, len(record), index_offsets, self._offset - index_start,
+            self.compression, len(compressed), len(content)))
+        self._file.flush()
+        self._new_chunk()
+
+    def _write_summary(self) -> None:
+        span = self._span or [0, 0]
+        stats = rec.statistics(sum(self._counts.values()), len(self._schemas), len(self._channels),
+                               1, len(self._chunk_indexes), span[0], span[1], self._counts)
+        self._file.write(rec.summary_and_footer(self._offset, [
+            (rec.SCHEMA, self._schemas), (rec.CHANNEL, self._channels),
+            (rec.STATISTICS, [stats]), (rec.CHUNK_INDEX, self._chunk_indexes),
+            (rec.METADATA_INDEX, [self._metadata_index])]))
+
+
+def _checked_fields(fields: list[str]) -> list[str]:
+    """The sample fields in canonical order; ``ParameterError`` if unknown or incomplete."""
+    unknown = [f for f in fields if f not in FIELDS]
+    if unknown or missing_fields(fields):
+        raise ParameterError("fields", fields, "t, u, one of x/v, optionally p_a, p_b, "
+                             f"p_s (unknown: {unknown}, missing: {missing_fields(fields)})")
+    return [f for f in FIELDS if f in fields]
+
+
+def write_recording(path: str | os.PathLike[str], samples: Mapping[str, np.ndarray],
+                    metadata: Mapping[str, str], faults: Iterable[Mapping[str, object]] = (),
+                    start_time_ns: int = 0, chunk_size: int = 1 << 20) -> None:
+    """Write a whole recording: parallel sample arrays (SI units), metadata, faults ``{t, kind, value}``."""
+    with RecordingWriter(path, metadata, start_time_ns=start_time_ns,
+                         chunk_size=chunk_size) as writer:
+        writer.write_batch(samples)
+        for fault in faults:
+            writer.write_fault(float(fault["t"]), str(fault["kind"]), fault["value"])  # type: ignore[arg-type]
