@@ -5,10 +5,13 @@
 
 Detector names (``Monitor.set_detector``):
 
-``monitor`` (default)  mean CUSUM + variance CUSUM on every residual channel
-``cusum``              two-sided mean CUSUM on every channel
-``variance-cusum``     variance CUSUM on every channel
-``sprt``               restarted two-sided Wald SPRT on every channel
+``monitor`` (default)  on every residual channel, CUSUMs of 0.2 s block means and
+                       block RMS against allowances learned from calibration
+                       (``block.py``): robust to the model mismatch of real rigs
+``cusum``              per-sample two-sided Page CUSUM on the prewhitened residual,
+                       h from the false-alarm target (Siegmund), every channel
+``variance-cusum``     per-sample variance CUSUM, the same way
+``sprt``               restarted two-sided Wald SPRT, the same way
 ``thesis-sprt``        eqs. 7.25/7.26 on the raw velocity residual, verbatim,
                        to reproduce thesis Figs. 8.7-8.18 (no calibration)
 
@@ -32,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hydrofdi import block
 from hydrofdi.channel_detector import (
     ChannelCalibration, calibrate_channel, harden_thresholds, make_detectors, prior_channel,
 )
@@ -44,6 +48,7 @@ from hydrofdi.validate import DROP_REASONS, FIELDS, as_arrays, clean
 
 DETECTOR_NAMES = ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
 CALIBRATED_OPTIONS = {"false_alarms_per_hour": 0.1, "shift": 1.0, "variance_ratio": 4.0, "clip": 4.0}
+MONITOR_OPTIONS = {"false_alarms_per_hour": 0.1, "margin": block.MARGIN, "block_s": block.BLOCK_S}
 THESIS_OPTIONS = ("alpha", "beta", "sigma", "theta0", "theta1")
 SIGMA_FLOORS = {"v": 1e-4, "p_a": 2e3, "p_b": 2e3, "p_s": 2e3, "xv": 2e-5}
 
@@ -57,7 +62,8 @@ def detector_options(name: str, options: dict | None, params: Params) -> dict:
     """Validated options of detector ``name``, defaults filled in."""
     if name not in DETECTOR_NAMES:
         raise ParameterError("detector", name, f"one of {', '.join(DETECTOR_NAMES)}")
-    defaults = thesis_options(params) if name == "thesis-sprt" else dict(CALIBRATED_OPTIONS)
+    defaults = (thesis_options(params) if name == "thesis-sprt" else
+                dict(MONITOR_OPTIONS) if name == "monitor" else dict(CALIBRATED_OPTIONS))
     merged = dict(defaults)
     for key, value in (options or {}).items():
         if key not in defaults:
@@ -67,6 +73,10 @@ def detector_options(name: str, options: dict | None, params: Params) -> dict:
         merged[key] = float(value)
     if name == "thesis-sprt":
         ThesisSPRT(**merged)  # validates alpha, beta, sigma, theta0 != theta1
+    elif name == "monitor":
+        for key in merged:
+            if merged[key] <= 0:
+                raise ParameterError(key, merged[key], "a number > 0")
     else:
         for key in ("false_alarms_per_hour", "shift", "clip"):
             if merged[key] <= 0:
@@ -168,6 +178,7 @@ class Monitor:
         thesis = self.options if name == "thesis-sprt" else thesis_options(self.params)
         self._thesis = ThesisSPRT(**thesis)
         self._channel_detectors: dict[str, list] = {}
+        self._blocks: dict[str, block.BlockChannel] = {}
         self._whiteners: dict[str, object] = {}
         self.thresholds: dict[str, list[tuple[float, float]]] = {}
         if name == "thesis-sprt":
@@ -252,8 +263,13 @@ class Monitor:
         if not self.settle.enabled:
             settled = np.ones(n, bool)
         idx = start + np.flatnonzero(settled[start:])
-        if start >= n or not len(idx):
-            return stat, np.full(n, self._last_threshold), alarm, fired
+        if start >= n or not len(idx):  # nothing settled: hold what was shown last
+            held = [self._last_fired] * (n - start)
+            return (np.r_[stat[:start], np.full(n - start, self._last_stat)],
+                    np.r_[threshold[:start], np.full(n - start, self._last_threshold)], alarm,
+                    fired[:start] + held)
+        if self.detector == "monitor":
+            return self._detect_blocks(res, idx, start, n)
         ratios, stats, thresholds, alarms, names = [], [], [], [], []
         for name, detectors in self._channel_detectors.items():
             z = self.calibrations[name].standardise(self._whiteners[name], res.u_v[idx],
@@ -282,6 +298,49 @@ class Monitor:
         names_at = [names[i] for i in lead]
         for j, p in zip(np.flatnonzero(have).tolist(), pos.tolist()):
             fired[start + j] = names_at[p]
+        return stat, threshold, alarm, fired
+
+    def _detect_blocks(self, res, idx, start, n):
+        """The default monitor: block CUSUMs per channel (block.py); statistic and
+        threshold in allowance units, held between block ends."""
+        stat = np.zeros(n)
+        threshold = np.full(n, np.nan)
+        alarm = np.zeros(n, bool)
+        fired = [""] * n
+        offset = self.samples - n  # global index of this batch's first sample
+        ends_all, stat_all, alarm_all, names = [], [], [], []
+        for name, channel in self._blocks.items():
+            cal = self.calibrations[name]
+            e = res.residuals[name][idx] - cal.baseline.predict(res.u_v[idx], res.velocity_m_s[idx])
+            ends, s, a, _ = channel.run(e, idx + offset)  # global indices across batches
+            ends_all.append(ends - offset)
+            stat_all.append(s / channel.calibration.h)
+            alarm_all.append(a)
+            names.append(name)
+        h = 1.0
+        best = np.zeros(n)
+        for name, ends, s, a in zip(names, ends_all, stat_all, alarm_all):
+            for j, value in zip(ends[a].tolist(), s[a].tolist()):
+                alarm[j] = True
+                if value > best[j]:  # several channels at once: name the strongest
+                    best[j], fired[j] = value, name
+        # Hold each channel's last block statistic between block ends; report the largest.
+        per_channel = np.zeros((len(names), n))
+        for row, (name, ends, s) in enumerate(zip(names, ends_all, stat_all)):
+            holder = np.full(n, -1)
+            holder[ends] = np.arange(len(ends))
+            holder = np.maximum.accumulate(holder)
+            before = self._block_last.get(name, 0.0)
+            per_channel[row] = np.where(holder >= 0, s[np.maximum(holder, 0)] if len(s) else 0.0, before)
+            if len(s):
+                self._block_last[name] = float(s[-1])
+        if len(names):
+            lead = np.argmax(per_channel, axis=0)
+            stat = per_channel[lead, np.arange(n)]
+            for j in range(n):
+                if not fired[j]:
+                    fired[j] = names[lead[j]] if j >= start else ""
+        threshold[start:] = h
         return stat, threshold, alarm, fired
 
     def _collect(self, res, settled) -> int:
@@ -342,6 +401,21 @@ class Monitor:
     def _build_detectors(self) -> None:
         """Fresh detectors per channel, thresholds hardened on the healthy data if any."""
         healthy = self._healthy
+        self._blocks, self._block_last = {}, {}
+        if self.detector == "monitor":
+            rate = self.params.sample_rate_hz
+            for name, cal in self.calibrations.items():
+                if healthy is not None:
+                    e = healthy[name] - cal.baseline.predict(healthy["u"], healthy["velocity"])
+                else:
+                    e = np.zeros(0)
+                bc = block.calibrate_blocks(name, e, rate, self.options["false_alarms_per_hour"],
+                                            self.options["margin"], self.options["block_s"])
+                self._blocks[name] = block.BlockChannel(bc)
+                self.thresholds[name] = [(bc.h, bc.h)]
+            if self._state == "calibrating":
+                self._state, self._since = "normal", None
+            return
         for name, cal in self.calibrations.items():
             detectors = make_detectors(self.detector, self.options, self.params.sample_rate_hz)
             if healthy is not None:
@@ -402,7 +476,8 @@ class Monitor:
         return {"source": next(iter(self.calibrations.values())).source if self.calibrations else None,
                 "startup_s": self.startup_s, "calibration_s": self.calibration_s,
                 "channels": {name: {**cal.to_dict(), "thresholds": [
-                    {"h_theory": a, "h": b} for a, b in self.thresholds.get(name, [])]}
+                    {"h_theory": a, "h": b} for a, b in self.thresholds.get(name, [])],
+                    **({"blocks": self._blocks[name].calibration.to_dict()} if name in self._blocks else {})}
                     for name, cal in self.calibrations.items()}}
 
     def _empty_frame(self, counts) -> Frame:

@@ -8,10 +8,11 @@ Uses every channel a rig gives (issue: "use every measured channel"):
 ``p_a``  measured − observed cap-side pressure, Pa (where p_a is recorded).
 ``p_b``  measured − observed rod-side pressure, Pa.
 ``p_s``  measured − nominal supply pressure, Pa (where p_s is recorded).
-``xv``   kinematic redundancy, m, where both x and v are recorded: the
-         displacement over the last 0.2 s minus the integral of the measured
-         velocity over the same window. It sees position and velocity sensor
-         faults that the observer cannot (a position offset moves no velocity).
+``xv``   kinematic redundancy, m, where x is recorded: the displacement over
+         the last 0.2 s minus the integral of the velocity over the same
+         window, the measured velocity where there is one, else the observer's
+         estimate. It sees position and velocity sensor faults that the
+         observer cannot (a position offset moves no velocity).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ class ResidualGenerator:
             params, initial_estimate, nonlinearity_at=nonlinearity_at)
         self.velocity = None if "v" in channels else LeastSquaresVelocity(params.velocity_fit_samples)
         self.names = ["v"] + [c for c in ("p_a", "p_b", "p_s") if c in channels]
-        if "x" in channels and "v" in channels:
+        if "x" in channels:
             self.names.append("xv")
         self._window = max(2, int(round(KINEMATIC_WINDOW_S * params.sample_rate_hz)))
         self._hist_t = np.empty(0)
@@ -91,7 +92,8 @@ class ResidualGenerator:
         if "p_s" in samples:
             residuals["p_s"] = samples["p_s"] - self.params.supply_pressure_pa
         if "xv" in self.names:
-            residuals["xv"] = self._kinematic(t, samples["x"], v)
+            v_kinematic = samples["v"] if "v" in samples else trace.z[:, 0]
+            residuals["xv"] = self._kinematic(t, samples["x"], v_kinematic)
         return ResidualBatch(t, u, v, trace.z, residuals)
 
     def _kinematic(self, t: np.ndarray, x: np.ndarray, v: np.ndarray) -> np.ndarray:

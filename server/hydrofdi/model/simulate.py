@@ -31,6 +31,7 @@ STATE_NAMES = ("v", "p_a", "p_b", "x_sp", "x")
 _RTOL = 1e-9
 _ATOL = np.array([1e-10, 1e-2, 1e-2, 1e-13, 1e-12])
 _EVENT_TOLERANCE_S = 1e-10
+_TIME_RESOLUTION_S = 1e-12
 _RELEASE_FORCE_N = 1e-3  # hysteresis so a piston resting at F ≈ 0 does not chatter
 
 
@@ -119,8 +120,15 @@ class _Segments:
         while True:
             pending = sample_times[filled:]
             times = [t, *pending.tolist()]
-            if times[-1] < t1:
+            # LSODA refuses output times closer than its resolution: a sample a
+            # rounding error before the segment end counts as the end itself.
+            if times[-1] < t1 - _TIME_RESOLUTION_S:
                 times.append(t1)
+            elif len(times) > 1 and times[1] - t < _TIME_RESOLUTION_S:
+                # the first sample sits on the segment start: it is the start state
+                out[filled] = y
+                filled += 1
+                continue
             states = self._solve(y, times, mode, middle)
             hit = next((j for j in range(1, len(times)) if self._event(states[j], mode)), None)
             if hit is None:
