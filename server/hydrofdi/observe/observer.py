@@ -16,6 +16,10 @@ Decisions (see ``thesis-notes.md``):
 * The chamber volumes (eqs. 6.5/6.6) use the measured position where the
   recording has one; otherwise the position integrated from y, starting at
   ``initial_position_m``.
+* End stops, which the thesis's model does not have: while the measured
+  position stays within 0.1 % of the stroke of an end and the estimated force
+  pushes into it, the velocity estimate is held at 0 like the plant's
+  (otherwise the observer would "see" a piston that cannot move as a fault).
 
 Discretisation: between samples k−1 and k the command holds u_{k−1} (a DAC
 holds its output), y is interpolated by the parabola through its last three
@@ -47,11 +51,24 @@ from hydrofdi.model.simulate import rest_state
 _Z = slice(0, 4)
 _T_PREV, _U_PREV, _Y_PREV, _X_PREV, _STARTED, _T_PREV2, _Y_PREV2 = 4, 5, 6, 7, 8, 9, 10
 _CARRY = 11
+# Measured position within this fraction of the stroke of an end counts as "at the stop".
+END_STOP_TOLERANCE = 1e-3
 
 
 @njit(cache=True, error_model="numpy")
-def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k):
-    """ż of eq. 7.1 at one instant (4 floats)."""
+def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k, stop):
+    """ż of eq. 7.1 at one instant (4 floats).
+
+    ``stop`` is +1/−1 while the measured piston rests at the extended/retracted
+    end stop: if the estimated force pushes into the stop, the estimate is
+    held there like the plant (v = 0, no acceleration) and only the pressures
+    and spool evolve.
+    """
+    if stop != 0:
+        force = p[plant.A_A] * z1 - p[plant.A_B] * z2
+        if (stop > 0 and force >= 0.0) or (stop < 0 and force <= 0.0):
+            d0, d1, d2, d3 = plant.derivative_terms(0.0, z1, z2, z3, x, u, p)
+            return -z0 * k[0], d1, d2, d3
     if measured_nl:
         q_a, q_b = plant.valve_flows(z3, pa_m, pb_m, p)
         v_a, v_b = plant.chamber_volumes(x, p)
@@ -97,6 +114,13 @@ def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt,
             x1 = x[i] if has_x else x0 + 0.5 * (y0 + y1) * dt
             pa0 = pa[i]
             pb0 = pb[i]
+            stop = 0
+            if has_x:
+                tol = END_STOP_TOLERANCE * p[plant.STROKE]
+                if x0 >= p[plant.STROKE] - tol and x1 >= p[plant.STROKE] - tol:
+                    stop = 1
+                elif x0 <= tol and x1 <= tol:
+                    stop = -1
             for j in range(n):
                 a = j / n
                 b = (j + 0.5) / n
@@ -105,13 +129,13 @@ def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt,
                 yb = y0 + (y1 - y0) * b + curve * b * (b - 1.0)
                 yc = y0 + (y1 - y0) * c + curve * c * (c - 1.0)
                 xa, xb, xc = x0 + (x1 - x0) * a, x0 + (x1 - x0) * b, x0 + (x1 - x0) * c
-                k10, k11, k12, k13 = _rates(z0, z1, z2, z3, xa, u0, ya, pa0, pb0, measured_nl, p, k)
+                k10, k11, k12, k13 = _rates(z0, z1, z2, z3, xa, u0, ya, pa0, pb0, measured_nl, p, k, stop)
                 k20, k21, k22, k23 = _rates(z0 + 0.5 * h * k10, z1 + 0.5 * h * k11, z2 + 0.5 * h * k12,
-                                            z3 + 0.5 * h * k13, xb, u0, yb, pa0, pb0, measured_nl, p, k)
+                                            z3 + 0.5 * h * k13, xb, u0, yb, pa0, pb0, measured_nl, p, k, stop)
                 k30, k31, k32, k33 = _rates(z0 + 0.5 * h * k20, z1 + 0.5 * h * k21, z2 + 0.5 * h * k22,
-                                            z3 + 0.5 * h * k23, xb, u0, yb, pa0, pb0, measured_nl, p, k)
+                                            z3 + 0.5 * h * k23, xb, u0, yb, pa0, pb0, measured_nl, p, k, stop)
                 k40, k41, k42, k43 = _rates(z0 + h * k30, z1 + h * k31, z2 + h * k32, z3 + h * k33,
-                                            xc, u0, yc, pa0, pb0, measured_nl, p, k)
+                                            xc, u0, yc, pa0, pb0, measured_nl, p, k, stop)
                 z0 += h / 6.0 * (k10 + 2.0 * k20 + 2.0 * k30 + k40)
                 z1 += h / 6.0 * (k11 + 2.0 * k21 + 2.0 * k31 + k41)
                 z2 += h / 6.0 * (k12 + 2.0 * k22 + 2.0 * k32 + k42)
