@@ -1,0 +1,89 @@
+"""`hydrofdi simulate` and `scenarios`: the spellings of issue 2, the recording contract."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from mcap.reader import make_reader
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "hydrofdi.cli", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def read(path):
+    with open(path, "rb") as handle:
+        reader = make_reader(handle)
+        summary = reader.get_summary()
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        messages = [(ch.topic, msg.log_time, json.loads(msg.data)) for _, ch, msg in reader.iter_messages()]
+    return summary, metadata, messages
+
+
+def test_simulate_writes_the_contract(tmp_path):
+    out = tmp_path / "run.mcap"
+    proc = cli("simulate", "--preset", "thesis-sim", "--duration", "2", "--rate", "1000",
+               "--command", "square:0.3:2.0", "--fault", "supply-pressure:1.3@0.15", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    summary, metadata, messages = read(out)
+    samples = [m for m in messages if m[0] == "/rig/sample"]
+    faults = [m for m in messages if m[0] == "/rig/fault"]
+    assert len(samples) == 2001
+    assert set(samples[0][2]) == {"t", "u", "x", "v", "p_a", "p_b", "p_s"}
+    assert all(log == round(data["t"] * 1e9) for _, log, data in samples)
+    assert faults == [("/rig/fault", 150_000_000, {"t": 0.15, "kind": "supply-pressure", "value": 1.3})]
+    assert metadata["hydrofdi.rig"]["preset"] == "thesis-sim"
+    assert float(metadata["hydrofdi.rig"]["sample_rate_hz"]) == 1000.0
+    schema = next(s for s in summary.schemas.values() if s.name == "hydrofdi.RigSample")
+    assert schema.encoding == "jsonschema"
+    body = json.loads(schema.data)
+    assert body["type"] == "object" and "description" in body and "m/s" in json.dumps(body)
+
+
+def test_scenario_and_position_only_channels(tmp_path):
+    out = tmp_path / "rig.mcap"
+    assert cli("simulate", "--scenario", "fig8.18", "--out", str(out)).returncode == 0
+    _, metadata, messages = read(out)
+    sample = next(m for m in messages if m[0] == "/rig/sample")[2]
+    assert "v" not in sample and "x" in sample
+    assert metadata["hydrofdi.rig"]["preset"] == "thesis-rig"
+    assert float(metadata["hydrofdi.rig"]["sample_rate_hz"]) == 200.0
+
+
+def test_scenarios_lists_every_thesis_case():
+    proc = cli("scenarios")
+    names = {line.split()[0] for line in proc.stdout.splitlines()}
+    for name in ("fig8.2", "fig8.3-bulk-up", "fig8.6-friction-down", "fig8.7", "fig8.8a", "fig8.8b",
+                 "fig8.9", "fig8.10a", "fig8.10b", "fig8.11", "fig8.12a", "fig8.12b", "fig8.16",
+                 "fig8.17a", "fig8.17e", "fig8.18"):
+        assert name in names
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--fault", "supply:1.3@0.1"], "one of supply-pressure"),
+    (["--command", "ramp:1"], "square:AMP:PERIOD"),
+    (["--set", "bulk=1"], "one of"),
+    (["--scenario", "fig9.9"], "hydrofdi scenarios"),
+])
+def test_a_wrong_spelling_gets_one_line_saying_what_is_allowed(tmp_path, args, words):
+    proc = cli("simulate", *args, "--out", str(tmp_path / "x.mcap"))
+    assert proc.returncode == 2
+    assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_set_and_initial_position_override_parameters(tmp_path):
+    out = tmp_path / "set.mcap"
+    proc = cli("simulate", "--set", "bulk_modulus_pa=2.5e8", "--initial-position", "0.6", "--no-noise",
+               "--channels", "u,x", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    _, metadata, messages = read(out)
+    assert float(metadata["hydrofdi.rig"]["bulk_modulus_pa"]) == 2.5e8
+    first = next(m for m in messages if m[0] == "/rig/sample")[2]
+    assert first["x"] == pytest.approx(0.6) and set(first) == {"t", "u", "x"}
+
+
+def test_observer_check_says_whether_the_condition_holds():
+    proc = cli("observer-check", "--preset", "thesis-rig")
+    assert proc.returncode == 0 and "DOES NOT HOLD" in proc.stdout and "Lipschitz" in proc.stdout
