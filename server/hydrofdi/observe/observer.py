@@ -55,7 +55,7 @@ _CARRY = 11
 END_STOP_TOLERANCE = 1e-3
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=True)
 def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k, stop):
     """ż of eq. 7.1 at one instant (4 floats).
 
@@ -83,7 +83,7 @@ def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k, stop):
     return d0 + k[0] * e, d1 + k[1] * e, d2 + k[2] * e, d3 + k[3] * e
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=True)
 def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt, z_out, r_out):
     """Advance the observer over arrays of samples; see module docstring.
 

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Install hydrofdi into ./.venv and start the server with its built-in simulated rig.
+#   ./scripts/run.sh [hydrofdi serve args, e.g. --port 8080]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python3 -m venv .venv
+. .venv/bin/activate
+python -m pip install -q --upgrade pip >/dev/null
+python -m pip install -q -e .
+exec hydrofdi serve "$@"
