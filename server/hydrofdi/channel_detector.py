@@ -61,12 +61,6 @@ def calibrate_channel(name: str, u_v: np.ndarray, v_m_s: np.ndarray, residual: n
     return ChannelCalibration(name, baseline, cal, "data", [f"{name}: {w}" for w in cal.warnings])
 
 
-def prior_channel(name: str, sigma: float, sample_rate_hz: float, sigma_floor: float) -> ChannelCalibration:
-    """A calibration from the preset's sensor noise, for recordings too short to calibrate."""
-    cal = calibrate(np.zeros(MIN_SAMPLES), sample_rate_hz, max(sigma, sigma_floor))
-    return ChannelCalibration(name, RegimeBaseline.zero(), cal, "prior", [])
-
-
 def make_detectors(kind: str, options: dict, sample_rate_hz: float) -> list[Detector]:
     """Fresh detectors on standardised innovations for detector ``kind``."""
     fa = options["false_alarms_per_hour"]

@@ -37,7 +37,7 @@ import numpy as np
 
 from hydrofdi import block
 from hydrofdi.channel_detector import (
-    ChannelCalibration, calibrate_channel, harden_thresholds, make_detectors, prior_channel,
+    ChannelCalibration, calibrate_channel, harden_thresholds, make_detectors,
 )
 from hydrofdi.detect import ThesisSPRT
 from hydrofdi.errors import ParameterError
@@ -381,22 +381,32 @@ class Monitor:
         self.warnings.extend(w for c in self.calibrations.values() for w in c.warnings)
 
     def finish_short(self) -> None:
-        """Called at the end of a recording too short to calibrate: use prior noise levels."""
+        """For a recording too short to calibrate on: calibrate on a simulated healthy
+        run of the preset instead (its sensor noise, this stream's channels and rate)."""
         if self.calibrations or self.detector == "thesis-sprt" or self.generator is None:
             return
-        p = self.params
-        n_fit = p.velocity_fit_samples
-        ls_sigma = (p.encoder_resolution_m / math.sqrt(12) + p.noise_x_m) * math.sqrt(
-            12 / (n_fit * (n_fit * n_fit - 1))) * p.sample_rate_hz
-        sigmas = {"v": p.noise_v_m_s if "v" in self.channels else ls_sigma, "p_a": p.noise_p_pa,
-                  "p_b": p.noise_p_pa, "p_s": p.noise_p_pa, "xv": p.noise_x_m + p.encoder_resolution_m}
-        self.calibrations = {name: prior_channel(name, sigmas[name], p.sample_rate_hz, SIGMA_FLOORS[name])
-                             for name in self.generator.names}
+        from hydrofdi.model.commands import parse_command
+        from hydrofdi.model.simulate import simulate
+
+        channels = tuple(c for c in self.channels if c != "t")
+        params = self.params.replace(channels=channels)
+        amplitude = 0.3 if params.area_a_m2 > 0.0015 else 0.1
+        healthy = simulate(params, parse_command(f"square:{amplitude:g}:2.1577:0.4635"), [],
+                           self.startup_s + self.calibration_s, seed=12345).samples()
+        probe = Monitor(params, "monitor", None, self.calibration_s, self.startup_s)
+        probe.process(healthy)
+        self.calibrations = {name: ChannelCalibration(c.name, c.baseline.zero(), c.calibration, "prior",
+                                                      c.warnings) for name, c in probe.calibrations.items()}
+        self._healthy = probe._healthy
+        if self._healthy is not None:  # allowances from simulated noise, no learned offsets
+            for name, cal in probe.calibrations.items():
+                self._healthy[name] = self._healthy[name] - cal.baseline.predict(
+                    self._healthy["u"], self._healthy["velocity"])
         self._build_detectors()
         self.warnings.append(
             f"the recording is shorter than startup_s + calibration_s = {self.startup_s + self.calibration_s:g} s, "
-            "so the detectors were not calibrated on it: they use the preset's sensor noise levels "
-            "(give a healthy recording with --calibration to calibrate properly)")
+            f"so the detectors were calibrated on a simulated healthy run of {self.params.name} with its "
+            "sensor noise, not on this rig (give a healthy recording with --calibration to calibrate properly)")
 
     def _build_detectors(self) -> None:
         """Fresh detectors per channel, thresholds hardened on the healthy data if any."""
