@@ -24,8 +24,10 @@ against the preset's sensor noise instead, with a warning.
 The fault state turns to ``fault`` at the first alarm and back to ``normal``
 once ``clear_after_s`` has passed without one. Independently of the active
 detector, every frame carries the thesis's chart: the cumulative velocity
-residual between the lines of eqs. 7.25/7.26 (restarted after each decision
-when ``restart_thesis_chart``, so a long live run stays readable).
+residual between the lines of eqs. 7.25/7.26. The lines rise by θ̄ per
+sample, so on a live stream (``restart_thesis_chart``) the test starts afresh
+every 2 s of stream time, one thesis-length run after another; a file
+analysis runs it once over the whole recording, exactly as written.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from hydrofdi import block
 from hydrofdi.channel_detector import (
     ChannelCalibration, calibrate_channel, harden_thresholds, make_detectors,
 )
-from hydrofdi.detect import ThesisSPRT
+from hydrofdi.detect import DetectorTrace, ThesisSPRT
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params
 from hydrofdi.residuals import ResidualGenerator
@@ -50,6 +52,7 @@ DETECTOR_NAMES = ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
 CALIBRATED_OPTIONS = {"false_alarms_per_hour": 0.1, "shift": 1.0, "variance_ratio": 4.0, "clip": 4.0}
 MONITOR_OPTIONS = {"false_alarms_per_hour": 0.1, "margin": block.MARGIN, "block_s": block.BLOCK_S}
 THESIS_OPTIONS = ("alpha", "beta", "sigma", "theta0", "theta1")
+THESIS_SEGMENT_S = 2.0  # live thesis chart: one thesis-length run after another
 SIGMA_FLOORS = {"v": 1e-4, "p_a": 2e3, "p_b": 2e3, "p_s": 2e3, "xv": 2e-5}
 
 
@@ -168,6 +171,7 @@ class Monitor:
         self._state, self._since, self._last_alarm_t = "calibrating", None, -math.inf
         self._last_stat, self._last_threshold, self._last_fired = 0.0, math.nan, ""
         self._healthy: dict[str, np.ndarray] | None = None
+        self._fault_channel = ""
         self.set_detector(detector, options)
 
     # --- configuration ---------------------------------------------------------
@@ -177,6 +181,7 @@ class Monitor:
         self.detector = name
         thesis = self.options if name == "thesis-sprt" else thesis_options(self.params)
         self._thesis = ThesisSPRT(**thesis)
+        self._thesis_segment = -1
         self._channel_detectors: dict[str, list] = {}
         self._blocks: dict[str, block.BlockChannel] = {}
         self._whiteners: dict[str, object] = {}
@@ -221,10 +226,8 @@ class Monitor:
         settled = self.settle.run(t, res.u_v, kept.get("x"))
         first_index = self.samples
         self.samples += len(t)
-        thesis = self._thesis.run(res.residuals["v"])
+        thesis = self._run_thesis(t, res.residuals["v"])
         lower, upper, total = thesis.lower, thesis.upper, thesis.statistic
-        if self.restart_thesis_chart and self.detector != "thesis-sprt" and np.any(thesis.decision != 0):
-            total, lower, upper = self._restarted_thesis(res.residuals["v"])
         stat, threshold, alarm, fired = self._detect(res, thesis, settled)
         states, events = self._advance_state(t, alarm, fired, first_index, stat, threshold, res)
         measured = {"v": res.velocity_m_s, **{k: kept[k] for k in ("p_a", "p_b") if k in kept}}
@@ -233,17 +236,23 @@ class Monitor:
         return Frame(t, res.u_v, measured, observed, res.residuals, total, lower, upper, stat,
                      threshold, alarm, fired, states, events, counts)
 
-    def _restarted_thesis(self, r: np.ndarray):
-        """The chart's thesis test, restarted after every decision (per-sample path)."""
-        n = len(r)
-        total, lower, upper = np.empty(n), np.empty(n), np.empty(n)
-        self._thesis.reset()
-        for i, value in enumerate(r.tolist()):
-            result = self._thesis.update(value)
-            total[i], lower[i], upper[i] = result.statistic, result.lower, result.upper
-            if result.decision != "continue":
+    def _run_thesis(self, t: np.ndarray, r: np.ndarray) -> DetectorTrace:
+        """The thesis's test on the velocity residual; with ``restart_thesis_chart`` it
+        starts afresh every ``THESIS_SEGMENT_S`` of stream time, like the thesis's 2 s runs."""
+        if not self.restart_thesis_chart:
+            return self._thesis.run(r)
+        segment = np.floor((t - self._t0) / THESIS_SEGMENT_S).astype(np.int64)
+        cuts = [0, *(np.flatnonzero(np.diff(segment)) + 1).tolist(), len(t)]
+        parts = []
+        for lo, hi in zip(cuts, cuts[1:]):
+            if segment[lo] != self._thesis_segment:
                 self._thesis.reset()
-        return total, lower, upper
+                self._thesis_segment = int(segment[lo])
+            parts.append(self._thesis.run(r[lo:hi]))
+        if len(parts) == 1:
+            return parts[0]
+        return DetectorTrace(*(np.concatenate([getattr(p, f) for p in parts])
+                               for f in ("statistic", "lower", "upper", "alarm", "decision")))
 
     def _detect(self, res, thesis, settled):
         n = len(res.t_s)
@@ -463,6 +472,7 @@ class Monitor:
                 break
             if self._state != "fault":
                 self._state, self._since = "fault", float(t[i])
+                self._fault_channel = fired[i]
                 events.append({"type": "fault-detected", "t_s": float(t[i]), "sample": first_index + i,
                                "channel": fired[i], "residual": float(res.residuals[fired[i] or "v"][i]),
                                "statistic": float(stat[i]), "threshold": float(threshold[i])})
@@ -478,7 +488,7 @@ class Monitor:
         return {"state": self._state, "since_t_s": self._since, "detector": self.detector,
                 "statistic": self._last_stat,
                 "threshold": None if not math.isfinite(self._last_threshold) else self._last_threshold,
-                "channel": self._last_fired or None,
+                "channel": (self._fault_channel if self._state == "fault" else self._last_fired) or None,
                 "last_t_s": None if self._last_t == -math.inf else self._last_t,
                 "samples": self.samples, "dropped": dict(self.dropped)}
 
