@@ -23,7 +23,10 @@ largest |m_j| (resp. s_j) calibration produced, and never less than the
 channel's floor (model uncertainty one cannot learn from 10 s: 3e-4 m/s,
 2e5 Pa, ...). h is Siegmund's threshold for the target false-alarm rate at
 the block rate with the Gaussian block spread of calibration, and at least 1
-(so a single block must exceed twice the allowance).
+(so a single block must exceed twice the allowance). The block means' whiteness,
+which that theory assumes, is tested on calibration (Ljung-Box p-value in the
+calibration summary; the allowance, not the Gaussian tail, carries the
+false-alarm protection when it fails).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydrofdi.detect import Cusum
+from hydrofdi.detect.calibrate import ljung_box
 from hydrofdi.detect.theory import solve_threshold
 from hydrofdi.errors import ParameterError
 
@@ -56,6 +60,8 @@ class BlockCalibration:
     calibration_blocks: int
     calibration_max_mean: float
     calibration_max_rms: float
+    block_spread: float  # std of the calibration block means, residual units
+    ljung_box_pvalue: float | None  # whiteness of the calibration block means
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -89,7 +95,10 @@ def calibrate_blocks(name: str, e: np.ndarray, sample_rate_hz: float, false_alar
             h = max(MIN_H, h_sigma * spread / a_mean)
         except (ParameterError, ArithmeticError):
             pass  # the allowance alone already makes a Gaussian false alarm vanishingly rare
-    return BlockCalibration(size, a_mean, a_rms, h, len(means), max_mean, max_rms)
+    pvalue = None
+    if len(means) >= 20 and spread > 0:
+        pvalue = ljung_box(means - means.mean(), min(10, len(means) // 4))[1]
+    return BlockCalibration(size, a_mean, a_rms, h, len(means), max_mean, max_rms, spread, pvalue)
 
 
 class BlockChannel:

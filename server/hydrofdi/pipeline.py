@@ -432,6 +432,12 @@ class Monitor:
                                             self.options["margin"], self.options["block_s"])
                 self._blocks[name] = block.BlockChannel(bc)
                 self.thresholds[name] = [(bc.h, bc.h)]
+                data_driven = bc.mean_allowance > block.FLOORS[name][0]
+                if data_driven and bc.ljung_box_pvalue is not None and bc.ljung_box_pvalue < 0.01:
+                    self.warnings.append(
+                        f"{name}: calibration block means are not white (Ljung-Box p = "
+                        f"{bc.ljung_box_pvalue:.2g}); the allowance of {bc.mean_allowance:.3g} carries "
+                        "the false-alarm protection")
             if self._state == "calibrating":
                 self._state, self._since = "normal", None
             return
