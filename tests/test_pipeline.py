@@ -117,3 +117,18 @@ def test_noise_free_recording_calibrates_with_a_floor_and_says_so():
                                       [Fault("supply-pressure", 1.3, 12.0)], 14.0)
     assert any("sigma_floor" in w or "constant" in w for w in monitor.warnings)
     assert detections and 12.0 <= detections[0]["t_s"] <= 14.0
+
+
+def test_a_looped_recording_restarting_is_not_a_fault():
+    """A live simulator loops its run: the plant jumps back to its start state."""
+    params = preset("thesis-sim", **NOISY_SIM)
+    run = simulate(params, parse_command("square:0.3:2.1577:0.4635"), [], 6.0, seed=8).samples()
+    period = run["t"][-1] + 1.0 / params.sample_rate_hz
+    monitor = Monitor(params)
+    events = []
+    for loop in range(8):
+        shifted = dict(run, t=run["t"] + loop * period)
+        for lo in range(0, len(shifted["t"]), 40):
+            events += monitor.process({k: v[lo:lo + 40] for k, v in shifted.items()}).events
+        monitor.restart_observer()
+    assert monitor.state()["state"] == "normal" and events == []

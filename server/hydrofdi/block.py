@@ -112,6 +112,11 @@ class BlockChannel:
         self._pending = np.empty(0)
         self._pending_index = np.empty(0, np.int64)
 
+    def drop_partial_block(self) -> None:
+        """Forget the samples of the block in progress (the stream jumped)."""
+        self._pending = np.empty(0)
+        self._pending_index = np.empty(0, np.int64)
+
     def run(self, e: np.ndarray, index: np.ndarray):
         """Feed settled residual samples ``e`` (their sample indices ``index``).
 

@@ -172,6 +172,7 @@ class Monitor:
         self._last_stat, self._last_threshold, self._last_fired = 0.0, math.nan, ""
         self._healthy: dict[str, np.ndarray] | None = None
         self._fault_channel = ""
+        self._pause_until_t = -math.inf
         self.set_detector(detector, options)
 
     # --- configuration ---------------------------------------------------------
@@ -201,6 +202,17 @@ class Monitor:
             raise ParameterError("calibration", "recording", f"longer than startup_s={self.startup_s} s")
         self._fit(probe._cal_buffer, probe.params.sample_rate_hz)
 
+    def restart_observer(self) -> None:
+        """The rig jumped (a looped simulation or replay starting over): restart the
+        observer and pause detection for ``startup_s``; calibration is kept."""
+        if self.generator is None:
+            return
+        self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
+                                           self.nonlinearity_at)
+        self._pause_until_t = self._last_t + self.startup_s
+        for channel in self._blocks.values():
+            channel.drop_partial_block()
+
     def _start_stream(self) -> None:
         self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
                                            self.nonlinearity_at)
@@ -223,7 +235,7 @@ class Monitor:
         if self._t0 is None:
             self._t0 = float(t[0])
         res = self.generator.run(kept)
-        settled = self.settle.run(t, res.u_v, kept.get("x"))
+        settled = self.settle.run(t, res.u_v, kept.get("x")) & (t >= self._pause_until_t)
         first_index = self.samples
         self.samples += len(t)
         thesis = self._run_thesis(t, res.residuals["v"])

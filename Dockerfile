@@ -1,0 +1,28 @@
+# hydrofdi server: the live dashboard and the analysis API on port 8000.
+#   docker build -t hydrofdi .
+#   docker run -p 8000:8000 -v hydrofdi-data:/data hydrofdi
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    HYDROFDI_DATA_DIR=/data \
+    HYDROFDI_SCENARIO_DIR=/app/recordings/scenarios \
+    HYDROFDI_WEB_DIR=/app/web
+
+WORKDIR /app
+# README.m[d]: copied when present (pyproject.toml names it as the readme).
+COPY pyproject.toml README.m[d] ./
+COPY server ./server
+COPY recordings ./recordings
+COPY web ./web
+# Editable, so the package finds recordings/ and web/ beside it and numba can
+# write its cache next to the sources.
+RUN pip install -e . \
+    && python -c "import hydrofdi.api.app"
+
+VOLUME ["/data"]
+EXPOSE 8000
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s \
+    CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4)"
+CMD ["hydrofdi", "serve", "--host", "0.0.0.0", "--port", "8000"]

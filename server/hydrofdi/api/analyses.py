@@ -1,0 +1,90 @@
+"""REST: upload a recording, follow its analysis, fetch charts and result files."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import orjson
+from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.responses import FileResponse
+
+from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
+from hydrofdi.api.traces import chart
+from hydrofdi.api.uploads import receive_upload
+from hydrofdi.model.params import PRESETS
+from hydrofdi.pipeline import DETECTOR_NAMES
+
+router = APIRouter(prefix="/api/analyses")
+RESULT_FILES = {"results.mcap": "application/octet-stream", "results.csv": "text/csv"}
+
+
+def _jobs(request: Request) -> JobStore:
+    return request.app.state.jobs
+
+
+def _job(request: Request, job_id: str) -> Job:
+    job = _jobs(request).jobs.get(job_id)
+    if job is None:
+        raise HTTPException(404, f"no analysis {job_id!r}")
+    return job
+
+
+def _done(request: Request, job_id: str) -> Job:
+    job = _job(request, job_id)
+    if job.status != "done":
+        raise HTTPException(409, f"analysis {job_id} is {job.status}" + (f": {job.error}" if job.error else ""))
+    return job
+
+
+@router.post("", status_code=202, responses={400: {"description": "not MCAP or not multipart"},
+                                             413: {"description": "over HYDROFDI_MAX_UPLOAD_MB"},
+                                             422: {"description": "unknown preset or detector"}})
+async def upload(request: Request) -> dict:
+    """Upload an MCAP recording (multipart field ``file``; optional ``preset``, ``detector``).
+
+    The body is streamed to disk; the analysis runs in the background. Poll
+    ``GET /api/analyses/{id}``.
+    """
+    jobs = _jobs(request)
+    job_id, folder = jobs.new_folder()
+    try:
+        filename, fields = await receive_upload(request, folder / UPLOAD_NAME,
+                                                request.app.state.settings.max_upload_bytes)
+        options = {k: fields[k] for k in ("preset", "detector") if fields.get(k)}
+        if options.get("preset", "thesis-sim") not in PRESETS:
+            raise HTTPException(422, f"preset={options['preset']!r} is not allowed: one of {', '.join(PRESETS)}")
+        if options.get("detector", "monitor") not in DETECTOR_NAMES:
+            raise HTTPException(422, f"detector={options['detector']!r} is not allowed: "
+                                f"one of {', '.join(DETECTOR_NAMES)}")
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    jobs.submit(job_id, filename, options)
+    return {"id": job_id}
+
+
+@router.get("/{job_id}")
+def status(request: Request, job_id: str) -> dict:
+    """``{status, progress, error, result}``; ``result`` is ``hydrofdi analyze --json``'s object."""
+    return _job(request, job_id).to_json()
+
+
+@router.get("/{job_id}/traces")
+def traces(request: Request, job_id: str,
+           max_points: int = Query(4000, ge=100, le=1_000_000, description="points to draw at most")) -> Response:
+    """Chart data of the whole recording, decimated (min/max per bucket, detections kept)."""
+    job = _done(request, job_id)
+    with np.load(job.folder / "traces.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    body = orjson.dumps(chart(arrays, job.result or {}, max_points), option=orjson.OPT_SERIALIZE_NUMPY)
+    return Response(body, media_type="application/json")
+
+
+@router.get("/{job_id}/{name}")
+def result_file(request: Request, job_id: str, name: str) -> FileResponse:
+    """``results.mcap`` (``/fdi/...`` topics) or ``results.csv``."""
+    if name not in RESULT_FILES:
+        raise HTTPException(404, f"no file {name!r}; there are {', '.join(RESULT_FILES)}")
+    job = _done(request, job_id)
+    return FileResponse(job.folder / name, media_type=RESULT_FILES[name], filename=f"{job_id}-{name}")

@@ -1,0 +1,90 @@
+"""The web application: REST and WebSocket routes, docs, Plotly and the browser page.
+
+:func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
+streams start with the app (lifespan) and stop with it. Every asset is served
+locally: Swagger UI from ``api/static/swagger`` (swagger-ui-dist), Plotly from
+the installed ``plotly`` wheel, the page from ``web/``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from importlib.util import find_spec
+from pathlib import Path
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from hydrofdi.api import analyses, routes, ws
+from hydrofdi.api.jobs import JobStore
+from hydrofdi.config import Settings
+from hydrofdi.live.manager import StreamManager
+
+log = logging.getLogger("hydrofdi.api")
+SWAGGER = Path(__file__).resolve().parent / "static" / "swagger"  # swagger-ui-dist 5.35.0
+
+
+def plotly_js() -> Path | None:
+    """``plotly.min.js`` of the installed plotly package (found without importing plotly)."""
+    spec = find_spec("plotly")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(spec.submodule_search_locations[0]) / "package_data" / "plotly.min.js"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The hydrofdi server; ``settings`` default to :meth:`Settings.from_env`."""
+    settings = settings or Settings.from_env()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.streams = StreamManager(settings)
+        app.state.jobs = JobStore(settings.data_dir / "analyses")
+        await app.state.streams.start(settings.streams)
+        try:
+            yield
+        finally:
+            await app.state.streams.close()
+            app.state.jobs.close()
+
+    app = FastAPI(title="hydrofdi", summary="Fault detection for electro-hydraulic actuators",
+                  version="0.1.0", docs_url=None, redoc_url=None, lifespan=lifespan)
+    app.state.settings = settings
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.include_router(routes.router)
+    app.include_router(analyses.router)
+    app.include_router(ws.router)
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=app.openapi_url or "/openapi.json", title="hydrofdi API",
+                                   swagger_js_url="/static/swagger/swagger-ui-bundle.js",
+                                   swagger_css_url="/static/swagger/swagger-ui.css",
+                                   swagger_favicon_url="/static/swagger/favicon-32x32.png",
+                                   swagger_ui_parameters={"validatorUrl": None})
+
+    @app.get("/vendor/plotly.min.js", include_in_schema=False)
+    def plotly() -> FileResponse:
+        path = plotly_js()
+        if path is None or not path.is_file():
+            raise HTTPException(404, "plotly.min.js not found: install the plotly package (>= 5.18)")
+        return FileResponse(path, media_type="text/javascript")
+
+    app.mount("/static/swagger", StaticFiles(directory=SWAGGER), name="swagger")
+    if settings.web_dir.is_dir():
+        app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="web")
+    else:
+        log.warning("no browser page: %s is not a folder (set HYDROFDI_WEB_DIR)", settings.web_dir)
+    return app
+
+
+async def _validation_error(request: Request, error: Exception) -> JSONResponse:
+    """422 with one readable ``detail`` string, as docs/protocol.md promises."""
+    assert isinstance(error, RequestValidationError)
+    parts = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in error.errors()]
+    return JSONResponse({"detail": "; ".join(parts)}, status_code=422)

@@ -1,0 +1,54 @@
+"""Settings from environment variables and a TOML file (no server needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hydrofdi.config import Settings, StreamSpec, parse_stream, parse_streams
+from hydrofdi.errors import ParameterError, SpecError
+
+
+def test_defaults() -> None:
+    settings = Settings.from_env({})
+    assert settings.streams == (StreamSpec("sim", "demo", 1.0),)
+    assert settings.max_upload_bytes == 512 * 1024 * 1024 and not settings.record
+    assert settings.ingest_token is None and settings.data_dir == Path("data")
+    assert settings.web_dir.name == "web" and settings.web_dir.parent.joinpath("server", "hydrofdi").is_dir()
+
+
+def test_stream_specs() -> None:
+    assert parse_stream("sim:fig8.8a@5") == StreamSpec("sim", "fig8.8a", 5.0)
+    assert parse_stream("replay:/x/run@1.mcap@10") == StreamSpec("replay", "/x/run@1.mcap", 10.0)
+    once = parse_stream("replay-once:run.mcap")
+    assert once.speed == 1.0 and not once.loop and parse_stream("replay:run.mcap").loop
+    assert parse_streams("") == () and len(parse_streams("sim:demo, sim:demo@2")) == 2
+    for bad in ("demo", "live:x", "sim:", "sim:demo@fast", "sim:demo@0", "sim:demo@-1"):
+        with pytest.raises(SpecError):
+            parse_stream(bad)
+
+
+def test_env_over_toml(tmp_path: Path) -> None:
+    config = tmp_path / "hydrofdi.toml"
+    config.write_text('data_dir = "/srv/data"\nstreams = ["sim:demo@2", "replay:a.mcap"]\n'
+                      'record = true\nmax_upload_mb = 64\n')
+    settings = Settings.from_env({"HYDROFDI_CONFIG": str(config), "HYDROFDI_MAX_UPLOAD_MB": "0.5",
+                                  "HYDROFDI_INGEST_TOKEN": "t"})
+    assert settings.data_dir == Path("/srv/data") and settings.record
+    assert [s.kind for s in settings.streams] == ["sim", "replay"]
+    assert settings.max_upload_bytes == 512 * 1024 and settings.ingest_token == "t"
+    assert not Settings.from_env({"HYDROFDI_CONFIG": str(config), "HYDROFDI_RECORD": "0"}).record
+
+
+def test_bad_values(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="HYDROFDI_MAX_UPLOAD_MB"):
+        Settings.from_env({"HYDROFDI_MAX_UPLOAD_MB": "lots"})
+    with pytest.raises(ParameterError, match="HYDROFDI_RECORD"):
+        Settings.from_env({"HYDROFDI_RECORD": "maybe"})
+    config = tmp_path / "bad.toml"
+    config.write_text("colour = 'red'\n")
+    with pytest.raises(SpecError, match="unknown keys"):
+        Settings.from_env({"HYDROFDI_CONFIG": str(config)})
+    with pytest.raises(SpecError, match="cannot read TOML"):
+        Settings.from_env({"HYDROFDI_CONFIG": str(tmp_path / "missing.toml")})

@@ -1,0 +1,51 @@
+// hydrofdi dashboard entry point: tabs and the three views.
+
+import { LiveView } from "./live.js";
+import { RecordedView } from "./recorded.js";
+import { ScenarioView } from "./scenarios.js";
+import { $ } from "./util.js";
+
+const VIEWS = ["live", "recorded", "scenarios"];
+const live = new LiveView();
+const recorded = new RecordedView();
+const scenarios = new ScenarioView({
+  onStarted: async (stream) => {
+    showView("live");
+    await live.refreshStreams(stream.id);
+    if (String(live.streamId) !== String(stream.id)) await live.select(stream.id);
+  },
+});
+
+function showView(name) {
+  if (!VIEWS.includes(name)) name = "live";
+  for (const v of VIEWS) {
+    const tab = $(`#tab-${v}`), panel = $(`#view-${v}`);
+    const on = v === name;
+    tab.setAttribute("aria-selected", String(on));
+    tab.tabIndex = on ? 0 : -1;
+    panel.hidden = !on;
+  }
+  live.show(name === "live");
+  recorded.show(name === "recorded");
+  if (location.hash !== `#${name}`) history.replaceState(null, "", `#${name}`);
+}
+
+const tabs = [...document.querySelectorAll('[role="tab"]')];
+for (const tab of tabs) {
+  tab.addEventListener("click", () => showView(tab.dataset.view));
+  tab.addEventListener("keydown", (e) => {
+    const i = tabs.indexOf(tab);
+    let j = null;
+    if (e.key === "ArrowRight") j = (i + 1) % tabs.length;
+    else if (e.key === "ArrowLeft") j = (i - 1 + tabs.length) % tabs.length;
+    else if (e.key === "Home") j = 0;
+    else if (e.key === "End") j = tabs.length - 1;
+    if (j !== null) { e.preventDefault(); tabs[j].focus(); showView(tabs[j].dataset.view); }
+  });
+}
+window.addEventListener("hashchange", () => showView(location.hash.slice(1)));
+
+showView(location.hash.slice(1) || "live");
+window.hydrofdi = { live, recorded, scenarios, showView };
+live.init().then(() => recorded.setDetectors(live.detectors));
+scenarios.init();

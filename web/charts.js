@@ -1,0 +1,378 @@
+// Chart set: velocity, pressures, thesis residual-sum chart, detector statistic.
+// Data come from a Ring; drawing decimates (min/max per pixel column) into
+// preallocated buffers. Decimation is for drawing only: it never touches the
+// samples the server judged.
+
+const Plotly = window.Plotly;
+
+export const COLORS = {
+  measured: "#1f4e9c",
+  observed: "#d9480f",
+  sum: "#1b2430",
+  upper: "#a3201a",
+  lower: "#2c6e49",
+  stat: "#5a3d99",
+  threshold: "#a3201a",
+  detect: "#c62828",
+  clear: "#2e7d32",
+};
+
+const MPA = 1e-6;
+
+export const CHART_SPECS = [
+  {
+    id: "velocity", title: "Piston velocity", sub: "measured vs observed (cf. Figs. 8.2a, 8.15a)",
+    yTitle: "velocity v (m/s)",
+    traces: [
+      { key: "v_measured", name: "measured", color: COLORS.measured, width: 1.3 },
+      { key: "v_observed", name: "observed", color: COLORS.observed, width: 1.3 },
+    ],
+  },
+  {
+    id: "p_a", title: "Chamber A pressure p_a (cap side)", sub: "measured vs observed (cf. Figs. 8.2b, 8.15b)",
+    yTitle: "p_a (MPa)", pressure: true,
+    traces: [
+      { key: "p_a_measured", name: "measured", color: COLORS.measured, scale: MPA, width: 1.3 },
+      { key: "p_a_observed", name: "observed", color: COLORS.observed, scale: MPA, width: 1.3 },
+    ],
+  },
+  {
+    id: "p_b", title: "Chamber B pressure p_b (rod side)", sub: "measured vs observed (cf. Figs. 8.2c, 8.15c)",
+    yTitle: "p_b (MPa)", pressure: true,
+    traces: [
+      { key: "p_b_measured", name: "measured", color: COLORS.measured, scale: MPA, width: 1.3 },
+      { key: "p_b_observed", name: "observed", color: COLORS.observed, scale: MPA, width: 1.3 },
+    ],
+  },
+  {
+    id: "residual_sum", title: "Cumulative residual sum and thresholds",
+    sub: "Σ (measured − observed velocity) between the dotted lines of eqs. 7.25/7.26 (cf. Figs. 8.7–8.18); live: one 2 s thesis run after another",
+    yTitle: "Σ residual (m/s)", annotate: true,
+    traces: [
+      { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6 },
+      { key: "line_upper", name: "upper threshold", color: COLORS.upper, dash: "dot", width: 2, breakOnReset: true },
+      { key: "line_lower", name: "lower threshold", color: COLORS.lower, dash: "dot", width: 2, breakOnReset: true },
+    ],
+  },
+  {
+    id: "statistic", title: "Active detector: statistic vs threshold", sub: "",
+    yTitle: "statistic (–)", annotate: true,
+    traces: [
+      { key: "statistic", name: "statistic", color: COLORS.stat, width: 1.4 },
+      { key: "threshold", name: "threshold", color: COLORS.threshold, width: 1.4, shape: "hv" },
+    ],
+  },
+];
+
+/**
+ * Min/max-per-pixel-column decimation of ring column `key` over logical
+ * indices [i0, i1]. Writes into outX/outY and returns the point count.
+ * A NaN sample breaks the line (one NaN point per column at most).
+ */
+export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, breakOnReset = false) {
+  const T = ring.cols.t, Y = ring.cols[key], cap = ring.capacity, h = ring.head;
+  const limit = outX.length - 3;
+  let n = 0;
+  if (i1 < i0) return 0;
+  if (i1 - i0 + 1 <= 2 * columns) {
+    // Few enough samples to draw each one. A restarted test's lines (a jump
+    // back against their slope) get a gap so each run shows as its own ramp.
+    let prev = NaN, prevStep = 0;
+    for (let i = i0; i <= i1 && n < limit; i++) {
+      const p = (h + i) % cap;
+      const y = Y[p];
+      if (breakOnReset) {
+        const step = y - prev;
+        if (prevStep !== 0 && step * prevStep < 0 && Math.abs(step) > 1.5 * Math.abs(prevStep)) {
+          outX[n] = T[p]; outY[n] = NaN; n++;
+        }
+        if (step === step) prevStep = step;
+        prev = y;
+      }
+      outX[n] = T[p]; outY[n] = y * scale; n++;
+    }
+    return n;
+  }
+  const k = columns / (xb - xa);
+  let col = 0, has = false, gapCol = NaN;
+  let minV = 0, maxV = 0, minT = 0, maxT = 0, minI = 0, maxI = 0;
+  const flush = () => {
+    if (!has || n >= limit) return;
+    if (minI === maxI) { outX[n] = minT; outY[n] = minV * scale; n++; }
+    else if (minI < maxI) {
+      outX[n] = minT; outY[n] = minV * scale; n++;
+      outX[n] = maxT; outY[n] = maxV * scale; n++;
+    } else {
+      outX[n] = maxT; outY[n] = maxV * scale; n++;
+      outX[n] = minT; outY[n] = minV * scale; n++;
+    }
+    has = false;
+  };
+  for (let i = i0; i <= i1; i++) {
+    const p = (h + i) % cap;
+    const t = T[p], y = Y[p];
+    const c = Math.floor((t - xa) * k);
+    if (y !== y) { // NaN: gap
+      flush();
+      if (c !== gapCol && n < limit) { outX[n] = t; outY[n] = NaN; n++; gapCol = c; }
+      continue;
+    }
+    if (!has || c !== col) {
+      flush();
+      col = c; has = true;
+      minV = maxV = y; minT = maxT = t; minI = maxI = i;
+    } else if (y < minV) { minV = y; minT = t; minI = i; }
+    else if (y > maxV) { maxV = y; maxT = t; maxI = i; }
+  }
+  flush();
+  return n;
+}
+
+function fmtT(t) { return Number.isFinite(t) ? t.toFixed(3) : "–"; }
+function fmtInt(n) { return Number.isFinite(n) ? Math.round(n).toLocaleString("en-US").replace(/,/g, "\u2009") : "–"; }
+
+/** Marker label used on charts and in lists. */
+export function detectionLabel(ev) {
+  return `fault detected · t = ${fmtT(ev.t_s)} s · sample ${fmtInt(ev.sample)}`;
+}
+
+export class ChartSet {
+  /**
+   * @param container element to fill with chart cards
+   * @param opts {prefix, filename, onUserRange(range|null)}
+   */
+  constructor(container, opts = {}) {
+    this.container = container;
+    this.prefix = opts.prefix || "chart";
+    this.filename = opts.filename || "hydrofdi";
+    this.onUserRange = opts.onUserRange || (() => {});
+    this.charts = [];
+    this.range = null; // the x range last drawn
+    this.showPressure = true;
+    this.pxPerColumn = opts.pxPerColumn || 2; // one min/max pair per 2 px: sharp enough, half the SVG work
+    this.note = null;
+    this._build();
+  }
+
+  _build() {
+    // Charts scrolled out of view are not redrawn (each Plotly.react costs a few ms);
+    // they are brought up to date as soon as they scroll back in.
+    this.onVisible = null;
+    this.observer = "IntersectionObserver" in window ? new IntersectionObserver((entries) => {
+      let shown = false;
+      for (const e of entries) {
+        const c = this.charts.find((x) => x.card === e.target);
+        if (c) { c.inView = e.isIntersecting; shown = shown || e.isIntersecting; }
+      }
+      if (shown && this.onVisible) this.onVisible();
+    }, { rootMargin: "200px 0px" }) : null;
+    this.note = document.createElement("div");
+    this.note.className = "chart-note";
+    this.note.hidden = true;
+    this.note.textContent = "This rig records no chamber pressures (p_a, p_b): the pressure charts are hidden.";
+    for (const spec of CHART_SPECS) {
+      const card = document.createElement("section");
+      card.className = "chart-card";
+      card.dataset.chart = spec.id;
+      const head = document.createElement("div");
+      head.className = "chart-head";
+      const title = document.createElement("h3");
+      title.className = "chart-title";
+      title.textContent = spec.title;
+      const sub = document.createElement("span");
+      sub.className = "chart-sub";
+      sub.textContent = spec.sub;
+      const png = document.createElement("button");
+      png.type = "button";
+      png.className = "btn tiny";
+      png.textContent = "PNG";
+      png.title = `Download "${spec.title}" as PNG`;
+      png.setAttribute("aria-label", `Download ${spec.title} chart as PNG`);
+      head.append(title, sub, png);
+      const div = document.createElement("div");
+      div.className = "chart";
+      div.id = `${this.prefix}-${spec.id}`;
+      div.setAttribute("role", "img");
+      div.setAttribute("aria-label", `${spec.title} chart`);
+      card.append(head, div);
+      if (spec.id === "p_a") this.container.append(this.note);
+      this.container.append(card);
+      const buffers = spec.traces.map(() => [0, 1].map(() => ({ x: null, y: null })));
+      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, config: this._config(spec), inView: true };
+      if (this.observer) this.observer.observe(card);
+      png.addEventListener("click", () => this.downloadPng(chart));
+      this.charts.push(chart);
+      Plotly.newPlot(div, this._emptyTraces(spec), this._layout(spec, null, [], []), chart.config);
+      div.on("plotly_relayout", (ev) => this._relayout(chart, ev));
+    }
+  }
+
+  _config(spec) {
+    return {
+      displaylogo: false, responsive: true, scrollZoom: false,
+      modeBarButtonsToRemove: ["lasso2d", "select2d", "toImage"],
+      toImageButtonOptions: { filename: `${this.filename}-${spec.id}` },
+    };
+  }
+
+  _emptyTraces(spec) {
+    return spec.traces.map((tr) => ({
+      type: "scatter", mode: "lines", name: tr.name, x: [], y: [],
+      line: { color: tr.color, width: tr.width || 1.3, dash: tr.dash || "solid" },
+      hovertemplate: `%{y:.4g}<extra>${tr.name}</extra>`,
+    }));
+  }
+
+  _layout(spec, range, shapes, annotations) {
+    return {
+      uirevision: "keep",
+      height: 230,
+      margin: { l: 70, r: 18, t: 10, b: 42 },
+      font: { family: "system-ui, -apple-system, Segoe UI, Roboto, Arial, sans-serif", size: 12, color: "#1b2430" },
+      paper_bgcolor: "#ffffff",
+      plot_bgcolor: "#ffffff",
+      showlegend: true,
+      legend: { orientation: "h", x: 1, xanchor: "right", y: 1.02, yanchor: "bottom", bgcolor: "rgba(255,255,255,0.7)", font: { size: 12 } },
+      hovermode: "x unified",
+      xaxis: {
+        title: { text: "time t (s)", standoff: 6 },
+        range: range ? [range[0], range[1]] : undefined,
+        autorange: !range,
+        showgrid: true, gridcolor: "#e7eaef", zeroline: false,
+        linecolor: "#8b95a3", ticks: "outside", tickcolor: "#8b95a3", mirror: true,
+      },
+      yaxis: {
+        title: { text: spec.yTitle, standoff: 6 },
+        autorange: true, showgrid: true, gridcolor: "#e7eaef",
+        zeroline: true, zerolinecolor: "#c3c9d1",
+        linecolor: "#8b95a3", ticks: "outside", tickcolor: "#8b95a3", mirror: true,
+        exponentformat: "e", automargin: true,
+      },
+      shapes, annotations,
+    };
+  }
+
+  _relayout(chart, ev) {
+    if (this._quiet) return;
+    let range = null, reset = false;
+    if (ev["xaxis.range[0]"] !== undefined) range = [Number(ev["xaxis.range[0]"]), Number(ev["xaxis.range[1]"])];
+    else if (Array.isArray(ev["xaxis.range"])) range = ev["xaxis.range"].map(Number);
+    else if (ev["xaxis.autorange"]) reset = true;
+    else return;
+    if (range && this.range && Math.abs(range[0] - this.range[0]) < 1e-9 && Math.abs(range[1] - this.range[1]) < 1e-9) return;
+    this.onUserRange(reset ? null : range);
+  }
+
+  setPressureVisible(show) {
+    if (show === this.showPressure) return;
+    this.showPressure = show;
+    for (const c of this.charts) if (c.spec.pressure) c.card.hidden = !show;
+    this.note.hidden = show;
+    if (show) for (const c of this.charts) if (c.spec.pressure) Plotly.Plots.resize(c.div);
+  }
+
+  setSubtitle(id, text) {
+    const c = this.charts.find((x) => x.spec.id === id);
+    if (c && c.sub.textContent !== text) c.sub.textContent = text;
+  }
+
+  /**
+   * Draw `ring` over x range [xa, xb].
+   * markers: [{type: "fault-detected"|"fault-cleared", t_s, sample, channel}]
+   */
+  draw(ring, xa, xb, markers = [], all = false) {
+    if (!(xb > xa)) { xb = xa + 1; }
+    this.range = [xa, xb];
+    const n = ring.length;
+    let i0 = 0, i1 = n - 1;
+    if (n) {
+      i0 = Math.max(0, ring.lowerBound(xa) - 1);
+      i1 = Math.min(n - 1, ring.lowerBound(xb));
+    }
+    const bands = this._bands(ring, i0, i1, xa, xb);
+    const visibleMarkers = markers.filter((m) => m.t_s >= xa && m.t_s <= xb).slice(-40);
+    for (const chart of this.charts) {
+      if (chart.card.hidden || (!chart.inView && !all)) continue;
+      const spec = chart.spec;
+      const width = chart.div.clientWidth || 800;
+      const columns = Math.max(50, Math.round((width - 90) / this.pxPerColumn));
+      const flip = (chart.flip ^= 1);
+      const data = spec.traces.map((tr, j) => {
+        let buf = chart.buffers[j][flip];
+        const need = 4 * columns + 16;
+        if (!buf.x || buf.x.length < need) { buf.x = new Float64Array(need); buf.y = new Float64Array(need); }
+        const count = n ? decimate(ring, tr.key, i0, i1, xa, xb, columns, tr.scale || 1, buf.x, buf.y, tr.breakOnReset) : 0;
+        return {
+          type: "scatter", mode: "lines", name: tr.name,
+          x: buf.x.subarray(0, count), y: buf.y.subarray(0, count),
+          line: { color: tr.color, width: tr.width || 1.3, dash: tr.dash || "solid", shape: tr.shape || "linear" },
+          hovertemplate: `%{y:.4g}<extra>${tr.name}</extra>`,
+          connectgaps: false,
+        };
+      });
+      const { shapes, annotations } = this._markers(spec, visibleMarkers, bands);
+      this._quiet = true;
+      try {
+        Plotly.react(chart.div, data, this._layout(spec, [xa, xb], shapes, annotations), chart.config);
+      } finally {
+        this._quiet = false;
+      }
+    }
+  }
+
+  /** Shaded bands for the fault (red) and calibrating (grey) states in view. */
+  _bands(ring, i0, i1, xa, xb) {
+    const bands = [];
+    if (!ring.length || !ring.present.decision) return bands;
+    const D = ring.cols.decision, T = ring.cols.t, cap = ring.capacity, h = ring.head;
+    let cur = -1, start = 0;
+    for (let i = i0; i <= i1; i++) {
+      const p = (h + i) % cap;
+      const d = D[p];
+      const code = d === 2 ? 2 : d === 0 ? 0 : -1;
+      if (code !== cur) {
+        if (cur !== -1) bands.push({ code: cur, x0: start, x1: T[p] });
+        cur = code; start = T[p];
+      }
+    }
+    if (cur !== -1) bands.push({ code: cur, x0: start, x1: ring.at("t", i1) });
+    return bands.slice(-30).map((b) => ({ ...b, x0: Math.max(b.x0, xa), x1: Math.min(b.x1, xb) }));
+  }
+
+  _markers(spec, markers, bands) {
+    const [xa, xb] = this.range || [0, 1];
+    const shapes = bands.map((b) => ({
+      type: "rect", xref: "x", yref: "paper", x0: b.x0, x1: b.x1, y0: 0, y1: 1, layer: "below",
+      line: { width: 0 }, fillcolor: b.code === 2 ? "rgba(198,40,40,0.09)" : "rgba(110,120,135,0.10)",
+    }));
+    const annotations = [];
+    let k = 0;
+    for (const m of markers) {
+      const det = m.type === "fault-detected";
+      shapes.push({
+        type: "line", xref: "x", yref: "paper", x0: m.t_s, x1: m.t_s, y0: 0, y1: 1,
+        line: { color: det ? COLORS.detect : COLORS.clear, width: det ? 2 : 1.5, dash: det ? "solid" : "dash" },
+      });
+      if (det && spec.annotate) {
+        annotations.push({
+          x: m.t_s, xref: "x", y: 1 - 0.16 * (k % 4), yref: "paper", yanchor: "top",
+          ...((m.t_s - xa) / (xb - xa) > 0.7 ? { xanchor: "right", xshift: -4, align: "right" } : { xanchor: "left", xshift: 4, align: "left" }),
+          showarrow: false,
+          text: `<b>fault detected</b><br>t = ${fmtT(m.t_s)} s · sample ${fmtInt(m.sample)}` +
+            (m.channel ? ` · ${m.channel}` : ""),
+          font: { size: 11, color: COLORS.detect }, bgcolor: "rgba(255,255,255,0.85)",
+          bordercolor: COLORS.detect, borderwidth: 1, borderpad: 3,
+        });
+        k++;
+      }
+    }
+    return { shapes, annotations };
+  }
+
+  downloadPng(chart) {
+    const w = Math.max(900, chart.div.clientWidth || 900);
+    Plotly.downloadImage(chart.div, { format: "png", width: w, height: 360, filename: `${this.filename}-${chart.spec.id}` });
+  }
+
+  resize() { for (const c of this.charts) if (!c.card.hidden) Plotly.Plots.resize(c.div); }
+}

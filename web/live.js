@@ -1,0 +1,464 @@
+// Live view: stream picker, WebSocket with reconnect, ring buffers, fault
+// banner, detector settings, events, rolling charts redrawn ≤ ~12 times/s.
+
+import { Ring } from "./ring.js";
+import { ChartSet, detectionLabel } from "./charts.js";
+import { api, errorText, $, setConn, channelName } from "./util.js";
+
+const MAX_WINDOW_S = 60;
+const MIN_DRAW_INTERVAL_MS = 80; // ≈ 12 redraws per second at most
+const MAX_EVENTS = 50;
+const RECONNECT_MS = [500, 1000, 2000, 4000, 5000];
+
+export class LiveView {
+  constructor() {
+    this.streams = [];
+    this.streamId = null;
+    this.stream = null;
+    this.ws = null;
+    this.ring = null;
+    this.frozen = null; // snapshot shown while paused
+    this.paused = false;
+    this.viewRange = null; // user range while paused; null = rolling window
+    this.windowS = 10;
+    this.events = [];
+    this.eventKeys = new Set();
+    this.dropped = 0;
+    this.state = null;
+    this.dirty = false;
+    this.lastDraw = 0;
+    this.drawCost = 0; // smoothed ms per redraw
+    this.attempt = 0;
+    this.reconnectTimer = null;
+    this.detectors = {};
+    this.bannerKey = "";
+    this.visible = true;
+
+    this.charts = new ChartSet($("#live-charts"), {
+      prefix: "live", filename: "hydrofdi-live", onUserRange: (r) => this.onUserRange(r),
+    });
+    this.charts.onVisible = () => { this.dirty = true; };
+    this._wire();
+    this._loop = this._loop.bind(this);
+    requestAnimationFrame(this._loop);
+  }
+
+  _wire() {
+    $("#stream-select").addEventListener("change", (e) => this.select(e.target.value));
+    $("#stream-refresh").addEventListener("click", () => this.refreshStreams());
+    $("#stream-stop").addEventListener("click", () => this.stopStream());
+    $("#window-select").addEventListener("change", (e) => {
+      this.windowS = Number(e.target.value);
+      this.dirty = true;
+    });
+    $("#pause-btn").addEventListener("click", () => this.setPaused(!this.paused));
+    $("#detector-select").addEventListener("change", (e) => this.renderOptions(e.target.value));
+    $("#detector-defaults").addEventListener("click", () => this.renderOptions($("#detector-select").value));
+    $("#detector-form").addEventListener("submit", (e) => { e.preventDefault(); this.applyDetector(); });
+    window.addEventListener("resize", () => { this.dirty = true; });
+    document.addEventListener("keydown", (e) => {
+      if (!this.visible || e.target.closest("input, select, textarea")) return;
+      if (e.key === " " && e.target === document.body) { e.preventDefault(); this.setPaused(!this.paused); }
+    });
+  }
+
+  async init() {
+    await Promise.all([this.refreshStreams(), this.loadDetectors()]);
+  }
+
+  show(visible) {
+    this.visible = visible;
+    if (visible) { this.dirty = true; requestAnimationFrame(() => this.charts.resize()); }
+  }
+
+  // ── streams ────────────────────────────────────────────────────────────
+  async refreshStreams(selectId) {
+    try {
+      this.streams = await api("GET", "/api/streams");
+    } catch (err) {
+      this._setBannerText("unknown", "NO SERVER", `Cannot list streams: ${errorText(err)}`);
+      return;
+    }
+    const sel = $("#stream-select");
+    sel.replaceChildren();
+    if (!this.streams.length) {
+      const o = new Option("no streams — start a scenario", "");
+      sel.append(o);
+    }
+    for (const s of this.streams) {
+      sel.append(new Option(`${s.id} — ${s.source} (${s.preset}, ${s.sample_rate_hz} Hz)`, s.id));
+    }
+    const want = selectId ?? this.streamId ?? (this.streams[0] && this.streams[0].id);
+    if (want && this.streams.some((s) => String(s.id) === String(want))) {
+      sel.value = String(want);
+      if (String(want) !== String(this.streamId)) this.select(want);
+    } else if (!this.streams.length) {
+      this.disconnect();
+      this.streamId = null;
+      this._setBannerText("unknown", "NO STREAM", "Pick a stream or start a scenario.");
+    }
+  }
+
+  async stopStream() {
+    if (!this.streamId) return;
+    const id = this.streamId;
+    try { await api("DELETE", `/api/streams/${encodeURIComponent(id)}`); } catch (err) { this._detectorMsg(errorText(err), true); }
+    this.disconnect();
+    this.streamId = null;
+    await this.refreshStreams();
+  }
+
+  async select(id) {
+    if (!id) return;
+    this.disconnect();
+    this.streamId = String(id);
+    $("#stream-select").value = this.streamId;
+    this.stream = this.streams.find((s) => String(s.id) === this.streamId) || null;
+    this.events = []; this.eventKeys.clear();
+    this._renderEvents();
+    this.dropped = 0; this._showDropped();
+    this.setPaused(false);
+    if (this.ring) this.ring.clear();
+    this.state = null;
+    this._setBannerText("unknown", "CONNECTING", `Stream ${this.streamId}…`);
+    try {
+      const st = await api("GET", `/api/streams/${encodeURIComponent(this.streamId)}/state`);
+      if (String(id) === this.streamId) this.applyState(st);
+    } catch (err) { /* the WebSocket hello carries the state too */ }
+    this.connect();
+  }
+
+  // ── WebSocket ─────────────────────────────────────────────────────────
+  connect() {
+    if (!this.streamId) return;
+    const proto = location.protocol === "https:" ? "wss:" : "ws:";
+    const url = `${proto}//${location.host}/ws/streams/${encodeURIComponent(this.streamId)}`;
+    const ws = new WebSocket(url);
+    this.ws = ws;
+    ws.onopen = () => {
+      if (this.ws !== ws) return;
+      this.attempt = 0;
+      $("#reconnect-note").hidden = true;
+      setConn("open", `live · stream ${this.streamId}`);
+    };
+    ws.onmessage = (ev) => {
+      if (this.ws !== ws) return;
+      let msg;
+      try { msg = JSON.parse(ev.data); } catch { return; }
+      this.onMessage(msg);
+    };
+    ws.onclose = () => {
+      if (this.ws !== ws) return; // closed on purpose
+      this.ws = null;
+      this._scheduleReconnect();
+    };
+    ws.onerror = () => { /* onclose follows */ };
+  }
+
+  disconnect() {
+    clearTimeout(this.reconnectTimer);
+    this.reconnectTimer = null;
+    const ws = this.ws;
+    this.ws = null;
+    if (ws) { try { ws.close(1000); } catch { /* ignore */ } }
+    $("#reconnect-note").hidden = true;
+    setConn("", "not connected");
+  }
+
+  _scheduleReconnect() {
+    const delay = RECONNECT_MS[Math.min(this.attempt, RECONNECT_MS.length - 1)];
+    this.attempt++;
+    $("#reconnect-note").hidden = false;
+    $("#reconnect-note").textContent = `connection lost — reconnecting (attempt ${this.attempt})…`;
+    setConn("retry", "reconnecting…");
+    clearTimeout(this.reconnectTimer);
+    this.reconnectTimer = setTimeout(async () => {
+      if (!this.streamId) return;
+      // A stream that no longer exists will not come back: refresh the list instead.
+      try {
+        await api("GET", `/api/streams/${encodeURIComponent(this.streamId)}/state`);
+      } catch (err) {
+        if (err.status === 404) { this.disconnect(); await this.refreshStreams(); return; }
+      }
+      this.connect();
+    }, delay);
+  }
+
+  _ensureRing(rate) {
+    const cap = Math.ceil((rate || 1000) * MAX_WINDOW_S * 1.05) + 256;
+    if (!this.ring || this.ring.capacity !== cap) {
+      this.ring = new Ring(cap);
+      this.frozen = new Ring(cap);
+    }
+  }
+
+  onMessage(msg) {
+    switch (msg.type) {
+      case "hello":
+        this.stream = msg.stream || this.stream;
+        this._ensureRing(this.stream && this.stream.sample_rate_hz);
+        this.ring.clear();
+        if (msg.state) this.applyState(msg.state);
+        this._streamInfo();
+        break;
+      case "history":
+        if (!this.ring) this._ensureRing(this.stream && this.stream.sample_rate_hz);
+        this.ring.clear();
+        this._ingest(msg);
+        break;
+      case "frame":
+        if (!this.ring) this._ensureRing(this.stream && this.stream.sample_rate_hz);
+        this._ingest(msg);
+        if (msg.state) this.applyState(msg.state);
+        break;
+      case "event":
+        if (msg.event) this.addEvent(msg.event);
+        break;
+      case "dropped":
+        this.dropped += Number(msg.frames) || 0;
+        this._showDropped();
+        break;
+      default:
+        break;
+    }
+  }
+
+  _ingest(frame) {
+    this.ring.push(frame);
+    this.charts.setPressureVisible(this.ring.present.p_a_measured || this.ring.present.p_b_measured);
+    if (Array.isArray(frame.events)) for (const e of frame.events) this.addEvent(e);
+    this.dirty = true;
+  }
+
+  // ── state banner ──────────────────────────────────────────────────────
+  applyState(st) {
+    if (!st) return;
+    this.state = st;
+    const s = st.state;
+    let head, text;
+    if (s === "fault") {
+      head = "FAULT";
+      const since = Number.isFinite(st.since_t_s) ? `since t = ${st.since_t_s.toFixed(3)} s` : "";
+      // The residual that fired is the one of the detection event that opened this
+      // fault; state.channel is the residual leading now (it may have moved on).
+      const ev = this.events.findLast?.((e) => e.type === "fault-detected" && Math.abs(e.t_s - st.since_t_s) < 1e-9);
+      const fired = ev && ev.channel ? `residual fired: ${channelName(ev.channel)}` : "";
+      const lead = st.channel && (!ev || st.channel !== ev.channel) ? `now leading: ${channelName(st.channel)}` : "";
+      text = [since, fired, lead].filter(Boolean).join(" — ");
+    } else if (s === "calibrating") {
+      head = "CALIBRATING";
+      text = "learning the healthy residuals; detection starts when calibration ends";
+    } else if (s === "normal") {
+      head = "NORMAL";
+      text = Number.isFinite(st.since_t_s) ? `no fault · last fault cleared at t = ${st.since_t_s.toFixed(3)} s` : "no fault";
+    } else {
+      head = String(s || "UNKNOWN").toUpperCase();
+      text = "";
+    }
+    this._setBannerText(s, head, text);
+    const fmt = (v) => (v === null || v === undefined || !Number.isFinite(v) ? "–" : Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : v.toPrecision(4));
+    this._fact("#fact-detector", st.detector || "–");
+    this._fact("#fact-stat", `${fmt(st.statistic)} / ${fmt(st.threshold)}`);
+    this._fact("#fact-t", Number.isFinite(st.last_t_s) ? `${st.last_t_s.toFixed(2)} s` : "–");
+    this._fact("#fact-samples", Number.isFinite(st.samples) ? String(st.samples) : "–");
+    if (st.detector && this.detectors[st.detector] && $("#detector-select").dataset.synced !== st.detector &&
+        document.activeElement?.closest("#detector-form") == null) {
+      $("#detector-select").value = st.detector;
+      $("#detector-select").dataset.synced = st.detector;
+      this.renderOptions(st.detector);
+    }
+  }
+
+  _fact(sel, text) { const el = $(sel); if (el.textContent !== text) el.textContent = text; }
+
+  _setBannerText(state, head, text) {
+    const key = `${state}|${head}|${text}`;
+    if (key === this.bannerKey) return;
+    this.bannerKey = key;
+    const banner = $("#banner");
+    banner.className = `banner state-${["normal", "calibrating", "fault"].includes(state) ? state : "unknown"}`;
+    banner.dataset.state = state || "unknown";
+    $("#banner-state").textContent = head;
+    $("#banner-text").textContent = text;
+  }
+
+  _streamInfo() {
+    const s = this.stream;
+    $("#stream-info").textContent = s ? `${s.source} · ${s.preset} · ${s.sample_rate_hz} Hz` : "";
+  }
+
+  _showDropped() {
+    const el = $("#dropped-note");
+    el.hidden = this.dropped === 0;
+    el.textContent = `${this.dropped} frame${this.dropped === 1 ? "" : "s"} dropped (client too slow)`;
+  }
+
+  // ── events ────────────────────────────────────────────────────────────
+  addEvent(e) {
+    if (!e || !e.type) return;
+    const key = `${e.type}|${e.sample}|${e.t_s}`;
+    if (this.eventKeys.has(key)) return;
+    this.eventKeys.add(key);
+    this.events.push(e);
+    while (this.events.length > MAX_EVENTS) {
+      const old = this.events.shift();
+      this.eventKeys.delete(`${old.type}|${old.sample}|${old.t_s}`);
+    }
+    this._renderEvents();
+    if (e.type === "fault-detected" && this.state) this.applyState(this.state);
+    this.dirty = true;
+  }
+
+  _renderEvents() {
+    const list = $("#event-list");
+    list.replaceChildren();
+    if (!this.events.length) {
+      const li = document.createElement("li");
+      li.className = "empty";
+      li.textContent = "No events yet.";
+      list.append(li);
+    }
+    for (let i = this.events.length - 1; i >= 0; i--) {
+      const e = this.events[i];
+      const li = document.createElement("li");
+      const tag = document.createElement("span");
+      const det = e.type === "fault-detected";
+      tag.className = `tag ${det ? "det" : "clr"}`;
+      tag.textContent = det ? "FAULT" : "CLEAR";
+      const body = document.createElement("span");
+      body.className = "ev-body";
+      body.textContent = det
+        ? `${detectionLabel(e).replace("fault detected · ", "")}${e.channel ? ` · ${channelName(e.channel)}` : ""}`
+        : `cleared · t = ${Number(e.t_s).toFixed(3)} s · sample ${e.sample}`;
+      li.append(tag, body);
+      list.append(li);
+    }
+    $("#event-count").textContent = this.events.length ? `(${this.events.length}${this.events.length >= MAX_EVENTS ? ", latest" : ""})` : "";
+  }
+
+  // ── pause / zoom ──────────────────────────────────────────────────────
+  setPaused(paused) {
+    if (paused && !this.paused && this.ring) {
+      this.ring.copyInto(this.frozen);
+      const last = this.frozen.lastT();
+      this.viewRange = Number.isFinite(last) ? [last - this.windowS, last] : null;
+    }
+    if (!paused) this.viewRange = null;
+    this.paused = paused;
+    const b = $("#pause-btn");
+    b.setAttribute("aria-pressed", String(paused));
+    b.textContent = paused ? "Resume" : "Pause";
+    this.dirty = true;
+  }
+
+  onUserRange(range) {
+    if (!this.ring) return;
+    if (!this.paused) this.setPaused(true);
+    if (range) this.viewRange = range;
+    else {
+      const r = this.frozen;
+      this.viewRange = r.length ? [r.firstT(), r.lastT()] : null;
+    }
+    this.dirty = true;
+  }
+
+  // ── drawing ───────────────────────────────────────────────────────────
+  _loop(now) {
+    requestAnimationFrame(this._loop);
+    // At most ~12 redraws/s, and never more than half the main thread: a slow
+    // machine draws less often instead of falling behind the stream.
+    const gap = Math.max(MIN_DRAW_INTERVAL_MS, 2 * this.drawCost);
+    if (!this.dirty || !this.visible || now - this.lastDraw < gap || !this.ring) return;
+    this.dirty = false;
+    this.lastDraw = now;
+    const ring = this.paused ? this.frozen : this.ring;
+    let xa, xb;
+    if (this.paused && this.viewRange) [xa, xb] = this.viewRange;
+    else {
+      xb = ring.lastT();
+      if (!Number.isFinite(xb)) xb = this.windowS;
+      xa = xb - this.windowS;
+      const first = ring.firstT();
+      if (first > xa) { xa = first; xb = first + this.windowS; } // window not yet full: fill from the left
+    }
+    const t0 = performance.now();
+    this.charts.draw(ring, xa, xb, this.events);
+    this.drawCost = 0.8 * this.drawCost + 0.2 * (performance.now() - t0);
+    if (this.state) this.charts.setSubtitle("statistic", `detector: ${this.state.detector || "–"}`);
+  }
+
+  // ── detector settings ─────────────────────────────────────────────────
+  async loadDetectors() {
+    try {
+      this.detectors = await api("GET", "/api/detectors");
+    } catch (err) {
+      this._detectorMsg(`Cannot load detectors: ${errorText(err)}`, true);
+      return;
+    }
+    const sel = $("#detector-select");
+    sel.replaceChildren();
+    for (const name of Object.keys(this.detectors)) sel.append(new Option(name, name));
+    const current = this.state && this.state.detector;
+    if (current && this.detectors[current]) sel.value = current;
+    this.renderOptions(sel.value);
+  }
+
+  renderOptions(name) {
+    const box = $("#detector-options");
+    box.replaceChildren();
+    const opts = this.detectors[name] || {};
+    for (const [key, value] of Object.entries(opts)) {
+      const label = document.createElement("label");
+      label.className = "field block";
+      label.textContent = key;
+      const input = document.createElement("input");
+      input.type = "text";
+      input.inputMode = "decimal";
+      input.name = key;
+      input.value = String(value);
+      input.dataset.kind = typeof value;
+      input.spellcheck = false;
+      label.append(input);
+      box.append(label);
+    }
+    if (!Object.keys(opts).length) {
+      const p = document.createElement("p");
+      p.className = "muted small";
+      p.textContent = "No options.";
+      box.append(p);
+    }
+  }
+
+  _detectorMsg(text, error) {
+    const el = $("#detector-msg");
+    el.textContent = text;
+    el.className = `msg ${error ? "error" : "ok"}`;
+  }
+
+  async applyDetector() {
+    if (!this.streamId) { this._detectorMsg("No stream selected.", true); return; }
+    const detector = $("#detector-select").value;
+    const options = {};
+    for (const input of $("#detector-options").querySelectorAll("input")) {
+      const raw = input.value.trim();
+      if (input.dataset.kind === "number") {
+        // Send numbers as numbers; anything unparsable goes as typed so the server words the error.
+        const num = Number(raw);
+        options[input.name] = raw !== "" && Number.isFinite(num) ? num : raw;
+      } else if (input.dataset.kind === "boolean") {
+        options[input.name] = raw === "true";
+      } else {
+        options[input.name] = raw;
+      }
+    }
+    this._detectorMsg("Applying…", false);
+    try {
+      const st = await api("PUT", `/api/streams/${encodeURIComponent(this.streamId)}/detector`, { detector, options });
+      $("#detector-select").dataset.synced = detector;
+      this.applyState(st);
+      this._detectorMsg(`Applied: ${detector}`, false);
+    } catch (err) {
+      this._detectorMsg(errorText(err), true);
+    }
+  }
+}

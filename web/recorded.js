@@ -1,0 +1,208 @@
+// Recorded view: upload an MCAP file (XHR with progress), poll the analysis,
+// then chart the whole recording with every detection marked.
+
+import { Ring } from "./ring.js";
+import { ChartSet } from "./charts.js";
+import { api, detailOf, errorText, $, channelName, fmtNum } from "./util.js";
+
+const POLL_MS = 300;
+
+export class RecordedView {
+  constructor() {
+    this.ring = null;
+    this.detections = [];
+    this.markers = [];
+    this.range = null;
+    this.full = null;
+    this.pollTimer = null;
+    this.xhr = null;
+    this.analysisId = null;
+    this.charts = null; // built on first result (charts need a visible container to size)
+    this.visible = false;
+    this._wire();
+  }
+
+  _wire() {
+    const dz = $("#dropzone"), input = $("#file-input");
+    dz.addEventListener("click", () => input.click());
+    dz.addEventListener("keydown", (e) => {
+      if (e.key === "Enter" || e.key === " ") { e.preventDefault(); input.click(); }
+    });
+    input.addEventListener("change", () => { if (input.files[0]) this.upload(input.files[0]); input.value = ""; });
+    dz.addEventListener("dragover", (e) => { e.preventDefault(); dz.classList.add("over"); });
+    dz.addEventListener("dragleave", () => dz.classList.remove("over"));
+    dz.addEventListener("drop", (e) => {
+      e.preventDefault();
+      dz.classList.remove("over");
+      const f = e.dataTransfer && e.dataTransfer.files[0];
+      if (f) this.upload(f);
+    });
+    // A file dropped outside the zone must not navigate away from the page.
+    window.addEventListener("dragover", (e) => e.preventDefault());
+    window.addEventListener("drop", (e) => e.preventDefault());
+  }
+
+  setDetectors(detectors) {
+    const sel = $("#rec-detector");
+    for (const name of Object.keys(detectors || {})) sel.append(new Option(name, name));
+  }
+
+  show(visible) {
+    this.visible = visible;
+    if (visible && this.charts) requestAnimationFrame(() => { this.charts.resize(); this.draw(); });
+  }
+
+  _status(text, error = true) {
+    const el = $("#rec-error");
+    el.textContent = text;
+    el.className = `msg ${error ? "error" : "ok"}`;
+  }
+
+  upload(file) {
+    clearTimeout(this.pollTimer);
+    if (this.xhr) this.xhr.abort();
+    $("#rec-status").hidden = false;
+    $("#rec-result").hidden = true;
+    $("#rec-file").textContent = `${file.name} · ${(file.size / 1048576).toFixed(2)} MiB`;
+    this._progress("upload", 0);
+    this._progress("analysis", 0);
+    this._status("", false);
+    const form = new FormData();
+    form.append("file", file, file.name);
+    const preset = $("#rec-preset").value, detector = $("#rec-detector").value;
+    if (preset) form.append("preset", preset);
+    if (detector) form.append("detector", detector);
+    const xhr = new XMLHttpRequest();
+    this.xhr = xhr;
+    xhr.open("POST", "/api/analyses");
+    xhr.upload.onprogress = (e) => { if (e.lengthComputable) this._progress("upload", e.loaded / e.total); };
+    xhr.onload = () => {
+      this.xhr = null;
+      if (xhr.status === 202 || xhr.status === 200 || xhr.status === 201) {
+        this._progress("upload", 1);
+        let id;
+        try { id = JSON.parse(xhr.responseText).id; } catch { /* handled below */ }
+        if (id === undefined) { this._status(`Unexpected answer: ${xhr.responseText}`); return; }
+        this.analysisId = id;
+        this._status("Analysing…", false);
+        this.poll();
+      } else {
+        this._status(detailOf(xhr.responseText, xhr.status));
+      }
+    };
+    xhr.onerror = () => { this.xhr = null; this._status("Upload failed: network error."); };
+    xhr.send(form);
+  }
+
+  _progress(which, frac) {
+    const bar = $(`#${which}-progress`);
+    bar.value = frac;
+    $(`#${which}-pct`).textContent = `${Math.round(frac * 100)} %`;
+  }
+
+  async poll() {
+    const id = this.analysisId;
+    let st;
+    try {
+      st = await api("GET", `/api/analyses/${encodeURIComponent(id)}`);
+    } catch (err) {
+      this._status(errorText(err));
+      return;
+    }
+    if (id !== this.analysisId) return;
+    this._progress("analysis", Number(st.progress) || 0);
+    if (st.status === "failed") { this._status(st.error || "analysis failed"); return; }
+    if (st.status !== "done") { this.pollTimer = setTimeout(() => this.poll(), POLL_MS); return; }
+    this._progress("analysis", 1);
+    this._status("Analysis done.", false);
+    try {
+      const traces = await api("GET", `/api/analyses/${encodeURIComponent(id)}/traces?max_points=4000`);
+      this.showResult(id, st.result || {}, traces);
+    } catch (err) {
+      this._status(`Cannot load the chart data: ${errorText(err)}`);
+    }
+  }
+
+  showResult(id, result, traces) {
+    $("#rec-result").hidden = false;
+    if (!this.charts) {
+      this.charts = new ChartSet($("#rec-charts"), {
+        prefix: "rec", filename: "hydrofdi-recording", onUserRange: (r) => { this.range = r || this.full; this.draw(); },
+      });
+    }
+    const base = `/api/analyses/${encodeURIComponent(id)}`;
+    $("#dl-mcap").href = `${base}/results.mcap`;
+    $("#dl-csv").href = `${base}/results.csv`;
+    const detections = result.detections || traces.detections || [];
+    this.detections = detections;
+    this.markers = [
+      ...detections.map((d) => ({ type: "fault-detected", ...d })),
+      ...(result.cleared || []).map((c) => ({ type: "fault-cleared", ...c })),
+    ].sort((a, b) => a.t_s - b.t_s);
+    this._summary(result, detections);
+    const n = (traces.t || []).length;
+    this.ring = new Ring(Math.max(16, n));
+    this.ring.push(traces);
+    this.charts.setPressureVisible(Boolean(this.ring.present.p_a_measured || this.ring.present.p_b_measured));
+    const t0 = this.ring.firstT(), t1 = this.ring.lastT();
+    this.full = Number.isFinite(t0) ? [t0, t1 > t0 ? t1 : t0 + 1] : [0, 1];
+    this.range = this.full;
+    const det = result.detector && result.detector.name;
+    if (det) this.charts.setSubtitle("statistic", `detector: ${det}`);
+    requestAnimationFrame(() => { this.charts.resize(); this.draw(); });
+  }
+
+  draw() {
+    if (!this.ring || !this.charts || !this.range) return;
+    this.charts.draw(this.ring, this.range[0], this.range[1], this.markers, true);
+  }
+
+  _summary(result, detections) {
+    const box = $("#rec-summary");
+    box.replaceChildren();
+    const fact = (label, value, cls) => {
+      const d = document.createElement("div");
+      const a = document.createElement("span"); a.textContent = label;
+      const b = document.createElement("span"); b.textContent = value;
+      if (cls) b.className = cls;
+      d.append(a, b);
+      box.append(d);
+    };
+    fact("verdict", detections.length ? `${detections.length} fault detection${detections.length > 1 ? "s" : ""}` : "no fault detected",
+      detections.length ? "verdict-fault" : "verdict-ok");
+    if (detections.length) fact("first detection", `t = ${detections[0].t_s.toFixed(3)} s · sample ${detections[0].sample}`);
+    if (result.samples !== undefined) fact("samples", String(result.samples));
+    if (result.duration_s !== undefined) fact("duration", `${Number(result.duration_s).toFixed(3)} s`);
+    if (result.sample_rate_hz !== undefined) fact("rate", `${result.sample_rate_hz} Hz`);
+    if (result.preset) fact("preset", result.preset);
+    if (result.detector && result.detector.name) fact("detector", result.detector.name);
+    if (result.channels) fact("channels", result.channels.join(", "));
+    const warn = $("#rec-warnings");
+    warn.replaceChildren();
+    for (const w of result.warnings || []) {
+      const p = document.createElement("p");
+      p.textContent = `⚠ ${w}`;
+      warn.append(p);
+    }
+    const tbody = $("#det-table tbody");
+    tbody.replaceChildren();
+    if (!detections.length) {
+      const tr = document.createElement("tr");
+      const td = document.createElement("td");
+      td.colSpan = 7; td.className = "muted"; td.textContent = "No detections.";
+      tr.append(td); tbody.append(tr);
+    }
+    detections.forEach((d, i) => {
+      const tr = document.createElement("tr");
+      const cells = [String(i + 1), d.t_s.toFixed(4), String(d.sample), channelName(d.channel),
+        fmtNum(d.residual), fmtNum(d.statistic), fmtNum(d.threshold)];
+      cells.forEach((c, j) => {
+        const td = document.createElement("td");
+        td.textContent = c;
+        if (j !== 3) td.className = "num";
+        tr.append(td);
+      });
+      tbody.append(tr);
+    });
+  }
+}

@@ -1,0 +1,78 @@
+// Small helpers shared by the views.
+
+export const $ = (sel, root = document) => root.querySelector(sel);
+
+export class ApiError extends Error {
+  constructor(status, detail, body) {
+    super(detail);
+    this.status = status;
+    this.detail = detail;
+    this.body = body;
+  }
+}
+
+/** The server's own wording of an error body: `detail` when JSON, else the text. */
+export function detailOf(text, status) {
+  if (text) {
+    try {
+      const j = JSON.parse(text);
+      if (j && typeof j.detail === "string") return j.detail;
+      if (j && j.detail !== undefined) {
+        if (Array.isArray(j.detail)) {
+          return j.detail.map((d) => (d && d.msg ? `${(d.loc || []).join(".")}: ${d.msg}` : JSON.stringify(d))).join("\n");
+        }
+        return JSON.stringify(j.detail);
+      }
+      if (j && typeof j.error === "string") return j.error;
+    } catch { /* not JSON: the text itself */ }
+    return text;
+  }
+  return `HTTP ${status}`;
+}
+
+export async function api(method, path, body) {
+  const init = { method, headers: {} };
+  if (body !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  let res;
+  try {
+    res = await fetch(path, init);
+  } catch (err) {
+    throw new ApiError(0, `network error: ${err.message}`, "");
+  }
+  const text = await res.text();
+  if (!res.ok) throw new ApiError(res.status, detailOf(text, res.status), text);
+  return text ? JSON.parse(text) : null;
+}
+
+export function errorText(err) {
+  if (err instanceof ApiError) return err.detail;
+  return err && err.message ? err.message : String(err);
+}
+
+export function setConn(kind, text) {
+  const el = $("#conn");
+  el.className = `conn ${kind}`;
+  const t = $("#conn-text");
+  if (t.textContent !== text) t.textContent = text;
+}
+
+const CHANNEL_NAMES = {
+  v: "velocity (v)",
+  p_a: "chamber A pressure (p_a)",
+  p_b: "chamber B pressure (p_b)",
+  p_s: "supply pressure (p_s)",
+  xv: "position / velocity (xv)",
+  x: "position (x)",
+};
+
+export function channelName(ch) { return CHANNEL_NAMES[ch] || String(ch); }
+
+export function fmtNum(v, digits = 4) {
+  if (v === null || v === undefined || !Number.isFinite(v)) return "–";
+  const a = Math.abs(v);
+  if (a !== 0 && (a >= 1e5 || a < 1e-3)) return v.toExponential(digits - 1);
+  return Number(v.toPrecision(digits)).toString();
+}
