@@ -119,3 +119,10 @@ def test_nan_and_non_increasing_time_are_dropped_with_a_warning(tmp_path):
     result = analyze_file(str(path)).result
     assert result["samples"] == 1998
     assert any("non" in w or "NaN" in w or "nan" in w for w in result["warnings"])
+
+
+def test_file_cut_before_its_first_message_says_truncated(fault_recording, tmp_path):
+    cut = tmp_path / "stub.mcap"
+    cut.write_bytes(fault_recording.read_bytes()[:300])
+    proc = cli("analyze", str(cut))
+    assert proc.returncode != 0 and "truncated" in proc.stderr and "Traceback" not in proc.stderr

@@ -147,6 +147,9 @@ def make_plan(recording: Recording, channel_map: dict[str, str]) -> Plan:
     for name, target in cmap.items():
         sources[name] = _resolve(recording, peek, name, target)
     missing = missing_fields(list(sources) + (["t"] if cmap else []))
+    if missing and not topics and recording._scan.damaged_at is not None:
+        raise RecordingError(path, f"{damage_text(recording._scan)}, before its first message; "
+                             "nothing can be read (re-record or re-export the file)")
     if missing:
         raise MissingChannelError(path, missing, peek.found())
     primary = sources["u"][0]
