@@ -126,3 +126,23 @@ def test_file_cut_before_its_first_message_says_truncated(fault_recording, tmp_p
     cut.write_bytes(fault_recording.read_bytes()[:300])
     proc = cli("analyze", str(cut))
     assert proc.returncode != 0 and "truncated" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_calibration_on_a_healthy_recording(tmp_path):
+    from hydrofdi import recording
+    from hydrofdi.model.commands import parse_command
+    from hydrofdi.model.faults import parse_fault
+    from hydrofdi.model.params import preset
+    from hydrofdi.model.simulate import simulate
+    params = preset("thesis-sim", noise_v_m_s=0.002, noise_p_pa=2e4)
+    command = parse_command("square:0.3:2.1577:0.4635")
+    healthy, short = tmp_path / "healthy.mcap", tmp_path / "short.mcap"
+    recording.save(simulate(params, command, [], 12.0, seed=1), healthy)
+    recording.save(simulate(params, command, [parse_fault("friction:5@1.5")], 3.0, seed=2), short)
+    result = json.loads(cli("analyze", str(short), "--json", "--calibration", str(healthy)).stdout)
+    assert result["calibration"]["source"] == "recording"
+    assert result["detections"] and 1.5 <= result["detections"][0]["t_s"] <= 3.0
+    rig_only = tmp_path / "x_only.mcap"
+    recording.save(simulate(params.replace(channels=("u", "x")), command, [], 3.0), rig_only)
+    proc = cli("analyze", str(rig_only), "--calibration", str(healthy))
+    assert proc.returncode == 2 and "same channels" in proc.stderr

@@ -115,7 +115,7 @@ def test_noise_free_recording_calibrates_with_a_floor_and_says_so():
     params = preset("thesis-sim")
     monitor, detections = run_monitor(params, parse_command("square:0.3:2.1577:0.4635"),
                                       [Fault("supply-pressure", 1.3, 12.0)], 14.0)
-    assert any("sigma_floor" in w or "constant" in w for w in monitor.warnings)
+    assert any("noise-free" in w and "floored" in w for w in monitor.warnings)
     assert detections and 12.0 <= detections[0]["t_s"] <= 14.0
 
 

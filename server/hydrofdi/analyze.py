@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from hydrofdi.errors import ParameterError
 from hydrofdi.io import open_recording
 from hydrofdi.model.params import Params, preset as load_preset
 from hydrofdi.pipeline import Frame, Monitor
@@ -69,8 +70,13 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     monitor = Monitor(params, detector or "monitor", options, calibration_s=calibration_s,
                       restart_thesis_chart=False)
     if calibration_path is not None:
-        healthy = open_recording(calibration_path, channel_map=channel_map).read_all()
-        monitor.calibrate_from(healthy)
+        healthy_recording = open_recording(calibration_path, channel_map=channel_map)
+        if healthy_recording.channels != recording.channels:
+            raise ParameterError("calibration", calibration_path,
+                                 f"a healthy recording with the same channels as {path} "
+                                 f"({', '.join(recording.channels)}); it has "
+                                 f"{', '.join(healthy_recording.channels)}")
+        monitor.calibrate_from(healthy_recording.read_all())
     elif recording.message_count is not None and monitor.detector != "thesis-sprt":
         if recording.message_count / params.sample_rate_hz < monitor.startup_s + calibration_s:
             monitor.channels = tuple(recording.channels)

@@ -194,13 +194,21 @@ class Monitor:
             self._build_detectors()
 
     def calibrate_from(self, samples: dict[str, np.ndarray]) -> None:
-        """Calibrate from a healthy recording's samples instead of this stream's start."""
-        probe = Monitor(self.params, "monitor", None, math.inf, self.startup_s,
+        """Calibrate on a healthy recording's samples instead of this stream's start.
+
+        The stream must then carry the same channels as the healthy recording.
+        """
+        probe = Monitor(self.params, "monitor", None, 1e12, self.startup_s,
                         initial_estimate=self.initial_estimate, nonlinearity_at=self.nonlinearity_at)
         probe.process(samples)
-        if not probe._cal_buffer or len(probe._cal_buffer.get("u", [])) == 0:
-            raise ParameterError("calibration", "recording", f"longer than startup_s={self.startup_s} s")
-        self._fit(probe._cal_buffer, probe.params.sample_rate_hz)
+        if len(probe._cal_buffer.get("u", ())) == 0:
+            raise ParameterError("calibration", "recording",
+                                 f"a healthy recording longer than startup_s = {self.startup_s} s")
+        self.channels = probe.channels
+        self._start_stream()
+        self._fit(probe._cal_buffer, self.params.sample_rate_hz)
+        for cal in self.calibrations.values():
+            cal.source = "recording"
 
     def restart_observer(self) -> None:
         """The rig jumped (a looped simulation or replay starting over): restart the
@@ -399,7 +407,6 @@ class Monitor:
                              for name in self.generator.names}
         self._healthy = healthy
         self._build_detectors()
-        self.warnings.extend(w for c in self.calibrations.values() for w in c.warnings)
 
     def finish_short(self) -> None:
         """For a recording too short to calibrate on: calibrate on a simulated healthy
@@ -429,12 +436,17 @@ class Monitor:
             f"so the detectors were calibrated on a simulated healthy run of {self.params.name} with its "
             "sensor noise, not on this rig (give a healthy recording with --calibration to calibrate properly)")
 
+    def _warn(self, text: str) -> None:
+        if text not in self.warnings:
+            self.warnings.append(text)
+
     def _build_detectors(self) -> None:
         """Fresh detectors per channel, thresholds hardened on the healthy data if any."""
         healthy = self._healthy
         self._blocks, self._block_last = {}, {}
         if self.detector == "monitor":
             rate = self.params.sample_rate_hz
+            noise_free: list[str] = []
             for name, cal in self.calibrations.items():
                 if healthy is not None:
                     e = healthy[name] - cal.baseline.predict(healthy["u"], healthy["velocity"])
@@ -444,16 +456,24 @@ class Monitor:
                                             self.options["margin"], self.options["block_s"])
                 self._blocks[name] = block.BlockChannel(bc)
                 self.thresholds[name] = [(bc.h, bc.h)]
+                if healthy is not None and bc.calibration_max_rms < 1e-3 * block.FLOORS[name][1]:
+                    noise_free.append(f"{name} (floor {bc.mean_allowance:.3g})")
                 data_driven = bc.mean_allowance > block.FLOORS[name][0]
                 if data_driven and bc.ljung_box_pvalue is not None and bc.ljung_box_pvalue < 0.01:
-                    self.warnings.append(
+                    self._warn(
                         f"{name}: calibration block means are not white (Ljung-Box p = "
                         f"{bc.ljung_box_pvalue:.2g}); the allowance of {bc.mean_allowance:.3g} carries "
                         "the false-alarm protection")
+            if noise_free:
+                self._warn("the calibration residual is (nearly) noise-free, so its spread cannot set "
+                           "the allowances; they are floored at the model uncertainty: "
+                           + ", ".join(noise_free))
             if self._state == "calibrating":
                 self._state, self._since = "normal", None
             return
         for name, cal in self.calibrations.items():
+            for warning in cal.warnings:
+                self._warn(warning)
             detectors = make_detectors(self.detector, self.options, self.params.sample_rate_hz)
             if healthy is not None:
                 z = cal.standardise(cal.calibration.prewhitener(), healthy["u"], healthy["velocity"],
