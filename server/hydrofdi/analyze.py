@@ -17,7 +17,8 @@ import numpy as np
 from hydrofdi.errors import ParameterError
 from hydrofdi.io import open_recording
 from hydrofdi.model.params import Params, preset as load_preset
-from hydrofdi.pipeline import Frame, Monitor
+from hydrofdi.frame import Frame
+from hydrofdi.pipeline import Monitor
 
 BATCH_SAMPLES = 65536
 # Metadata keys our simulator writes that are not model parameters.

@@ -33,101 +33,23 @@ analysis runs it once over the whole recording, exactly as written.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydrofdi import block
-from hydrofdi.channel_detector import (
-    ChannelCalibration, calibrate_channel, harden_thresholds, make_detectors,
-)
+from hydrofdi.channel_detector import ChannelCalibration, calibrate_channel
 from hydrofdi.detect import DetectorTrace, ThesisSPRT
+from hydrofdi.detection import BlockDetection, SampleDetection
 from hydrofdi.errors import ParameterError
+from hydrofdi.frame import Frame
 from hydrofdi.model.params import Params
+from hydrofdi.options import DETECTOR_NAMES, detector_options, thesis_options
 from hydrofdi.residuals import ResidualGenerator
 from hydrofdi.settle import MIN_SETTLED_FRACTION, SettleTracker
 from hydrofdi.validate import DROP_REASONS, FIELDS, as_arrays, clean
 
-DETECTOR_NAMES = ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
-CALIBRATED_OPTIONS = {"false_alarms_per_hour": 0.1, "shift": 1.0, "variance_ratio": 4.0, "clip": 4.0}
-MONITOR_OPTIONS = {"false_alarms_per_hour": 0.1, "margin": block.MARGIN, "block_s": block.BLOCK_S}
-THESIS_OPTIONS = ("alpha", "beta", "sigma", "theta0", "theta1")
 THESIS_SEGMENT_S = 2.0  # live thesis chart: one thesis-length run after another
 SIGMA_FLOORS = {"v": 1e-4, "p_a": 2e3, "p_b": 2e3, "p_s": 2e3, "xv": 2e-5}
 
-
-def thesis_options(params: Params) -> dict:
-    return {"alpha": params.sprt_alpha, "beta": params.sprt_beta, "sigma": params.sprt_sigma,
-            "theta0": params.sprt_theta0, "theta1": params.sprt_theta1}
-
-
-def detector_options(name: str, options: dict | None, params: Params) -> dict:
-    """Validated options of detector ``name``, defaults filled in."""
-    if name not in DETECTOR_NAMES:
-        raise ParameterError("detector", name, f"one of {', '.join(DETECTOR_NAMES)}")
-    defaults = (thesis_options(params) if name == "thesis-sprt" else
-                dict(MONITOR_OPTIONS) if name == "monitor" else dict(CALIBRATED_OPTIONS))
-    merged = dict(defaults)
-    for key, value in (options or {}).items():
-        if key not in defaults:
-            raise ParameterError(key, value, f"an option of {name}: {', '.join(defaults)}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ParameterError(key, value, "a finite number")
-        merged[key] = float(value)
-    if name == "thesis-sprt":
-        ThesisSPRT(**merged)  # validates alpha, beta, sigma, theta0 != theta1
-    elif name == "monitor":
-        for key in merged:
-            if merged[key] <= 0:
-                raise ParameterError(key, merged[key], "a number > 0")
-    else:
-        for key in ("false_alarms_per_hour", "shift", "clip"):
-            if merged[key] <= 0:
-                raise ParameterError(key, merged[key], "a number > 0")
-        if merged["variance_ratio"] <= 1:
-            raise ParameterError("variance_ratio", merged["variance_ratio"], "a ratio > 1")
-        make_detectors(name, merged, params.sample_rate_hz)  # validates the rest
-    return merged
-
-
-@dataclass
-class Frame:
-    """What one batch produced; arrays are per accepted sample."""
-
-    t_s: np.ndarray
-    u_v: np.ndarray
-    measured: dict[str, np.ndarray]  # v (or its estimate), p_a, p_b where recorded
-    observed: dict[str, np.ndarray]  # v, p_a, p_b, x_sp from the observer
-    residuals: dict[str, np.ndarray]
-    residual_sum: np.ndarray
-    line_lower: np.ndarray
-    line_upper: np.ndarray
-    statistic: np.ndarray
-    threshold: np.ndarray
-    alarm: np.ndarray
-    fired: list[str]  # per sample: the channel whose detector leads ("" when calibrating)
-    state: list[str]
-    events: list[dict] = field(default_factory=list)
-    dropped: dict[str, int] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
-    def to_json(self) -> dict:
-        """A JSON-ready dict (NaN -> None) for WebSocket frames."""
-        def listed(a: np.ndarray) -> list:
-            return [None if not math.isfinite(x) else x for x in a.tolist()]
-
-        out = {"t": self.t_s.tolist(), "u": self.u_v.tolist()}
-        for name in ("v", "p_a", "p_b"):
-            out[f"{name}_measured"] = listed(self.measured[name]) if name in self.measured else None
-            out[f"{name}_observed"] = listed(self.observed[name])
-        out.update(residual=listed(self.residuals["v"]), residual_sum=listed(self.residual_sum),
-                   line_lower=listed(self.line_lower), line_upper=listed(self.line_upper),
-                   statistic=listed(self.statistic), threshold=listed(self.threshold),
-                   alarm=self.alarm.tolist(), channel=self.fired, decision=self.state,
-                   events=self.events, dropped=self.dropped)
-        return out
 
 
 class Monitor:
@@ -183,10 +105,7 @@ class Monitor:
         thesis = self.options if name == "thesis-sprt" else thesis_options(self.params)
         self._thesis = ThesisSPRT(**thesis)
         self._thesis_segment = -1
-        self._channel_detectors: dict[str, list] = {}
-        self._blocks: dict[str, block.BlockChannel] = {}
-        self._whiteners: dict[str, object] = {}
-        self.thresholds: dict[str, list[tuple[float, float]]] = {}
+        self._detection: BlockDetection | SampleDetection | None = None
         if name == "thesis-sprt":
             if self._state == "calibrating":
                 self._state, self._since = "normal", None
@@ -218,8 +137,8 @@ class Monitor:
         self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
                                            self.nonlinearity_at)
         self._pause_until_t = self._last_t + self.startup_s
-        for channel in self._blocks.values():
-            channel.drop_partial_block()
+        if self._detection is not None:
+            self._detection.restart()
 
     def _start_stream(self) -> None:
         self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
@@ -237,7 +156,7 @@ class Monitor:
         for key, value in counts.items():
             self.dropped[key] += value
         if not len(kept.get("t", ())):
-            return self._empty_frame(counts)
+            return Frame.empty(counts)
         t = kept["t"]
         self._last_t = float(t[-1])
         if self._t0 is None:
@@ -297,80 +216,7 @@ class Monitor:
             return (np.r_[stat[:start], np.full(n - start, self._last_stat)],
                     np.r_[threshold[:start], np.full(n - start, self._last_threshold)], alarm,
                     fired[:start] + held)
-        if self.detector == "monitor":
-            return self._detect_blocks(res, idx, start, n)
-        ratios, stats, thresholds, alarms, names = [], [], [], [], []
-        for name, detectors in self._channel_detectors.items():
-            z = self.calibrations[name].standardise(self._whiteners[name], res.u_v[idx],
-                                                    res.velocity_m_s[idx], res.residuals[name][idx],
-                                                    self.options["clip"])
-            for det in detectors:
-                trace = det.run(z)
-                stats.append(trace.statistic)
-                thresholds.append(trace.upper)
-                alarms.append(trace.alarm)
-                ratios.append(trace.statistic / trace.upper)
-                names.append(name)
-        cols = np.arange(len(idx))
-        lead = np.argmax(np.vstack(ratios), axis=0)
-        any_alarm = np.vstack(alarms)
-        alarm[idx] = any_alarm.any(axis=0)
-        # The channel that fired: the first alarming detector, else the leading one.
-        lead = np.where(alarm[idx], np.argmax(any_alarm, axis=0), lead)
-        # Unsettled samples hold the last settled values (the detectors pause there).
-        holder = np.maximum.accumulate(np.where(settled[start:], np.arange(n - start), -1))
-        have = holder >= 0
-        pos = np.searchsorted(idx, start + holder[have])
-        stat[start:][have] = np.vstack(stats)[lead, cols][pos]
-        threshold[start:][have] = np.vstack(thresholds)[lead, cols][pos]
-        threshold[start:][~have] = self._last_threshold
-        names_at = [names[i] for i in lead]
-        for j, p in zip(np.flatnonzero(have).tolist(), pos.tolist()):
-            fired[start + j] = names_at[p]
-        return stat, threshold, alarm, fired
-
-    def _detect_blocks(self, res, idx, start, n):
-        """The default monitor: block CUSUMs per channel (block.py); statistic and
-        threshold in allowance units, held between block ends."""
-        stat = np.zeros(n)
-        threshold = np.full(n, np.nan)
-        alarm = np.zeros(n, bool)
-        fired = [""] * n
-        offset = self.samples - n  # global index of this batch's first sample
-        ends_all, stat_all, alarm_all, names = [], [], [], []
-        for name, channel in self._blocks.items():
-            cal = self.calibrations[name]
-            e = res.residuals[name][idx] - cal.baseline.predict(res.u_v[idx], res.velocity_m_s[idx])
-            ends, s, a, _ = channel.run(e, idx + offset)  # global indices across batches
-            ends_all.append(ends - offset)
-            stat_all.append(s / channel.calibration.h)
-            alarm_all.append(a)
-            names.append(name)
-        h = 1.0
-        best = np.zeros(n)
-        for name, ends, s, a in zip(names, ends_all, stat_all, alarm_all):
-            for j, value in zip(ends[a].tolist(), s[a].tolist()):
-                alarm[j] = True
-                if value > best[j]:  # several channels at once: name the strongest
-                    best[j], fired[j] = value, name
-        # Hold each channel's last block statistic between block ends; report the largest.
-        per_channel = np.zeros((len(names), n))
-        for row, (name, ends, s) in enumerate(zip(names, ends_all, stat_all)):
-            holder = np.full(n, -1)
-            holder[ends] = np.arange(len(ends))
-            holder = np.maximum.accumulate(holder)
-            before = self._block_last.get(name, 0.0)
-            per_channel[row] = np.where(holder >= 0, s[np.maximum(holder, 0)] if len(s) else 0.0, before)
-            if len(s):
-                self._block_last[name] = float(s[-1])
-        if len(names):
-            lead = np.argmax(per_channel, axis=0)
-            stat = per_channel[lead, np.arange(n)]
-            for j in range(n):
-                if not fired[j]:
-                    fired[j] = names[lead[j]] if j >= start else ""
-        threshold[start:] = h
-        return stat, threshold, alarm, fired
+        return self._detection.run(res, idx, start, self.samples - n)
 
     def _collect(self, res, settled) -> int:
         """Buffer calibration data; calibrate once enough has arrived. Returns the
@@ -442,47 +288,11 @@ class Monitor:
 
     def _build_detectors(self) -> None:
         """Fresh detectors per channel, thresholds hardened on the healthy data if any."""
-        healthy = self._healthy
-        self._blocks, self._block_last = {}, {}
-        if self.detector == "monitor":
-            rate = self.params.sample_rate_hz
-            noise_free: list[str] = []
-            for name, cal in self.calibrations.items():
-                if healthy is not None:
-                    e = healthy[name] - cal.baseline.predict(healthy["u"], healthy["velocity"])
-                else:
-                    e = np.zeros(0)
-                bc = block.calibrate_blocks(name, e, rate, self.options["false_alarms_per_hour"],
-                                            self.options["margin"], self.options["block_s"])
-                self._blocks[name] = block.BlockChannel(bc)
-                self.thresholds[name] = [(bc.h, bc.h)]
-                if healthy is not None and bc.calibration_max_rms < 1e-3 * block.FLOORS[name][1]:
-                    noise_free.append(f"{name} (floor {bc.mean_allowance:.3g})")
-                data_driven = bc.mean_allowance > block.FLOORS[name][0]
-                if data_driven and bc.ljung_box_pvalue is not None and bc.ljung_box_pvalue < 0.01:
-                    self._warn(
-                        f"{name}: calibration block means are not white (Ljung-Box p = "
-                        f"{bc.ljung_box_pvalue:.2g}); the allowance of {bc.mean_allowance:.3g} carries "
-                        "the false-alarm protection")
-            if noise_free:
-                self._warn("the calibration residual is (nearly) noise-free, so its spread cannot set "
-                           "the allowances; they are floored at the model uncertainty: "
-                           + ", ".join(noise_free))
-            if self._state == "calibrating":
-                self._state, self._since = "normal", None
-            return
-        for name, cal in self.calibrations.items():
-            for warning in cal.warnings:
-                self._warn(warning)
-            detectors = make_detectors(self.detector, self.options, self.params.sample_rate_hz)
-            if healthy is not None:
-                z = cal.standardise(cal.calibration.prewhitener(), healthy["u"], healthy["velocity"],
-                                    healthy[name], self.options["clip"])
-                self.thresholds[name] = harden_thresholds(detectors, z)
-            else:
-                self.thresholds[name] = [(d.threshold, d.threshold) for d in detectors]
-            self._channel_detectors[name] = detectors
-            self._whiteners[name] = cal.calibration.prewhitener()
+        kind = BlockDetection if self.detector == "monitor" else SampleDetection
+        args = (self.calibrations, self._healthy, self.options, self.params.sample_rate_hz)
+        self._detection = kind(*args) if kind is BlockDetection else kind(self.detector, *args)
+        for warning in self._detection.warnings:
+            self._warn(warning)
         if self._state == "calibrating":
             self._state, self._since = "normal", None
 
@@ -533,12 +343,11 @@ class Monitor:
     def calibration_summary(self) -> dict:
         return {"source": next(iter(self.calibrations.values())).source if self.calibrations else None,
                 "startup_s": self.startup_s, "calibration_s": self.calibration_s,
-                "channels": {name: {**cal.to_dict(), "thresholds": [
-                    {"h_theory": a, "h": b} for a, b in self.thresholds.get(name, [])],
-                    **({"blocks": self._blocks[name].calibration.to_dict()} if name in self._blocks else {})}
-                    for name, cal in self.calibrations.items()}}
+                "channels": {name: self._channel_summary(name, cal)
+                             for name, cal in self.calibrations.items()}}
 
-    def _empty_frame(self, counts) -> Frame:
-        e = np.empty(0)
-        return Frame(e, e, {}, {"v": e, "p_a": e, "p_b": e, "x_sp": e}, {"v": e}, e, e, e, e, e,
-                     np.empty(0, bool), [], [], [], counts)
+    def _channel_summary(self, name: str, cal: ChannelCalibration) -> dict:
+        if self._detection is None:
+            return cal.to_dict()
+        thresholds = [{"h_theory": a, "h": b} for a, b in self._detection.thresholds.get(name, [])]
+        return {**cal.to_dict(), "thresholds": thresholds, **self._detection.summary(name)}

@@ -29,7 +29,8 @@ from hydrofdi.detect import ThesisSPRT
 from hydrofdi.model.scenarios import Scenario, list_scenarios
 from hydrofdi.model.simulate import simulate
 from hydrofdi.observe.observer import plant_initial_estimate, thesis_initial_estimate
-from hydrofdi.pipeline import Monitor, thesis_options
+from hydrofdi.options import thesis_options
+from hydrofdi.pipeline import Monitor
 from hydrofdi.residuals import ResidualGenerator
 
 

@@ -21,7 +21,8 @@ from hydrofdi.errors import HydroFDIError
 from hydrofdi.io import RecordingWriter
 from hydrofdi.live.frames import History, merge
 from hydrofdi.model.params import Params
-from hydrofdi.pipeline import Frame, Monitor
+from hydrofdi.frame import Frame
+from hydrofdi.pipeline import Monitor
 from hydrofdi.validate import as_arrays, clean
 
 log = logging.getLogger("hydrofdi.live")
