@@ -124,8 +124,8 @@ class BlockChannel:
         block; ``statistic`` is max(g_mean, g_rms) in allowance units and
         ``which`` says which statistic leads ("mean" or "rms").
         """
-        e = np.r_[self._pending, e]
-        index = np.r_[self._pending_index, index]
+        e = np.concatenate((self._pending, e))
+        index = np.concatenate((self._pending_index, index))
         size = self.calibration.samples_per_block
         n = len(e) // size
         self._pending, self._pending_index = e[n * size:], index[n * size:]

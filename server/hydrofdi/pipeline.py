@@ -83,7 +83,8 @@ class Monitor:
         self.restart_thesis_chart = restart_thesis_chart
         self.warnings: list[str] = []
         self.dropped = dict.fromkeys(DROP_REASONS, 0)
-        self.samples = 0
+        self.samples = 0  # processed (the index of the next sample in results)
+        self.accepted = 0  # passed validation (processed or waiting for the next tick)
         self.channels: tuple[str, ...] | None = None
         self.generator: ResidualGenerator | None = None
         self.calibrations: dict[str, ChannelCalibration] = {}
@@ -148,6 +149,15 @@ class Monitor:
     # --- processing ----------------------------------------------------------------
     def process(self, batch: dict) -> Frame:
         """Validate, generate residuals, detect; returns the frame of accepted samples."""
+        kept, counts = self.accept(batch)
+        return self.process_accepted(kept, counts)
+
+    def accept(self, batch: dict) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+        """Validate a batch only (the contract's drop rules, counted in the state).
+
+        Returns the kept samples, to be passed, in order, to :meth:`process_accepted`
+        (a live ingest acknowledges at once and processes once a frame tick).
+        """
         arrays, n = as_arrays(batch)
         if self.channels is None and n:
             self.channels = tuple(k for k in FIELDS if k in arrays)
@@ -155,10 +165,17 @@ class Monitor:
         kept, counts = clean(arrays, n, self._last_t, self.channels)
         for key, value in counts.items():
             self.dropped[key] += value
+        if len(kept.get("t", ())):
+            self._last_t = float(kept["t"][-1])
+            self.accepted += len(kept["t"])
+        return kept, counts
+
+    def process_accepted(self, kept: dict[str, np.ndarray], counts: dict[str, int] | None = None) -> Frame:
+        """Residuals and detection for samples that :meth:`accept` kept."""
+        counts = counts if counts is not None else dict.fromkeys(DROP_REASONS, 0)
         if not len(kept.get("t", ())):
             return Frame.empty(counts)
         t = kept["t"]
-        self._last_t = float(t[-1])
         if self._t0 is None:
             self._t0 = float(t[0])
         res = self.generator.run(kept)
@@ -213,8 +230,8 @@ class Monitor:
         idx = start + np.flatnonzero(settled[start:])
         if start >= n or not len(idx):  # nothing settled: hold what was shown last
             held = [self._last_fired] * (n - start)
-            return (np.r_[stat[:start], np.full(n - start, self._last_stat)],
-                    np.r_[threshold[:start], np.full(n - start, self._last_threshold)], alarm,
+            return (np.concatenate((stat[:start], np.full(n - start, self._last_stat))),
+                    np.concatenate((threshold[:start], np.full(n - start, self._last_threshold))), alarm,
                     fired[:start] + held)
         return self._detection.run(res, idx, start, self.samples - n)
 
@@ -338,7 +355,7 @@ class Monitor:
                 "threshold": None if not math.isfinite(self._last_threshold) else self._last_threshold,
                 "channel": (self._fault_channel if self._state == "fault" else self._last_fired) or None,
                 "last_t_s": None if self._last_t == -math.inf else self._last_t,
-                "samples": self.samples, "dropped": dict(self.dropped)}
+                "samples": self.accepted, "dropped": dict(self.dropped)}
 
     def calibration_summary(self) -> dict:
         return {"source": next(iter(self.calibrations.values())).source if self.calibrations else None,

@@ -100,16 +100,16 @@ class ResidualGenerator:
         """Δx over the window minus ∫v dt over the same window (trapezoid)."""
         prev_t = self._hist_t[-1:] if len(self._hist_t) else t[:1]
         prev_v = np.array([self._last_v if self._last_v is not None else v[0]])
-        steps = 0.5 * (np.r_[prev_v, v[:-1]] + v) * np.diff(np.r_[prev_t, t])
+        steps = 0.5 * (np.concatenate((prev_v, v[:-1])) + v) * np.diff(np.concatenate((prev_t, t)))
         integral = self._integral + np.cumsum(steps)
-        all_x = np.r_[self._hist_x, x]
-        all_i = np.r_[self._hist_integral, integral]
+        all_x = np.concatenate((self._hist_x, x))
+        all_i = np.concatenate((self._hist_integral, integral))
         n_hist = len(self._hist_x)
         idx = np.arange(n_hist, n_hist + len(x))
         back = np.maximum(idx - self._window, 0)
         out = (all_x[idx] - all_x[back]) - (all_i[idx] - all_i[back])
         keep = self._window
-        self._hist_t = np.r_[self._hist_t, t][-keep:]
+        self._hist_t = np.concatenate((self._hist_t, t))[-keep:]
         self._hist_x = all_x[-keep:]
         self._hist_integral = all_i[-keep:]
         self._integral = float(integral[-1]) if len(integral) else self._integral

@@ -37,13 +37,13 @@ class SettleTracker:
         if n == 0:
             return np.zeros(0, bool)
         previous = u_v[0] if self._last_u is None else self._last_u
-        jumps = np.abs(np.diff(np.r_[previous, u_v])) > self.jump_v
+        jumps = np.abs(np.diff(np.concatenate(([previous], u_v)))) > self.jump_v
         events = jumps
         if x_m is not None:
             tol = STOP_TOLERANCE * self.stroke_m
             events = events | (x_m <= tol) | (x_m >= self.stroke_m - tol)
         event_t = np.where(events, t_s, -np.inf)
-        last = np.maximum.accumulate(np.r_[self._last_event_t, event_t])[1:]
+        last = np.maximum.accumulate(np.concatenate(([self._last_event_t], event_t)))[1:]
         self._last_u = float(u_v[-1])
         self._last_event_t = float(last[-1])
         if not self.enabled:

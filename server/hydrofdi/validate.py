@@ -46,7 +46,7 @@ def _column(values: object, n: int) -> np.ndarray:
     if column.ndim != 1:
         return np.full(n, np.nan)
     if len(column) != n:
-        column = np.r_[column[:n], np.full(max(0, n - len(column)), np.nan)]
+        column = np.concatenate((column[:n], np.full(max(0, n - len(column)), np.nan)))
     return column
 
 
@@ -81,7 +81,7 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
     if keep.any():
         t = arrays["t"]
         idx = np.flatnonzero(keep)
-        running_max = np.maximum.accumulate(np.r_[last_t_s, t[idx]])[:-1]
+        running_max = np.maximum.accumulate(np.concatenate(([last_t_s], t[idx])))[:-1]
         late = t[idx] <= running_max
         counts["non_increasing_t"] = int(late.sum())
         keep[idx[late]] = False

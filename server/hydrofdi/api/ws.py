@@ -162,8 +162,8 @@ async def ingest_socket(websocket: WebSocket, stream_id: str, token: str | None 
                 await _send(websocket, orjson.dumps({"type": "error", "detail": str(error)}).decode())
                 await _close(websocket, 1008, "refused: see the error message")
                 return
-            frame = stream.feed(data)
-            await _send(websocket, _ack(len(frame), frame.dropped))
+            accepted, dropped = stream.ingest(data)
+            await _send(websocket, _ack(accepted, dropped))
     except (TimeoutError, *SEND_ERRORS):
         return
 

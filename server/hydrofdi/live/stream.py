@@ -78,6 +78,7 @@ class Stream:
         self.history = History(history_s, max_samples=int(2 * history_s * self.params.sample_rate_hz))
         self.viewers: set[Viewer] = set()
         self._pending: list[dict] = []
+        self._accepted: list[dict[str, np.ndarray]] = []  # ingested, not yet processed
 
     # ---------------------------------------------------------------- describing
     def info(self) -> dict:
@@ -105,8 +106,33 @@ class Stream:
                 self._record(self.recorder, kept)
         return frame
 
+    def ingest(self, batch: dict) -> tuple[int, dict[str, int]]:
+        """A pushed batch: validated now (for the ack), processed at the next flush.
+
+        Coalescing pushes per frame tick costs one monitor call per tick instead
+        of one per message (a sample at a time at 1 kHz: ~0.2 ms each).
+        Returns the accepted count and the drop counts of this batch.
+        """
+        kept, counts = self.monitor.accept(batch)
+        n = len(kept.get("t", ()))
+        if n:
+            self._accepted.append(kept)
+        return n, counts
+
+    def _process_accepted(self) -> None:
+        parts, self._accepted = self._accepted, []
+        if not parts:
+            return
+        kept = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        frame = self.monitor.process_accepted(kept)
+        if len(frame):
+            self._pending.append(frame.to_json())
+            if self.recorder is not None:
+                self._record(self.recorder, kept)
+
     def flush(self) -> None:
         """Send every viewer what was fed since the last flush (nothing if no sample came)."""
+        self._process_accepted()
         frames, self._pending = self._pending, []
         if not frames:
             return
