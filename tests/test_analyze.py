@@ -146,3 +146,13 @@ def test_calibration_on_a_healthy_recording(tmp_path):
     recording.save(simulate(params.replace(channels=("u", "x")), command, [], 3.0), rig_only)
     proc = cli("analyze", str(rig_only), "--calibration", str(healthy))
     assert proc.returncode == 2 and "same channels" in proc.stderr
+
+
+def test_every_detector_runs_from_the_cli(fault_recording):
+    for name in ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt"):
+        proc = cli("analyze", str(fault_recording), "--json", "--detector", name)
+        assert proc.returncode == 0, (name, proc.stderr)
+        result = json.loads(proc.stdout)  # strict JSON: no NaN or Infinity
+        assert result["detector"]["name"] == name
+        if name != "thesis-sprt":  # the thesis test as written never fires on m/s residuals
+            assert result["detections"] and 12.0 <= result["detections"][0]["t_s"] <= 14.0, name

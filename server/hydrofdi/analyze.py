@@ -91,11 +91,24 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
         _prepare_short(monitor)
         frames = _run(monitor, recording, progress)
     warnings = recording.warnings + warnings + monitor.warnings
-    result = _summary(monitor, frames, params, recording, warnings)
+    result = json_safe(_summary(monitor, frames, params, recording, warnings))
     traces = _traces(frames) if keep_traces else {}
     if progress:
         progress(1.0)
     return Analysis(result, traces)
+
+
+def json_safe(value):
+    """``value`` with every NaN or infinity replaced by None (JSON has neither)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    return value
 
 
 def _prepare_short(monitor: Monitor) -> None:
