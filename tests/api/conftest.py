@@ -10,7 +10,7 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
-from apiserver import (
+from server_process import (
     MAX_UPLOAD_MB,
     SPEED,
     Server,

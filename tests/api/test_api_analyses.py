@@ -8,7 +8,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from apiserver import MAX_UPLOAD_MB, Server, start_server, stop_server
+from server_process import MAX_UPLOAD_MB, Server, start_server, stop_server
 from hydrofdi.analyze import analyze_file
 from hydrofdi.io import write_recording
 from hydrofdi.live.sources import simulate_scenario

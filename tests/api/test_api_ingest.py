@@ -10,7 +10,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from apiserver import Server, start_server, stop_server
+from server_process import Server, start_server, stop_server
 from hydrofdi.io import open_recording
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus

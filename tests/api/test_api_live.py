@@ -12,7 +12,7 @@ import statistics
 import time
 
 import httpx
-from apiserver import DURATION_S, FAULT_OFF_S, FAULT_ON_S, SPEED, Server
+from server_process import DURATION_S, FAULT_OFF_S, FAULT_ON_S, SPEED, Server
 from hydrofdi.api.ws import STALL_S
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 import httpx
-from apiserver import REPO, Server
+from server_process import REPO, Server
 
 URL = re.compile(r"""(?:src|href|url)\s*[=:]\s*["']([^"']+)["']""")
 

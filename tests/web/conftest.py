@@ -1,7 +1,7 @@
 """Fixtures for the browser tests: the real server in a subprocess, headless Chromium.
 
 The server runs a short copy of the demo scenario (fault moved earlier, just
-after the monitor's 1 s start-up + 10 s calibration) at several times real
+after the monitor's 0.5 s start-up + 10 s calibration) at several times real
 time, so a fault appears within seconds. No request may leave the machine:
 every non-local URL is aborted and recorded, and each test fails if any was.
 """
@@ -9,16 +9,11 @@ every non-local URL is aborted and recorded, and each test fails if any was.
 from __future__ import annotations
 
 import json
-import os
-import socket
-import subprocess
-import sys
-import time
-import urllib.request
 from pathlib import Path
 from urllib.parse import urlparse
 
 import pytest
+from server_process import start_server, stop_server
 
 from web_support import ROOT, SCREENSHOTS, STREAM
 
@@ -29,12 +24,6 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
                  "--disable-component-update", "--disable-sync"]
 
 playwright_sync = pytest.importorskip("playwright.sync_api")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _scenarios(folder: Path) -> None:
@@ -55,44 +44,23 @@ def _scenarios(folder: Path) -> None:
 @pytest.fixture(scope="session")
 def server(tmp_path_factory):
     """Base URL of the real hydrofdi server, started for this session."""
-    pytest.importorskip("hydrofdi.api.serve")
-    data = tmp_path_factory.mktemp("data")
+    tmp = tmp_path_factory.mktemp("server")
     scenarios = tmp_path_factory.mktemp("scenarios")
     _scenarios(scenarios)
-    port = _free_port()
-    env = dict(os.environ, HYDROFDI_DATA_DIR=str(data), HYDROFDI_SCENARIO_DIR=str(scenarios),
-               HYDROFDI_STREAMS=f"sim:{STREAM}@{SPEED:g}", HYDROFDI_RECORD="0")
-    log = open(data / "server.log", "wb")
-    proc = subprocess.Popen(
-        [sys.executable, "-c", f"from hydrofdi.api.serve import run; run(host='127.0.0.1', port={port})"],
-        env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(data))
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while True:
-        if proc.poll() is not None:
-            log.close()
-            pytest.fail(f"server exited: {(data / 'server.log').read_text()[-3000:]}")
-        try:
-            with urllib.request.urlopen(f"{base}/api/health", timeout=1) as r:
-                if json.loads(r.read()).get("status") == "ok":
-                    break
-        except OSError:
-            pass
-        if time.monotonic() > deadline:
-            proc.kill()
-            pytest.fail("server did not answer /api/health within 60 s")
-        time.sleep(0.2)
-    yield base
-    proc.terminate()
+    env = {"HYDROFDI_SCENARIO_DIR": str(scenarios), "HYDROFDI_STREAMS": f"sim:{STREAM}@{SPEED:g}",
+           "HYDROFDI_RECORD": "0"}
     try:
-        proc.wait(10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-    log.close()
+        running = start_server(tmp, env)
+    except RuntimeError as error:
+        pytest.fail(str(error))
+    yield running.url
+    stop_server(running)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
+    """Headless Debian Chromium. Module scope: playwright's sync API keeps an event loop
+    running in this thread while it lives, which would break asyncio.run in later tests."""
     with playwright_sync.sync_playwright() as p:
         exe = "/usr/bin/chromium"
         if not Path(exe).exists():

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import httpx
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 SPEED = 8.0
 MAX_UPLOAD_MB = 8
 FAULT_ON_S, FAULT_OFF_S, DURATION_S = 14.0, 20.0, 30.0
