@@ -148,7 +148,8 @@ class Stream:
                 viewer.offer(event, droppable=False)
 
     def close(self) -> None:
-        """Stop: end every viewer's connection and finish the recording."""
+        """Stop: process what was accepted, end every viewer's connection, finish the recording."""
+        self._process_accepted()
         for viewer in list(self.viewers):
             viewer.end()
         self.viewers.clear()
