@@ -100,12 +100,16 @@ def test_channel_map_reads_foreign_names(tmp_path):
         channel = writer.register_channel("/cyl/state", "json", schema)
         for i in range(3000):
             msg = {"cmd": 0.3 if (i // 1000) % 2 == 0 else -0.3, "enc": {"pos": 0.3, "vel": 0.0}}
-            writer.add_message(channel, i * 1000000, json.dumps(msg).encode(), i * 1000000)
+            writer.add_message(channel, i * 5000000, json.dumps(msg).encode(), i * 5000000)
         writer.finish()
     proc = cli("analyze", str(path), "--json", "--map", "u=/cyl/state.cmd", "--map", "x=/cyl/state.enc.pos",
                "--map", "v=/cyl/state.enc.vel")
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["samples"] == 3000
+    result = json.loads(proc.stdout)
+    assert result["samples"] == 3000
+    # No metadata: the 200 Hz of the file is measured, not the preset's 1000 Hz assumed.
+    assert result["sample_rate_hz"] == pytest.approx(200.0)
+    assert any("measured 200 Hz" in w for w in result["warnings"])
 
 
 def test_nan_and_non_increasing_time_are_dropped_with_a_warning(tmp_path):

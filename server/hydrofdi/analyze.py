@@ -8,6 +8,7 @@ object (see :func:`analyze_file`); :func:`write_results_mcap` and
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
@@ -68,6 +69,8 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     recording = open_recording(path, channel_map=channel_map)
     warnings: list[str] = []
     params = params_for(recording.metadata, preset, warnings)
+    if "sample_rate_hz" not in recording.metadata:
+        params = _with_measured_rate(params, recording, warnings)
     monitor = Monitor(params, detector or "monitor", options, calibration_s=calibration_s,
                       restart_thesis_chart=False)
     if calibration_path is not None:
@@ -109,6 +112,18 @@ def json_safe(value):
     if isinstance(value, np.generic):
         return json_safe(value.item())
     return value
+
+
+def _with_measured_rate(params: Params, recording, warnings: list[str]) -> Params:
+    """A file that does not state its rate: take the median sample interval of its start."""
+    with contextlib.closing(recording.iter_batches(4096)) as batches:
+        first = next(batches, None)
+    if first is None or len(first["t"]) < 3:
+        return params
+    rate = 1.0 / float(np.median(np.diff(first["t"])))
+    warnings.append(f"the file does not state sample_rate_hz; measured {rate:.6g} Hz from its first "
+                    f"{len(first['t'])} samples (the {params.name} preset says {params.sample_rate_hz:g})")
+    return params.replace(sample_rate_hz=rate)
 
 
 def _prepare_short(monitor: Monitor) -> None:
