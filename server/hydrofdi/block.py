@@ -120,9 +120,8 @@ class BlockChannel:
     def run(self, e: np.ndarray, index: np.ndarray):
         """Feed settled residual samples ``e`` (their sample indices ``index``).
 
-        Returns (block_end_index, statistic, alarm, which) for each completed
-        block; ``statistic`` is max(g_mean, g_rms) in allowance units and
-        ``which`` says which statistic leads ("mean" or "rms").
+        Returns (block_end_index, statistic, alarm) for each completed block;
+        ``statistic`` is max(g_mean, g_rms) in allowance units.
         """
         e = np.concatenate((self._pending, e))
         index = np.concatenate((self._pending_index, index))
@@ -130,10 +129,10 @@ class BlockChannel:
         n = len(e) // size
         self._pending, self._pending_index = e[n * size:], index[n * size:]
         if n == 0:
-            return np.empty(0, np.int64), np.empty(0), np.empty(0, bool), np.empty(0, bool)
+            return np.empty(0, np.int64), np.empty(0), np.empty(0, bool)
         means, rms = block_stats(e[:n * size], size)
         mean_trace = self.mean_cusum.run(means)
         rms_trace = self.rms_cusum.run(rms)
         ends = index[size - 1:n * size:size]
         stat = np.maximum(mean_trace.statistic, rms_trace.statistic)
-        return ends, stat, mean_trace.alarm | rms_trace.alarm, rms_trace.statistic > mean_trace.statistic
+        return ends, stat, mean_trace.alarm | rms_trace.alarm

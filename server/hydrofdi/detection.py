@@ -84,7 +84,7 @@ class BlockDetection:
         for name, channel in self.channels.items():
             cal = self.calibrations[name]
             e = res.residuals[name][idx] - cal.baseline.predict(res.u_v[idx], res.velocity_m_s[idx])
-            ends, s, a, _ = channel.run(e, idx + offset)  # global indices across batches
+            ends, s, a = channel.run(e, idx + offset)  # global indices across batches
             ends = ends - offset
             s = s / channel.calibration.h
             for j, value in zip(ends[a].tolist(), s[a].tolist()):
