@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from hydrofdi.model.params import preset
-from hydrofdi.observe.stability import check, lipschitz_gamma, linear_part
+from hydrofdi.observe.stability import check, linear_part, lipschitz_gamma, lyapunov_bound
 
 
 def test_thesis_gains_fail_the_sufficient_condition_honestly():
@@ -13,11 +13,22 @@ def test_thesis_gains_fail_the_sufficient_condition_honestly():
     assert "DOES NOT HOLD" in report.text()
 
 
-def test_lyapunov_path_on_a_hurwitz_error_matrix():
-    """With a small off-diagonal pressure gain added via K the matrix is still singular;
-    check the Lyapunov branch directly on a variant with a stabilised pressure mode."""
-    params = preset("thesis-sim")
-    a = linear_part(params, 0.5)
+def test_lyapunov_solution_on_a_hurwitz_error_matrix():
+    """Eq. 7.6 on a stable 2x2 case solved by hand: A = diag(-1, -2), q = I gives
+    p = diag(1/2, 1/4), so the allowed gamma is 1 / (2 * 1/2) = 1."""
+    p, lambda_max_p, definite, allowed = lyapunov_bound(np.diag([-1.0, -2.0]), np.eye(2))
+    np.testing.assert_allclose(p, np.diag([0.5, 0.25]))
+    assert definite and lambda_max_p == pytest.approx(0.5) and allowed == pytest.approx(1.0)
+    # A non-normal stable matrix: the solution satisfies the equation itself.
+    closed = np.array([[-3.0, 5.0], [0.0, -1.0]])
+    q = np.diag([2.0, 0.5])
+    p, _, definite, _ = lyapunov_bound(closed, q)
+    np.testing.assert_allclose(closed.T @ p + p @ closed, -q, atol=1e-12)
+    assert definite
+
+
+def test_the_zero_pressure_mode_is_in_eq_7_7():
+    a = linear_part(preset("thesis-sim"), 0.5)
     assert np.linalg.matrix_rank(a) == 3
 
 

@@ -108,6 +108,21 @@ def lipschitz_gamma(params: Params, u_max_v: float = 10.0, grid: int = 41) -> fl
     return float(np.linalg.norm(jac.reshape(-1, 4, 4), ord=2, axis=(1, 2)).max())
 
 
+def lyapunov_bound(closed: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, float, bool, float]:
+    """Solve (A−KC)ᵀp + p(A−KC) = −q (eq. 7.6) for a Hurwitz ``closed`` = A − KC.
+
+    Returns p, λmax(p), whether p is positive definite, and the allowed
+    Lipschitz constant λmin(q)/(2 λmax(p)) of eq. 7.5 (0 if p is not definite).
+    """
+    p = solve_continuous_lyapunov(closed.T, -q)
+    p = 0.5 * (p + p.T)
+    eig_p = np.linalg.eigvalsh(p)
+    definite = bool(eig_p.min() > 0)
+    lambda_max_p = float(eig_p.max())
+    allowed = float(np.linalg.eigvalsh(q).min()) / (2 * lambda_max_p) if definite else 0.0
+    return p, lambda_max_p, definite, allowed
+
+
 def check(params: Params, q: np.ndarray = THESIS_Q, position_m: float | None = None,
           u_max_v: float = 10.0) -> StabilityReport:
     """Solve eq. 7.6 for p and compare γ with eq. 7.5's bound."""
@@ -125,13 +140,9 @@ def check(params: Params, q: np.ndarray = THESIS_Q, position_m: float | None = N
     # thesis's p has zero rows for this reason).
     hurwitz = bool(np.all(eig.real < -1e-9 * np.abs(eig).max()))
     if hurwitz:
-        p = solve_continuous_lyapunov(closed.T, -q)
-        eig_p = np.linalg.eigvalsh(0.5 * (p + p.T))
-        lambda_max_p = float(eig_p.max())
-        definite = bool(eig_p.min() > 0)
+        _, lambda_max_p, definite, allowed = lyapunov_bound(closed, q)
     else:
-        lambda_max_p, definite = float("inf"), False
-    allowed = lambda_min_q / (2 * lambda_max_p) if definite else 0.0
+        lambda_max_p, definite, allowed = float("inf"), False, 0.0
     return StabilityReport(tuple(params.observer_gains), tuple(float(d) for d in np.diag(q)), tuple(complex(e) for e in eig),
                            hurwitz, definite, lambda_min_q, lambda_max_p, allowed, gamma,
                            hurwitz and definite and gamma < allowed)
