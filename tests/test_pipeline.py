@@ -132,3 +132,14 @@ def test_a_looped_recording_restarting_is_not_a_fault():
             events += monitor.process({k: v[lo:lo + 40] for k, v in shifted.items()}).events
         monitor.restart_observer()
     assert monitor.state()["state"] == "normal" and events == []
+
+
+def test_settled_samples_follow_command_jumps_not_smooth_commands():
+    from hydrofdi.settle import SettleTracker
+    t = np.arange(4000) / 1000.0
+    u = np.where(t < 1, 0.1, np.where(t < 2, 0.095, 0.3 * np.sin(2 * np.pi * 3 * t)))
+    tracker = SettleTracker(1.0, 1000.0)
+    settled = np.concatenate([tracker.run(t[i:i + 333], u[i:i + 333], None) for i in range(0, 4000, 333)])
+    assert settled[:1000].all()
+    assert (~settled[1000:1300]).all() and settled[1300:2000].all()  # a 5 mV step is a jump
+    assert settled[3100:].all()  # a 3 Hz sine, once its usual change is known, is not

@@ -144,7 +144,7 @@ class Monitor:
     def _start_stream(self) -> None:
         self.generator = ResidualGenerator(self.params, self.channels, self.initial_estimate,
                                            self.nonlinearity_at)
-        self.settle = SettleTracker(self.params.stroke_m)
+        self.settle = SettleTracker(self.params.stroke_m, self.params.sample_rate_hz)
 
     # --- processing ----------------------------------------------------------------
     def process(self, batch: dict) -> Frame:
