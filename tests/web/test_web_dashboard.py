@@ -228,7 +228,8 @@ def test_truncated_recording_failure_is_shown(watched_page, server, fault_record
     page.wait_for_function(
         "() => { const e = document.getElementById('rec-error'); return e.classList.contains('error') ||"
         " !document.getElementById('rec-result').hidden; }", timeout=30000)
-    # Either the analysis failed with the server's words, or it succeeded with a warning about the damage.
-    if page.is_hidden("#rec-result"):
-        assert page.inner_text("#rec-error").strip()
+    # One chunk of a few seconds, cut inside it: nothing is readable, and the page shows
+    # the server's own words for it.
+    assert page.is_hidden("#rec-result")
+    assert "truncated" in page.inner_text("#rec-error")
     page.screenshot(path=str(SCREENSHOTS / "recorded-truncated.png"), full_page=True)
