@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from urllib.parse import urlparse
 
+import playwright.sync_api as playwright_sync
 import pytest
 from server_process import start_server, stop_server
 
@@ -22,8 +23,6 @@ SPEED = 3.0
 FAULT_ONSET_S, FAULT_END_S, DURATION_S = 13.0, 18.0, 22.0
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync"]
-
-playwright_sync = pytest.importorskip("playwright.sync_api")
 
 
 def _scenarios(folder: Path) -> None:
@@ -64,7 +63,7 @@ def browser():
     with playwright_sync.sync_playwright() as p:
         exe = "/usr/bin/chromium"
         if not Path(exe).exists():
-            pytest.skip("no /usr/bin/chromium (apt-get install -y chromium)")
+            pytest.fail("no /usr/bin/chromium: run ./scripts/test.sh, which installs it (apt-get install -y chromium)")
         b = p.chromium.launch(executable_path=exe, headless=True, args=CHROMIUM_ARGS)
         yield b
         b.close()
