@@ -1,13 +1,11 @@
 """`hydrofdi analyze`: the JSON contract, the human summary, and bad input."""
 
 import json
-import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from mcap.writer import Writer
 
 from hydrofdi.analyze import analyze_file
 
@@ -76,32 +74,19 @@ def test_not_mcap_gets_one_clear_line_and_nonzero_exit(tmp_path, content, words)
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_missing_channels_say_what_was_found(tmp_path):
-    path = tmp_path / "foreign.mcap"
-    with open(path, "wb") as handle:
-        writer = Writer(handle)
-        writer.start()
-        schema = writer.register_schema("Cmd", "jsonschema", b'{"type": "object"}')
-        channel = writer.register_channel("/valve/cmd", "json", schema)
-        for i in range(10):
-            writer.add_message(channel, i * 1000000, json.dumps({"data": 0.1}).encode(), i * 1000000)
-        writer.finish()
+def test_missing_channels_say_what_was_found(tmp_path, raw_writer):
+    path = raw_writer(tmp_path / "foreign.mcap",
+                      [("/valve/cmd", i * 1_000_000, {"data": 0.1}) for i in range(10)])
     proc = cli("analyze", str(path))
     assert proc.returncode != 0
     assert "/valve/cmd" in proc.stderr and "missing" in proc.stderr and "--map" in proc.stderr
 
 
-def test_channel_map_reads_foreign_names(tmp_path):
-    path = tmp_path / "foreign.mcap"
-    with open(path, "wb") as handle:
-        writer = Writer(handle)
-        writer.start()
-        schema = writer.register_schema("State", "jsonschema", b'{"type": "object"}')
-        channel = writer.register_channel("/cyl/state", "json", schema)
-        for i in range(3000):
-            msg = {"cmd": 0.3 if (i // 1000) % 2 == 0 else -0.3, "enc": {"pos": 0.3, "vel": 0.0}}
-            writer.add_message(channel, i * 5000000, json.dumps(msg).encode(), i * 5000000)
-        writer.finish()
+def test_channel_map_reads_foreign_names(tmp_path, raw_writer):
+    messages = [("/cyl/state", i * 5_000_000,
+                 {"cmd": 0.3 if (i // 1000) % 2 == 0 else -0.3, "enc": {"pos": 0.3, "vel": 0.0}})
+                for i in range(3000)]
+    path = raw_writer(tmp_path / "foreign.mcap", messages)
     proc = cli("analyze", str(path), "--json", "--map", "u=/cyl/state.cmd", "--map", "x=/cyl/state.enc.pos",
                "--map", "v=/cyl/state.enc.vel")
     assert proc.returncode == 0, proc.stderr

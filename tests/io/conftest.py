@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
-from mcap.writer import CompressionType, Writer
 
 META = {"preset": "thesis-sim", "sample_rate_hz": "1000"}
 
@@ -37,30 +35,3 @@ def meta():
     return dict(META)
 
 
-@pytest.fixture
-def raw_writer():
-    """Write a file with the plain mcap Writer: raw(path, [(topic, log_ns, obj_or_bytes)], ...)."""
-
-    def write(path, messages, *, chunk_size=1 << 20, encoding="json", profile="",
-              compression=CompressionType.ZSTD, metadata=None, finish=True):
-        with open(path, "wb") as f:
-            w = Writer(f, chunk_size=chunk_size, compression=compression)
-            w.start(profile=profile)
-            if metadata is not None:
-                w.add_metadata("hydrofdi.rig", metadata)
-            ids = {}
-            for topic, log_ns, obj in messages:
-                if topic not in ids:
-                    sid = w.register_schema(topic.strip("/") + ".Schema",
-                                            "jsonschema" if encoding == "json" else "ros2msg",
-                                            b'{"type": "object"}')
-                    ids[topic] = w.register_channel(topic, encoding, sid)
-                data = obj if isinstance(obj, bytes) else json.dumps(obj).encode()
-                w.add_message(ids[topic], log_time=log_ns, data=data, publish_time=log_ns)
-            if finish:
-                w.finish()
-            else:
-                w.flush()  # chunks written, but no DataEnd, summary or footer
-        return path
-
-    return write
