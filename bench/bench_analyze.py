@@ -16,8 +16,8 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from hydrofdi import recording
-from hydrofdi.analyze import analyze_file
+from hydrofdi.io import recording_metadata as recording
+from hydrofdi.analysis import analyze_file
 from hydrofdi.model.commands import parse_command
 from hydrofdi.model.faults import parse_fault
 from hydrofdi.model.params import preset

@@ -21,7 +21,7 @@ from hydrofdi.model.commands import Command
 from hydrofdi.model.faults import Fault
 from hydrofdi.model.params import preset
 from hydrofdi.model.simulate import simulate
-from hydrofdi.pipeline import Monitor
+from hydrofdi.monitor.monitor import Monitor
 
 MISMATCH = {"discharge_coefficient": 1.04, "bulk_modulus_pa": 0.8, "viscous_friction_n_s_m": 1.3,
             "mass_kg": 1.2, "dead_volume_a_m3": 1.1, "dead_volume_b_m3": 0.9,

@@ -7,7 +7,7 @@ import json
 import pytest
 from mcap.writer import CompressionType, Writer
 
-from hydrofdi import recording
+from hydrofdi.io import recording_metadata as recording
 from hydrofdi.model.commands import parse_command
 from hydrofdi.model.faults import parse_fault
 from hydrofdi.model.params import preset

@@ -13,7 +13,7 @@ EPILOG = "Units are SI (s, m, m/s, Pa, V). See README.md for the data contract."
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from hydrofdi import recording
+    from hydrofdi.io import recording_metadata as recording
     from hydrofdi.model.commands import parse_command
     from hydrofdi.model.faults import parse_fault
     from hydrofdi.model.params import preset
@@ -86,7 +86,7 @@ def _observer_check(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from hydrofdi.analyze import analyze_file, write_results_csv, write_results_mcap
+    from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
     from hydrofdi.io import parse_channel_map
     from hydrofdi.progress import ProgressBar
 
@@ -123,7 +123,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from hydrofdi.reproduce import reproduce
+    from hydrofdi.analysis.reproduce import reproduce
 
     return reproduce(args.out_dir, only=args.only)
 

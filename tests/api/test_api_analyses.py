@@ -9,7 +9,7 @@ import httpx
 import numpy as np
 import pytest
 from server_process import MAX_UPLOAD_MB, Server, start_server, stop_server
-from hydrofdi.analyze import analyze_file
+from hydrofdi.analysis import analyze_file
 from hydrofdi.io import write_recording
 from hydrofdi.live.sources import simulate_scenario
 from hydrofdi.model.scenarios import load_scenario_file

@@ -9,7 +9,7 @@ import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from hydrofdi.errors import ParameterError, SampleError
-from hydrofdi.io import RecordingWriter, write_recording
+from hydrofdi.io import RecordingWriter, open_recording, write_recording
 
 START = 1_700_000_000_000_000_000
 
@@ -122,12 +122,13 @@ def test_bad_input_rejected(tmp_path, meta):
             w.add_topic("/rig/sample", "x", {"type": "object"})
 
 
-def test_writes_600k_samples_quickly(tmp_path, meta):
-    import time
-
+def test_writes_600k_samples_in_order(tmp_path, meta):
+    """A 10-minute 1 kHz recording round-trips whole (its speed is bench/bench_read.py's business)."""
     n = 600_000
     cols = {"t": np.arange(n) / 1000.0, "u": np.random.default_rng(0).normal(size=n),
             "x": np.zeros(n), "v": np.zeros(n), "p_a": np.full(n, 1e6)}
-    start = time.perf_counter()
     write_recording(tmp_path / "big.mcap", cols, meta)
-    assert time.perf_counter() - start < 6.0
+    back = open_recording(str(tmp_path / "big.mcap")).read_all()
+    assert len(back["t"]) == n
+    np.testing.assert_array_equal(back["t"], cols["t"])
+    np.testing.assert_array_equal(back["u"], cols["u"])

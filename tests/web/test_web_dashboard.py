@@ -151,10 +151,10 @@ def test_scenario_runner_starts_a_live_stream(watched_page, server):
 
 @pytest.fixture(scope="module")
 def fault_recording(tmp_path_factory):
-    from hydrofdi.analyze import analyze_file
+    from hydrofdi.analysis import analyze_file
     from hydrofdi.model.scenarios import load_scenario_file
     from hydrofdi.model.simulate import simulate
-    from hydrofdi.recording import save
+    from hydrofdi.io.recording_metadata import save
 
     sc = load_scenario_file(ROOT / "recordings" / "scenarios" / "fig8.8a.json")
     result = simulate(sc.params, sc.command, list(sc.faults), sc.duration_s, noise=sc.noise, seed=sc.seed)

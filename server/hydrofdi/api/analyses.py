@@ -10,10 +10,10 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse
 
 from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
-from hydrofdi.api.traces import chart
+from hydrofdi.analysis.traces import chart
 from hydrofdi.api.uploads import receive_upload
 from hydrofdi.model.params import PRESETS
-from hydrofdi.options import DETECTOR_NAMES
+from hydrofdi.monitor.detectors import DETECTOR_NAMES
 
 router = APIRouter(prefix="/api/analyses")
 RESULT_FILES = {"results.mcap": "application/octet-stream", "results.csv": "text/csv"}

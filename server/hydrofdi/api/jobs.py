@@ -3,7 +3,7 @@
 A folder holds ``upload.mcap``, ``job.json`` (status, progress, error,
 result, options), and once done ``results.mcap``, ``results.csv`` and
 ``traces.npz`` (per-sample arrays for the charts). Jobs run in a single
-worker thread, off the event loop, through :func:`hydrofdi.analyze.analyze_file`
+worker thread, off the event loop, through :func:`hydrofdi.analysis.analyze.analyze_file`
 (what ``hydrofdi analyze`` runs). Jobs survive a restart; one that was queued
 or running when the server stopped is marked failed.
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from hydrofdi.analyze import analyze_file, write_results_csv, write_results_mcap
+from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
 from hydrofdi.errors import HydroFDIError
 
 log = logging.getLogger("hydrofdi.api")

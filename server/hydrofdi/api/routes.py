@@ -16,7 +16,7 @@ from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.stream import Stream
 from hydrofdi.model.params import preset
 from hydrofdi.model.scenarios import list_scenarios
-from hydrofdi.options import DETECTOR_NAMES, detector_options
+from hydrofdi.monitor.detectors import DETECTOR_NAMES, detector_options
 
 router = APIRouter(prefix="/api")
 

@@ -19,7 +19,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.manager import StreamManager
-from hydrofdi.validate import DROP_REASONS
+from hydrofdi.monitor.contract import DROP_REASONS
 
 STALL_S = 5.0  # a send stuck this long closes the client (the 10 s history is ~3 MB at 1 kHz)
 CLOSE_TIMEOUT_S = 1.0

@@ -42,10 +42,12 @@ def decode_objects(payloads: Sequence[memoryview | bytes], fast: bool = True) ->
         if (objects is not None and len(objects) == len(payloads)
                 and set(map(type, objects)) == {dict}):
             return objects
-    return [_decode_one(p, i) for i, p in enumerate(payloads)]
+    return [decode_one(p, i) for i, p in enumerate(payloads)]
 
 
-def _decode_one(payload: memoryview | bytes, index: int) -> dict:
+def decode_one(payload: memoryview | bytes, index: int) -> dict:
+    """One message payload as a JSON object; :class:`PayloadError` names message ``index``
+    and says what is wrong when it is not valid JSON or not an object."""
     raw = bytes(payload)
     try:
         obj = orjson.loads(raw)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 from hydrofdi.errors import MissingChannelError, RecordingError, SpecError
 from hydrofdi.io.channels import FIELDS, SAMPLE_TOPIC, missing_fields, parse_channel_map, split_target
-from hydrofdi.io.decode import PayloadError, _decode_one, leaf_paths
+from hydrofdi.io.decode import PayloadError, decode_one, leaf_paths
 from hydrofdi.io.scan import Scan, walk
 
 if TYPE_CHECKING:
@@ -96,7 +96,7 @@ class _Peek:
         for channel in self.sc.channels.values():
             if channel.topic == topic and channel.id in self.first:
                 try:
-                    return _decode_one(self.first[channel.id], 0)
+                    return decode_one(self.first[channel.id], 0)
                 except PayloadError as error:
                     raise RecordingError(self.rec.path, f"the first message of {topic} {error}") from None
         return None

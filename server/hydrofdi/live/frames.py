@@ -1,7 +1,7 @@
 """Frames as the WebSocket sends them: merging batches and the recent-history ring.
 
 A frame (docs/protocol.md) is a dict of parallel lists, one entry per sample,
-as :meth:`hydrofdi.pipeline.Frame.to_json` makes them; a ``*_measured`` key is
+as :meth:`hydrofdi.monitor.monitor.Frame.to_json` makes them; a ``*_measured`` key is
 ``None`` as a whole when the rig does not record it. ``events`` is a list and
 ``dropped`` a count per reason.
 """

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydrofdi.analyze import params_for
+from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.config import Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.io import open_recording
@@ -23,7 +23,7 @@ from hydrofdi.live.stream import Recorder, Stream
 from hydrofdi.model.params import Params, preset
 from hydrofdi.model.scenarios import load_scenario
 from hydrofdi.observe.observer import plant_initial_estimate
-from hydrofdi.pipeline import Monitor
+from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
 

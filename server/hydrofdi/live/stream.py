@@ -21,9 +21,9 @@ from hydrofdi.errors import HydroFDIError
 from hydrofdi.io import RecordingWriter
 from hydrofdi.live.frames import History, merge
 from hydrofdi.model.params import Params
-from hydrofdi.frame import Frame
-from hydrofdi.pipeline import Monitor
-from hydrofdi.validate import as_arrays, clean
+from hydrofdi.monitor.frame import Frame
+from hydrofdi.monitor.monitor import Monitor
+from hydrofdi.monitor.contract import as_arrays, clean
 
 log = logging.getLogger("hydrofdi.live")
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hydrofdi.block import MARGIN, BlockChannel, block_stats, calibrate_blocks
+from hydrofdi.detect.block_cusum import MARGIN, BlockChannel, block_stats, calibrate_blocks
 
 
 def test_block_stats_are_means_and_rms_about_the_mean():

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from hydrofdi import block
-from hydrofdi.channel_detector import make_detectors
+from hydrofdi.detect import block_cusum as block
+from hydrofdi.monitor.calibration import make_detectors
 from hydrofdi.detect import ThesisSPRT
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params

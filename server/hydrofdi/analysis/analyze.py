@@ -11,44 +11,27 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.io import open_recording
-from hydrofdi.model.params import Params, preset as load_preset
-from hydrofdi.frame import Frame
-from hydrofdi.pipeline import Monitor
+from hydrofdi.io.recording_metadata import params_for
+from hydrofdi.model.params import Params
+from hydrofdi.monitor.frame import Frame
+from hydrofdi.monitor.monitor import Monitor
 
 BATCH_SAMPLES = 65536
-# Metadata keys our simulator writes that are not model parameters.
-_INFO_KEYS = {"preset", "generator", "scenario", "command", "seed", "observer_start", "noise",
-              "hydrofdi_version", "title"}
-TRACE_KEYS = ("t", "u", "v_measured", "v_observed", "p_a_measured", "p_a_observed", "p_b_measured",
-              "p_b_observed", "residual", "residual_sum", "line_lower", "line_upper", "statistic",
-              "threshold", "alarm")
 
 
 @dataclass
 class Analysis:
-    """``result``: the ``--json`` object. ``traces``: per-sample arrays (TRACE_KEYS,
+    """``result``: the ``--json`` object. ``traces``: per-sample arrays (the frame keys,
     plus ``r_<channel>`` residuals and ``state``) when asked for."""
 
     result: dict
     traces: dict[str, np.ndarray] = field(default_factory=dict)
-
-
-def params_for(metadata: dict[str, str], preset_name: str | None, warnings: list[str]) -> Params:
-    """The preset named by the user, else by the file; metadata keys override parameters."""
-    name = preset_name or metadata.get("preset") or "thesis-sim"
-    params = load_preset(name)
-    known = {f.name for f in fields(Params)}
-    overrides = {k: v for k, v in metadata.items() if k in known and k not in ("name", "channels")}
-    ignored = sorted(k for k in metadata if k not in known and k not in _INFO_KEYS)
-    if ignored:
-        warnings.append(f"metadata keys not used (not parameters of {name}): {', '.join(ignored)}")
-    return params.replace_from_text(overrides) if overrides else params
 
 
 def analyze_file(path: str, *, preset: str | None = None, detector: str | None = None,
@@ -188,7 +171,3 @@ def _traces(frames: list[Frame]) -> dict[str, np.ndarray]:
     out["state"] = np.array([s for f in frames for s in f.state])
     return out
 
-
-from hydrofdi.results import write_results_csv, write_results_mcap  # noqa: E402  (re-export)
-
-__all__ = ["Analysis", "analyze_file", "write_results_csv", "write_results_mcap"]

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydrofdi.baseline import RegimeBaseline
+from hydrofdi.monitor.baseline import RegimeBaseline
 from hydrofdi.detect import Calibration, Cusum, Prewhitener, VarianceCusum, calibrate, calibrated_detector
 from hydrofdi.detect.base import Detector
 from hydrofdi.detect.calibrate import MIN_SAMPLES

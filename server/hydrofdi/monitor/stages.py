@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydrofdi import block
-from hydrofdi.channel_detector import ChannelCalibration, harden_thresholds, make_detectors
+from hydrofdi.detect import block_cusum as block
+from hydrofdi.monitor.calibration import ChannelCalibration, harden_thresholds, make_detectors
 
 Healthy = dict[str, np.ndarray]  # calibration samples: u, velocity, and one array per channel
 

@@ -8,7 +8,7 @@ from hydrofdi.model.commands import parse_command
 from hydrofdi.model.faults import Fault
 from hydrofdi.model.params import preset
 from hydrofdi.model.simulate import simulate
-from hydrofdi.pipeline import Monitor
+from hydrofdi.monitor.monitor import Monitor
 
 NOISY_SIM = dict(noise_v_m_s=0.002, noise_p_pa=2e4, encoder_resolution_m=0.066e-3)
 ONSET_S = 12.0
@@ -135,7 +135,7 @@ def test_a_looped_recording_restarting_is_not_a_fault():
 
 
 def test_settled_samples_follow_command_jumps_not_smooth_commands():
-    from hydrofdi.settle import SettleTracker
+    from hydrofdi.monitor.settle import SettleTracker
     t = np.arange(4000) / 1000.0
     u = np.where(t < 1, 0.1, np.where(t < 2, 0.095, 0.3 * np.sin(2 * np.pi * 3 * t)))
     tracker = SettleTracker(1.0, 1000.0)

@@ -29,9 +29,9 @@ from hydrofdi.detect import ThesisSPRT
 from hydrofdi.model.scenarios import Scenario, list_scenarios
 from hydrofdi.model.simulate import simulate
 from hydrofdi.observe.observer import plant_initial_estimate, thesis_initial_estimate
-from hydrofdi.options import thesis_options
-from hydrofdi.pipeline import Monitor
-from hydrofdi.residuals import ResidualGenerator
+from hydrofdi.monitor.detectors import thesis_options
+from hydrofdi.monitor.monitor import Monitor
+from hydrofdi.monitor.residuals import ResidualGenerator
 
 
 def _first(alarm: np.ndarray) -> int | None:

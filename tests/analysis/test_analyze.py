@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from hydrofdi.analyze import analyze_file
+from hydrofdi.analysis import analyze_file
 
 
 def cli(*args, cwd=None):
@@ -118,7 +118,7 @@ def test_file_cut_before_its_first_message_says_truncated(fault_recording, tmp_p
 
 
 def test_calibration_on_a_healthy_recording(tmp_path):
-    from hydrofdi import recording
+    from hydrofdi.io import recording_metadata as recording
     from hydrofdi.model.commands import parse_command
     from hydrofdi.model.faults import parse_fault
     from hydrofdi.model.params import preset

@@ -36,16 +36,16 @@ import math
 
 import numpy as np
 
-from hydrofdi.channel_detector import ChannelCalibration, calibrate_channel
+from hydrofdi.monitor.calibration import ChannelCalibration, calibrate_channel
 from hydrofdi.detect import DetectorTrace, ThesisSPRT
-from hydrofdi.detection import BlockDetection, SampleDetection
+from hydrofdi.monitor.stages import BlockDetection, SampleDetection
 from hydrofdi.errors import ParameterError
-from hydrofdi.frame import Frame
+from hydrofdi.monitor.frame import Frame
 from hydrofdi.model.params import Params
-from hydrofdi.options import DETECTOR_NAMES, detector_options, thesis_options
-from hydrofdi.residuals import ResidualGenerator
-from hydrofdi.settle import MIN_SETTLED_FRACTION, SettleTracker
-from hydrofdi.validate import DROP_REASONS, FIELDS, as_arrays, clean
+from hydrofdi.monitor.detectors import DETECTOR_NAMES, detector_options, thesis_options
+from hydrofdi.monitor.residuals import ResidualGenerator
+from hydrofdi.monitor.settle import MIN_SETTLED_FRACTION, SettleTracker
+from hydrofdi.monitor.contract import DROP_REASONS, FIELDS, as_arrays, clean
 
 THESIS_SEGMENT_S = 2.0  # live thesis chart: one thesis-length run after another
 SIGMA_FLOORS = {"v": 1e-4, "p_a": 2e3, "p_b": 2e3, "p_s": 2e3, "xv": 2e-5}
