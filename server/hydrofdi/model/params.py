@@ -25,6 +25,9 @@ from dataclasses import dataclass, field, fields
 from hydrofdi.errors import ParameterError
 
 ALL_CHANNELS = ("u", "x", "v", "p_a", "p_b", "p_s")
+# Highest sample rate a parameter set may state, as ingest allows: the simulator
+# and the observer's sub-steps cost memory and time in proportion to it.
+MAX_SAMPLE_RATE_HZ = 100_000.0
 
 
 @dataclass(frozen=True)
@@ -84,12 +87,17 @@ class Params:
             "area_a_m2", "area_b_m2", "dead_volume_a_m3", "dead_volume_b_m3",
             "mass_kg", "spool_time_constant_s", "spool_gain_m_v",
             "discharge_coefficient", "orifice_gradient_m", "stroke_m",
-            "orifice_transition_pa", "sample_rate_hz", "sprt_sigma",
+            "orifice_transition_pa", "sprt_sigma",
         )
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(name, value, "a finite number > 0")
+        rate = self.sample_rate_hz
+        if not (isinstance(rate, (int, float)) and not isinstance(rate, bool)
+                and 0 < rate <= MAX_SAMPLE_RATE_HZ):
+            raise ParameterError("sample_rate_hz", self.sample_rate_hz,
+                                 f"a number of Hz, 0 < rate <= {MAX_SAMPLE_RATE_HZ:g}")
         non_negative = (
             "return_pressure_pa", "cross_port_leak_m3_s_pa", "external_leak_m3_s_pa",
             "noise_u_v", "noise_x_m", "noise_v_m_s", "noise_p_pa", "encoder_resolution_m",
