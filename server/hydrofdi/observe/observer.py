@@ -30,14 +30,25 @@ the residual at k is y_k − z_1(t_k). Its error against the continuous plant
 is measured in ``tests/observe/test_observer.py`` (noise-free thesis-sim,
 fault-free: |r| below 1e-6 m/s once the start-up transient has died out).
 
+Gaps: the observer never integrates across an interval t_k − t_{k−1} that
+is not in (0, ``max_gap_s``] (default 10 sample periods of the preset; NaN,
+infinite, zero and negative intervals count as gaps too). At such a sample z is
+held, not integrated, and the interpolation of y and x starts afresh there as
+at a first sample; the trace lists these indices in ``gap_indices``, so the
+caller can report them and restart the observer (:meth:`Observer.reset`).
+Integrating a gap of 1e5 s in 1 ms sub-steps would take minutes, and the
+result would mean nothing: u and y are unknown inside it. The guard raises
+nothing, so a stream with one bad timestamp keeps going.
+
 One compiled kernel (:func:`observer_kernel`) serves both the per-sample
-stream (:meth:`Observer.update`) and whole arrays (:meth:`Observer.run`).
+stream and whole arrays (:meth:`Observer.run`). It releases the GIL
+(``nogil=True``), so a long run in a worker thread does not stall the others.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -55,7 +66,7 @@ _CARRY = 11
 END_STOP_TOLERANCE = 1e-3
 
 
-@njit(cache=True, error_model="numpy", fastmath=True)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
 def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k, stop):
     """ż of eq. 7.1 at one instant (4 floats).
 
@@ -83,17 +94,19 @@ def _rates(z0, z1, z2, z3, x, u, y, pa_m, pb_m, measured_nl, p, k, stop):
     return d0 + k[0] * e, d1 + k[1] * e, d2 + k[2] * e, d3 + k[3] * e
 
 
-@njit(cache=True, error_model="numpy", fastmath=True)
-def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt, z_out, r_out):
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt, gap, z_out, r_out):
     """Advance the observer over arrays of samples; see module docstring.
 
     ``carry`` (length 11, updated in place): z (4), t_prev, u_prev, y_prev,
-    x_prev, started (0 none, 1 one sample, 2 two or more), t_prev2, y_prev2. ``x`` is used only when ``has_x``; ``pa``/``pb`` only
-    when ``measured_nl``. Writes z(t_k) to ``z_out[k]`` and y_k − z_1(t_k) to
-    ``r_out[k]``.
+    x_prev, started (0 none, 1 one sample, 2 two or more), t_prev2, y_prev2.
+    ``x`` is used only when ``has_x``; ``pa``/``pb`` only when ``measured_nl``.
+    ``gap[k]`` true: do not integrate from t_{k−1} to t_k, hold z and start
+    afresh at k (classified by the caller outside fastmath, so NaN is seen).
+    Writes z(t_k) to ``z_out[k]`` and y_k − z_1(t_k) to ``r_out[k]``.
     """
     for i in range(t.shape[0]):
-        if carry[_STARTED] != 0.0:
+        if carry[_STARTED] != 0.0 and not gap[i]:
             dt = t[i] - carry[_T_PREV]
             n = int(math.ceil(dt / max_dt - 1e-9))
             if n < 1:
@@ -158,10 +171,15 @@ def observer_kernel(carry, t, u, y, x, pa, pb, has_x, measured_nl, p, k, max_dt,
 
 @dataclass(frozen=True)
 class ObserverTrace:
-    """Observer output over an array of samples: z columns [v, p_a, p_b, x_sp]."""
+    """Observer output over an array of samples: z columns [v, p_a, p_b, x_sp].
+
+    ``gap_indices``: indices (into this batch) of samples whose interval from
+    the previous one was not integrated (see the module docstring, Gaps).
+    """
 
     z: np.ndarray
     velocity_residual_m_s: np.ndarray
+    gap_indices: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
 
 
 def thesis_initial_estimate(params: Params) -> np.ndarray:
@@ -175,6 +193,17 @@ def plant_initial_estimate(params: Params) -> np.ndarray:
     return rest_state(params)[:4].copy()
 
 
+def _seconds(name: str, value: object, allowed: str) -> float:
+    """``value`` as a finite float > 0, or a ParameterError saying what is allowed."""
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, allowed) from None
+    if isinstance(value, bool) or not 0 < number < math.inf:
+        raise ParameterError(name, value, allowed)
+    return number
+
+
 class Observer:
     """Streaming and batch front of :func:`observer_kernel`.
 
@@ -184,32 +213,62 @@ class Observer:
     initial_estimate : z(0) = [v, p_a, p_b, x_sp]; default the thesis's.
     nonlinearity_at : "estimate" (eq. 7.3, default) or "measured".
     max_substep_s : largest RK4 sub-step (default 1 ms: one step a sample at 1 kHz).
+    max_gap_s : longest interval between samples that is integrated (default
+        10 sample periods of ``params``); a longer one is held, not integrated,
+        and listed in the trace's ``gap_indices`` (module docstring, Gaps).
+
+    Restart with :meth:`reset` (e.g. after a gap); creating a new Observer is
+    cheap too (no compilation, a few small arrays).
 
     Example
     -------
     >>> obs = Observer(preset("thesis-sim"))
-    >>> trace = obs.run(t, u, v, x=x)   # arrays, continues the stream
+    >>> trace = obs.run(t, u, v, x_m=x)   # arrays, continues the stream
+    >>> if trace.gap_indices.size:        # restart from the sample after the gap
+    ...     obs.reset(new_estimate)
     """
 
     def __init__(self, params: Params, initial_estimate: np.ndarray | None = None,
-                 nonlinearity_at: str = "estimate", max_substep_s: float = 1e-3) -> None:
+                 nonlinearity_at: str = "estimate", max_substep_s: float = 1e-3,
+                 max_gap_s: float | None = None) -> None:
         if nonlinearity_at not in ("estimate", "measured"):
             raise ParameterError("nonlinearity_at", nonlinearity_at, "estimate or measured")
-        if not max_substep_s > 0:
-            raise ParameterError("max_substep_s", max_substep_s, "a number > 0")
         self.params = params
         self.nonlinearity_at = nonlinearity_at
-        self.max_substep_s = float(max_substep_s)
-        self.initial_estimate = (thesis_initial_estimate(params) if initial_estimate is None
-                                 else np.asarray(initial_estimate, float).copy())
+        self.max_substep_s = _seconds("max_substep_s", max_substep_s, "a finite number of s > 0")
+        self.max_gap_s = _seconds("max_gap_s", 10.0 * params.sample_period_s if max_gap_s is None
+                                  else max_gap_s, "a finite number of s > 0 (None: 10 sample periods)")
         self._p = plant.pack(params)
         self._k = np.asarray(params.observer_gains, float)
-        self.reset()
+        self.initial_estimate = thesis_initial_estimate(params)
+        self.reset(initial_estimate)
 
-    def reset(self) -> None:
+    def reset(self, initial_estimate: np.ndarray | None = None, position_m: float | None = None) -> None:
+        """Restart the observer: forget every sample, z back to an initial estimate.
+
+        Parameters
+        ----------
+        initial_estimate : new z(0) = [v (m/s), p_a (Pa), p_b (Pa), x_sp (m)]; it
+            also becomes the estimate later plain ``reset()`` calls return to.
+            None keeps the current one (the constructor's).
+        position_m : start of the position integrated from y when the recording
+            has no x (m); None: ``params.initial_position_m``. Ignored with x.
+        """
+        if initial_estimate is not None:
+            try:
+                estimate = np.array(initial_estimate, float).reshape(-1)
+            except (TypeError, ValueError):
+                estimate = np.empty(0)
+            if estimate.shape != (4,) or not np.isfinite(estimate).all():
+                raise ParameterError("initial_estimate", initial_estimate,
+                                     "four finite numbers [v m/s, p_a Pa, p_b Pa, x_sp m]")
+            self.initial_estimate = estimate
+        position = self.params.initial_position_m if position_m is None else float(position_m)
+        if not math.isfinite(position):
+            raise ParameterError("position_m", position_m, "a finite position in m")
         self._carry = np.zeros(_CARRY)
         self._carry[_Z] = self.initial_estimate
-        self._carry[_X_PREV] = self.params.initial_position_m
+        self._carry[_X_PREV] = position
 
     @property
     def estimate(self) -> np.ndarray:
@@ -219,17 +278,30 @@ class Observer:
     def run(self, t_s: np.ndarray, u_v: np.ndarray, velocity_m_s: np.ndarray,
             x_m: np.ndarray | None = None, p_a_pa: np.ndarray | None = None,
             p_b_pa: np.ndarray | None = None) -> ObserverTrace:
-        """Advance over arrays (continuing from the current state)."""
+        """Advance over arrays (continuing from the current state); see the class docstring."""
         t_s = np.ascontiguousarray(t_s, float)
         n = t_s.shape[0]
         measured_nl = self.nonlinearity_at == "measured" and p_a_pa is not None and p_b_pa is not None
         empty = np.zeros(n)
         z = np.empty((n, 4))
         r = np.empty(n)
+        gap = self._gaps(t_s)
         observer_kernel(self._carry, t_s, np.ascontiguousarray(u_v, float),
                         np.ascontiguousarray(velocity_m_s, float),
                         empty if x_m is None else np.ascontiguousarray(x_m, float),
                         np.ascontiguousarray(p_a_pa, float) if measured_nl else empty,
                         np.ascontiguousarray(p_b_pa, float) if measured_nl else empty,
-                        x_m is not None, measured_nl, self._p, self._k, self.max_substep_s, z, r)
-        return ObserverTrace(z, r)
+                        x_m is not None, measured_nl, self._p, self._k, self.max_substep_s, gap, z, r)
+        return ObserverTrace(z, r, np.flatnonzero(gap))
+
+    def _gaps(self, t_s: np.ndarray) -> np.ndarray:
+        """True where the interval from the previous sample is not in (0, max_gap_s]."""
+        if t_s.shape[0] == 0:
+            return np.zeros(0, np.bool_)
+        previous = self._carry[_T_PREV] if self._carry[_STARTED] != 0.0 else t_s[0] - self.max_gap_s
+        with np.errstate(invalid="ignore", over="ignore"):
+            dt = np.diff(t_s, prepend=previous)
+            gap = ~((dt > 0.0) & (dt <= self.max_gap_s))
+        if self._carry[_STARTED] == 0.0:
+            gap[0] = False  # the first sample only starts the stream
+        return gap

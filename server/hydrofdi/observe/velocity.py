@@ -17,7 +17,7 @@ from numba import njit
 from hydrofdi.errors import ParameterError
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # releases the GIL: a long run does not stall other threads
 def _ls_slopes(t, x, window, t_hist, x_hist, count, out):
     for i in range(t.shape[0]):
         slot = count[0] % window
