@@ -18,23 +18,38 @@ from dataclasses import dataclass
 
 from hydrofdi.errors import SpecError
 
-# kind -> (parameter or channel it acts on, how the value acts, unit of value)
-PLANT_FAULTS = {
-    "supply-pressure": ("supply_pressure_pa", "factor", "factor on p_s"),
-    "cross-port-leak": ("cross_port_leak_m3_s_pa", "value", "C_i in m³/(s·Pa)"),
-    "external-leak": ("external_leak_m3_s_pa", "value", "C_o in m³/(s·Pa)"),
-    "bulk-modulus": ("bulk_modulus_pa", "factor", "factor on β"),
-    "friction": ("viscous_friction_n_s_m", "factor", "factor on f_d"),
+# The one table of fault kinds: kind -> what VALUE means, with its unit. The CLI's
+# --fault help, the API and the error messages read it; plant faults first.
+FAULT_KINDS: dict[str, str] = {
+    "supply-pressure": "factor on the supply pressure p_s, no unit (1 healthy, 0.7 a 30 % drop)",
+    "cross-port-leak": "cross-port leakage coefficient C_i between the chambers, m³/(s·Pa) (healthy 0)",
+    "external-leak": "external leakage coefficient C_o out of the rod-side chamber, m³/(s·Pa) (healthy 0)",
+    "bulk-modulus": "factor on the oil's bulk modulus β, no unit (< 1: air in the oil)",
+    "friction": "factor on the viscous friction f_d, no unit",
+    "velocity-gain": "factor on the measured velocity v, no unit (sensor fault)",
+    "velocity-bias": "offset added to the measured velocity v, m/s (sensor fault)",
+    "position-gain": "factor on the measured position x, no unit (sensor fault)",
+    "position-bias": "offset added to the measured position x, m (sensor fault)",
+    "pressure-gain": "factor on the measured pressures p_a and p_b, no unit (sensor fault)",
+    "pressure-bias": "offset added to the measured pressures p_a and p_b, Pa (sensor fault)",
 }
-SENSOR_FAULTS = {
-    "velocity-gain": (("v",), "factor", "factor on measured v"),
-    "velocity-bias": (("v",), "offset", "offset on measured v, m/s"),
-    "position-gain": (("x",), "factor", "factor on measured x"),
-    "position-bias": (("x",), "offset", "offset on measured x, m"),
-    "pressure-gain": (("p_a", "p_b"), "factor", "factor on measured p_a and p_b"),
-    "pressure-bias": (("p_a", "p_b"), "offset", "offset on measured p_a and p_b, Pa"),
-}
-FAULT_KINDS = tuple(PLANT_FAULTS) + tuple(SENSOR_FAULTS)
+# kind -> (parameter or channels it acts on, how the value acts, meaning from FAULT_KINDS).
+# The third entry only repeats FAULT_KINDS for callers that unpack three items.
+PLANT_FAULTS = {kind: (target, mode, FAULT_KINDS[kind]) for kind, target, mode in (
+    ("supply-pressure", "supply_pressure_pa", "factor"),
+    ("cross-port-leak", "cross_port_leak_m3_s_pa", "value"),
+    ("external-leak", "external_leak_m3_s_pa", "value"),
+    ("bulk-modulus", "bulk_modulus_pa", "factor"),
+    ("friction", "viscous_friction_n_s_m", "factor"),
+)}
+SENSOR_FAULTS = {kind: (channels, mode, FAULT_KINDS[kind]) for kind, channels, mode in (
+    ("velocity-gain", ("v",), "factor"),
+    ("velocity-bias", ("v",), "offset"),
+    ("position-gain", ("x",), "factor"),
+    ("position-bias", ("x",), "offset"),
+    ("pressure-gain", ("p_a", "p_b"), "factor"),
+    ("pressure-bias", ("p_a", "p_b"), "offset"),
+)}
 
 _SPEC = re.compile(
     r"^(?P<kind>[a-z-]+):(?P<value>[-+0-9.eE]+)@(?P<onset>[0-9.eE+]+)"
@@ -48,7 +63,7 @@ SPEC_HELP = (
 
 @dataclass(frozen=True)
 class Fault:
-    """One fault. Times in s; ``value`` as described in ``PLANT_FAULTS``/``SENSOR_FAULTS``."""
+    """One fault. Times in s; ``value`` as described in ``FAULT_KINDS``."""
 
     kind: str
     value: float
