@@ -17,7 +17,7 @@ def test_every_kind_is_in_the_table_once_plant_faults_first():
 @pytest.mark.parametrize("kind", list(FAULT_KINDS))
 def test_each_meaning_says_its_unit_and_parses(kind):
     meaning = FAULT_KINDS[kind]
-    assert re.search(r"no unit|m³/\(s·Pa\)|m/s|, m |, Pa ", meaning), meaning
+    assert re.search(r"no unit|m³/\(s·Pa\)|, (m/s|m|Pa);", meaning), meaning
     mode = (SENSOR_FAULTS.get(kind) or PLANT_FAULTS[kind])[1]
     assert meaning.startswith("factor") == (mode == "factor")
     assert parse_fault(f"{kind}:1.1@0.5").kind == kind

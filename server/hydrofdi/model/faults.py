@@ -21,17 +21,17 @@ from hydrofdi.errors import SpecError
 # The one table of fault kinds: kind -> what VALUE means, with its unit. The CLI's
 # --fault help, the API and the error messages read it; plant faults first.
 FAULT_KINDS: dict[str, str] = {
-    "supply-pressure": "factor on the supply pressure p_s, no unit (1 healthy, 0.7 a 30 % drop)",
-    "cross-port-leak": "cross-port leakage coefficient C_i between the chambers, m³/(s·Pa) (healthy 0)",
-    "external-leak": "external leakage coefficient C_o out of the rod-side chamber, m³/(s·Pa) (healthy 0)",
-    "bulk-modulus": "factor on the oil's bulk modulus β, no unit (< 1: air in the oil)",
+    "supply-pressure": "factor on the supply pressure p_s, no unit: 1 is healthy, 0.7 a 30 % drop",
+    "cross-port-leak": "cross-port leakage coefficient C_i between the chambers, m³/(s·Pa); healthy 0",
+    "external-leak": "external leakage coefficient C_o out of the rod-side chamber, m³/(s·Pa); healthy 0",
+    "bulk-modulus": "factor on the oil's bulk modulus β, no unit: below 1 is air in the oil",
     "friction": "factor on the viscous friction f_d, no unit",
-    "velocity-gain": "factor on the measured velocity v, no unit (sensor fault)",
-    "velocity-bias": "offset added to the measured velocity v, m/s (sensor fault)",
-    "position-gain": "factor on the measured position x, no unit (sensor fault)",
-    "position-bias": "offset added to the measured position x, m (sensor fault)",
-    "pressure-gain": "factor on the measured pressures p_a and p_b, no unit (sensor fault)",
-    "pressure-bias": "offset added to the measured pressures p_a and p_b, Pa (sensor fault)",
+    "velocity-gain": "factor on the measured velocity v, no unit; a sensor fault",
+    "velocity-bias": "offset added to the measured velocity v, m/s; a sensor fault",
+    "position-gain": "factor on the measured position x, no unit; a sensor fault",
+    "position-bias": "offset added to the measured position x, m; a sensor fault",
+    "pressure-gain": "factor on the measured pressures p_a and p_b, no unit; a sensor fault",
+    "pressure-bias": "offset added to the measured pressures p_a and p_b, Pa; a sensor fault",
 }
 # kind -> (parameter or channels it acts on, how the value acts, meaning from FAULT_KINDS).
 # The third entry only repeats FAULT_KINDS for callers that unpack three items.
