@@ -135,18 +135,33 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fault_help() -> str:
+    from hydrofdi.model.faults import PLANT_FAULTS, SENSOR_FAULTS
+
+    kinds = [f"{kind} ({meaning})" for kind, (_, _, meaning) in {**PLANT_FAULTS, **SENSOR_FAULTS}.items()]
+    return ("a fault, repeatable: VALUE from ONSET s (until END s, drifting in over RAMP s); "
+            "KIND: " + "; ".join(kinds))
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from hydrofdi.model.params import PRESETS
+    from hydrofdi.monitor.detectors import DETECTORS
+
+    presets = list(PRESETS)
+    detectors = "; ".join(f"{name}: {spec.summary}" for name, spec in DETECTORS.items())
     parser = argparse.ArgumentParser(prog="hydrofdi", epilog=EPILOG,
                                      description="Fault detection for electro-hydraulic servo actuators.")
     sub = parser.add_subparsers(dest="command_name", required=True, metavar="COMMAND")
 
     sim = sub.add_parser("simulate", help="simulate the valve-cylinder plant and write an MCAP recording")
-    sim.add_argument("--preset", choices=["thesis-sim", "thesis-rig"], default=None)
+    sim.add_argument("--preset", choices=presets, default=None,
+                     help="parameter set: thesis-sim (thesis §8.1) or thesis-rig (§8.3); default thesis-sim")
     sim.add_argument("--scenario", help="a named scenario (see `hydrofdi scenarios`)")
     sim.add_argument("--duration", type=float, help="simulated time, s (default 2)")
     sim.add_argument("--rate", type=float, help="sample rate, Hz (preset default)")
     sim.add_argument("--command", help="step:AMP | square:AMP:PERIOD[:DUTY] | sine:AMP:FREQ | csv:PATH")
-    sim.add_argument("--fault", action="append", default=[], metavar="KIND:VALUE@ONSET[-END][~RAMP]")
+    sim.add_argument("--fault", action="append", default=[], metavar="KIND:VALUE@ONSET[-END][~RAMP]",
+                     help=_fault_help())
     sim.add_argument("--no-noise", action="store_true", help="noise-free sensors")
     sim.add_argument("--seed", type=int, help="noise seed")
     sim.add_argument("--initial-position", type=float, metavar="M")
@@ -158,20 +173,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the named thesis scenarios").set_defaults(func=_scenarios)
 
     chk = sub.add_parser("observer-check", help="the stability condition of thesis §7.2-7.3")
-    chk.add_argument("--preset", choices=["thesis-sim", "thesis-rig"], default="thesis-sim")
+    chk.add_argument("--preset", choices=presets, default="thesis-sim", help="parameter set to check")
     chk.set_defaults(func=_observer_check)
 
     ana = sub.add_parser("analyze", help="detect faults in an MCAP recording")
     ana.add_argument("file")
     ana.add_argument("--json", action="store_true", help="print one JSON object")
-    ana.add_argument("--detector", choices=["monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt"])
+    ana.add_argument("--detector", choices=list(DETECTORS), help=detectors)
     ana.add_argument("--options", help='detector options as JSON, e.g. \'{"false_alarms_per_hour": 0.5}\'')
-    ana.add_argument("--preset", choices=["thesis-sim", "thesis-rig"])
+    ana.add_argument("--preset", choices=presets,
+                     help="parameter set of the rig (default: the file's, else thesis-sim)")
     cal = ana.add_mutually_exclusive_group()
     cal.add_argument("--calibration-s", type=float, default=10.0,
                      help="fault-free seconds at the start (default 10)")
     cal.add_argument("--calibration", metavar="HEALTHY.mcap", help="calibrate on a healthy recording")
-    ana.add_argument("--map", action="append", default=[], metavar="FIELD=TOPIC.PATH")
+    ana.add_argument("--map", action="append", default=[], metavar="FIELD=TOPIC.PATH",
+                     help="read FIELD (t, u, x, v, p_a, p_b, p_s) from another topic and JSON path, "
+                          "e.g. --map x=/encoder/state.position; repeatable")
     ana.add_argument("--out", help="write results as /fdi/... MCAP topics")
     ana.add_argument("--csv", help="write results as CSV")
     ana.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -5,6 +5,9 @@ import pytest
 
 from hydrofdi.detect.block_cusum import MARGIN, BlockChannel, block_stats, calibrate_blocks
 
+V_FLOORS = (3e-4, 3e-4)  # m/s, the monitor's velocity floors
+P_FLOORS = (2e5, 2e5)  # Pa, its chamber-pressure floors
+
 
 def test_block_stats_are_means_and_rms_about_the_mean():
     e = np.r_[np.full(4, 1.0), [0.0, 2.0, 0.0, 2.0], [5.0]]
@@ -16,18 +19,18 @@ def test_block_stats_are_means_and_rms_about_the_mean():
 def test_allowance_is_margin_times_the_calibration_extreme_or_the_floor():
     rng = np.random.default_rng(0)
     noisy = rng.normal(0.0, 1e-3, 20_000)  # v residual, m/s, at 1 kHz
-    cal = calibrate_blocks("v", noisy, 1000.0, 0.1)
+    cal = calibrate_blocks(noisy, 1000.0, 0.1, V_FLOORS)
     means, rms = block_stats(noisy, 200)
     assert cal.samples_per_block == 200
     assert cal.mean_allowance == pytest.approx(MARGIN * np.abs(means).max())
     assert cal.rms_allowance == pytest.approx(MARGIN * rms.max())
-    quiet = calibrate_blocks("v", np.zeros(20_000), 1000.0, 0.1)
+    quiet = calibrate_blocks(np.zeros(20_000), 1000.0, 0.1, V_FLOORS)
     assert (quiet.mean_allowance, quiet.rms_allowance) == (3e-4, 3e-4)  # the floors
 
 
 def test_healthy_noise_stays_silent_and_a_shift_of_twice_the_allowance_alarms_at_once():
     rng = np.random.default_rng(1)
-    cal = calibrate_blocks("v", rng.normal(0.0, 1e-3, 10_000), 1000.0, 0.1)
+    cal = calibrate_blocks(rng.normal(0.0, 1e-3, 10_000), 1000.0, 0.1, V_FLOORS)
     channel = BlockChannel(cal)
     healthy = rng.normal(0.0, 1e-3, 600_000)  # ten minutes
     _, _, alarm = channel.run(healthy, np.arange(len(healthy)))
@@ -38,7 +41,7 @@ def test_healthy_noise_stays_silent_and_a_shift_of_twice_the_allowance_alarms_at
 
 
 def test_a_shift_just_above_the_allowance_accumulates():
-    cal = calibrate_blocks("v", np.zeros(10_000), 1000.0, 0.1)  # allowance = floor, h = 1
+    cal = calibrate_blocks(np.zeros(10_000), 1000.0, 0.1, V_FLOORS)  # allowance = floor, h = 1
     channel = BlockChannel(cal)
     _, _, alarm = channel.run(np.full(200 * 12, 1.1 * cal.mean_allowance), np.arange(2400))
     # (1.1 − 1) per block: ten blocks to reach h = 1
@@ -46,7 +49,7 @@ def test_a_shift_just_above_the_allowance_accumulates():
 
 
 def test_oscillation_without_offset_alarms_through_the_rms():
-    cal = calibrate_blocks("p_a", np.zeros(10_000), 1000.0, 0.1)
+    cal = calibrate_blocks(np.zeros(10_000), 1000.0, 0.1, P_FLOORS)
     channel = BlockChannel(cal)
     t = np.arange(1000) / 1000.0
     ringing = 4.0 * cal.rms_allowance * np.sin(2 * np.pi * 50 * t)  # zero mean per block
@@ -55,7 +58,7 @@ def test_oscillation_without_offset_alarms_through_the_rms():
 
 
 def test_partial_blocks_carry_over_between_calls_and_can_be_dropped():
-    cal = calibrate_blocks("v", np.zeros(10_000), 1000.0, 0.1)
+    cal = calibrate_blocks(np.zeros(10_000), 1000.0, 0.1, V_FLOORS)
     channel = BlockChannel(cal)
     ends, _, _ = channel.run(np.zeros(150), np.arange(150))
     assert len(ends) == 0

@@ -19,7 +19,9 @@ from hydrofdi.errors import ParameterError
 from hydrofdi.io import open_recording
 from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.model.params import Params
-from hydrofdi.monitor.frame import Frame
+from hydrofdi.model.reference import reference_samples
+from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
+from hydrofdi.monitor.frame import Frame, concatenate
 from hydrofdi.monitor.monitor import Monitor
 
 BATCH_SAMPLES = 65536
@@ -54,8 +56,7 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     params = params_for(recording.metadata, preset, warnings)
     if "sample_rate_hz" not in recording.metadata:
         params = _with_measured_rate(params, recording, warnings)
-    monitor = Monitor(params, detector or "monitor", options, calibration_s=calibration_s,
-                      restart_thesis_chart=False)
+    monitor = _new_monitor(params, detector, options, calibration_s)
     if calibration_path is not None:
         healthy_recording = open_recording(calibration_path, channel_map=channel_map)
         if healthy_recording.channels != recording.channels:
@@ -64,21 +65,18 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
                                  f"({', '.join(recording.channels)}); it has "
                                  f"{', '.join(healthy_recording.channels)}")
         monitor.calibrate_from(healthy_recording.read_all())
-    elif recording.message_count is not None and monitor.detector != "thesis-sprt":
+    elif recording.message_count is not None and monitor.calibrated_detector:
         if recording.message_count / params.sample_rate_hz < monitor.startup_s + calibration_s:
-            monitor.channels = tuple(recording.channels)
-            _prepare_short(monitor)
+            _calibrate_on_prior(monitor, recording.channels)
     frames = _run(monitor, recording, progress)
-    if not monitor.calibrations and monitor.detector != "thesis-sprt" and frames:
+    if not monitor.calibrations and monitor.calibrated_detector and frames:
         # Too short to calibrate, and the file did not say so up front: rerun on priors.
-        monitor = Monitor(params, detector or "monitor", options, calibration_s=calibration_s,
-                          restart_thesis_chart=False)
-        monitor.channels = tuple(recording.channels)
-        _prepare_short(monitor)
+        monitor = _new_monitor(params, detector, options, calibration_s)
+        _calibrate_on_prior(monitor, recording.channels)
         frames = _run(monitor, recording, progress)
     warnings = recording.warnings + warnings + monitor.warnings
     result = json_safe(_summary(monitor, frames, params, recording, warnings))
-    traces = _traces(frames) if keep_traces else {}
+    traces = concatenate(frames) if keep_traces else {}
     if progress:
         progress(1.0)
     return Analysis(result, traces)
@@ -109,9 +107,16 @@ def _with_measured_rate(params: Params, recording, warnings: list[str]) -> Param
     return params.replace(sample_rate_hz=rate)
 
 
-def _prepare_short(monitor: Monitor) -> None:
-    monitor._start_stream()
-    monitor.finish_short()
+def _new_monitor(params: Params, detector: str | None, options: dict | None,
+                 calibration_s: float) -> Monitor:
+    return Monitor(params, detector or DEFAULT_DETECTOR, options, calibration_s=calibration_s,
+                   restart_thesis_chart=False, prior=reference_samples)
+
+
+def _calibrate_on_prior(monitor: Monitor, channels: list[str]) -> None:
+    """A recording too short to calibrate on: calibrate on a reference run of its preset."""
+    duration_s = monitor.startup_s + monitor.calibration_s
+    monitor.calibrate_from(reference_samples(monitor.params, tuple(channels), duration_s), prior=True)
 
 
 def _run(monitor: Monitor, recording, progress) -> list[Frame]:
@@ -127,11 +132,6 @@ def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, w
     events = [e for f in frames for e in f.events]
     t_first = next((float(f.t_s[0]) for f in frames if len(f)), math.nan)
     t_last = next((float(f.t_s[-1]) for f in reversed(frames) if len(f)), math.nan)
-    detector = {"name": monitor.detector, "options": dict(monitor.options)}
-    if monitor.detector == "thesis-sprt":
-        thesis = monitor._thesis
-        detector.update(slope=thesis.slope, h0=thesis.h0, h1=thesis.h1,
-                        note="thesis eqs. 7.25/7.26 and its rule, verbatim (reproduction, not a sound test)")
     return {
         "file": recording.path,
         "samples": monitor.samples,
@@ -140,7 +140,7 @@ def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, w
         "preset": params.name,
         "channels": list(recording.channels),
         "residuals": list(monitor.generator.names) if monitor.generator else [],
-        "detector": detector,
+        "detector": monitor.detector_summary(),
         "calibration": monitor.calibration_summary(),
         "warnings": warnings,
         "dropped": dict(monitor.dropped),
@@ -149,25 +149,3 @@ def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, w
         "cleared": [{"t_s": e["t_s"], "sample": e["sample"]} for e in events if e["type"] == "fault-cleared"],
         "state": monitor.state(),
     }
-
-
-def _traces(frames: list[Frame]) -> dict[str, np.ndarray]:
-    frames = [f for f in frames if len(f)]
-    if not frames:
-        return {}
-    cat = np.concatenate
-    out = {"t": cat([f.t_s for f in frames]), "u": cat([f.u_v for f in frames])}
-    for name in ("v", "p_a", "p_b"):
-        if name in frames[0].measured:
-            out[f"{name}_measured"] = cat([f.measured[name] for f in frames])
-        out[f"{name}_observed"] = cat([f.observed[name] for f in frames])
-    out["residual"] = cat([f.residuals["v"] for f in frames])
-    for name in frames[0].residuals:
-        out[f"r_{name}"] = cat([f.residuals[name] for f in frames])
-    for key, attr in (("residual_sum", "residual_sum"), ("line_lower", "line_lower"),
-                      ("line_upper", "line_upper"), ("statistic", "statistic"),
-                      ("threshold", "threshold"), ("alarm", "alarm")):
-        out[key] = cat([getattr(f, attr) for f in frames])
-    out["state"] = np.array([s for f in frames for s in f.state])
-    return out
-

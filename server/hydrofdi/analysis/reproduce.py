@@ -27,6 +27,7 @@ import numpy as np
 
 from hydrofdi.detect import ThesisSPRT
 from hydrofdi.model.scenarios import Scenario, list_scenarios
+from hydrofdi.model.reference import reference_samples
 from hydrofdi.model.simulate import simulate
 from hydrofdi.observe.observer import plant_initial_estimate, thesis_initial_estimate
 from hydrofdi.monitor.detectors import thesis_options
@@ -48,9 +49,8 @@ def run_scenario(sc: Scenario) -> dict:
     thesis = ThesisSPRT(**thesis_options(sc.params)).run(r)
     thesis_mm = ThesisSPRT(**thesis_options(sc.params)).run(r * 1000.0)
     monitor = Monitor(sc.params, initial_estimate=start)
-    monitor.channels = tuple(samples)
-    monitor._start_stream()
-    monitor.finish_short()
+    prior = reference_samples(sc.params, tuple(samples), monitor.startup_s + monitor.calibration_s)
+    monitor.calibrate_from(prior, prior=True)
     frame = monitor.process(samples)
     detected = [e for e in frame.events if e["type"] == "fault-detected"]
     return {"scenario": sc, "samples": samples, "result": result, "res": res, "thesis": thesis,

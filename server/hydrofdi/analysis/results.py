@@ -22,11 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from hydrofdi.io import RecordingWriter
+from hydrofdi.monitor.frame import FRAME_KEYS
+from hydrofdi.monitor.residuals import RESIDUAL_UNITS
 
 _SLICE = 8192
-_UNITS = {"t": "s", "v": "m/s", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa", "x_sp": "m", "xv": "m",
-          "sum": "m/s (summed)", "lower": "m/s (summed)", "upper": "m/s (summed)",
-          "statistic": "detector units", "threshold": "detector units", "alarm": "1 = alarm"}
+_UNITS = {**RESIDUAL_UNITS, "t": "s", "x_sp": "m", "sum": FRAME_KEYS["residual_sum"],
+          "lower": FRAME_KEYS["line_lower"], "upper": FRAME_KEYS["line_upper"],
+          "statistic": FRAME_KEYS["statistic"], "threshold": FRAME_KEYS["threshold"], "alarm": "1 = alarm"}
+# CSV columns: the frame's per-sample keys a file analysis keeps, then its residuals and state.
+_CSV_KEYS = [k for k in FRAME_KEYS if k not in ("alarm", "thesis_restart", "channel", "decision")]
 
 
 def _schema(title: str, names: list[str]) -> dict:
@@ -78,11 +82,10 @@ def write_results_mcap(analysis, path: str | Path) -> None:
 def write_results_csv(analysis, path: str | Path) -> None:
     """One row per sample: time, measured/observed states, residuals, lines, detector, state."""
     traces = analysis.traces
-    columns = [k for k in ("t", "u", "v_measured", "v_observed", "p_a_measured", "p_a_observed",
-                           "p_b_measured", "p_b_observed") if k in traces]
-    columns += sorted(k for k in traces if k.startswith("r_"))
-    columns += ["residual_sum", "line_lower", "line_upper", "statistic", "threshold", "alarm", "state"]
-    columns = [c for c in columns if c in traces]
+    head = _CSV_KEYS[:_CSV_KEYS.index("residual")]
+    tail = _CSV_KEYS[_CSV_KEYS.index("residual_sum"):] + ["alarm", "state"]
+    columns = [k for k in head if k in traces] + sorted(k for k in traces if k.startswith("r_"))
+    columns += [c for c in tail if c in traces]
     with open(path, "w", newline="") as handle:
         out = csv.writer(handle)
         out.writerow(columns)

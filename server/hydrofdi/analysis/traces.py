@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from hydrofdi.monitor.frame import MEASURED as MEASURED_CHANNELS, NUMERIC_KEYS
+
 # Per-sample arrays of the analysis that are sent (frame keys of docs/protocol.md).
-DRAWN = ("u", "v_measured", "v_observed", "p_a_measured", "p_a_observed", "p_b_measured",
-         "p_b_observed", "residual", "residual_sum", "line_lower", "line_upper", "statistic",
-         "threshold")
-MEASURED = ("v_measured", "p_a_measured", "p_b_measured")
+DRAWN = NUMERIC_KEYS
+MEASURED = tuple(f"{name}_measured" for name in MEASURED_CHANNELS)
 
 
 def keep_indices(traces: dict[str, np.ndarray], max_points: int, must_keep: np.ndarray) -> np.ndarray:

@@ -20,7 +20,8 @@ Two Page CUSUMs judge the blocks, in units of an *allowance*:
 
 The allowances come from the fault-free calibration: A = ``margin`` × the
 largest |m_j| (resp. s_j) calibration produced, and never less than the
-channel's floor (model uncertainty one cannot learn from 10 s: 3e-4 m/s,
+channel's floor (model uncertainty one cannot learn from 10 s; the monitor's
+channel table, ``hydrofdi.monitor.block_stage.ALLOWANCE_FLOORS``, gives 3e-4 m/s,
 2e5 Pa, ...). h is Siegmund's threshold for the target false-alarm rate at
 the block rate with the Gaussian block spread of calibration, and at least 1
 (so a single block must exceed twice the allowance). The block means' whiteness,
@@ -43,10 +44,6 @@ from hydrofdi.errors import ParameterError
 BLOCK_S = 0.2
 MARGIN = 6.0
 MIN_H = 1.0
-# Channel floors of the allowances (mean, RMS): what a model error can do that
-# a short calibration does not show. SI units of each residual.
-FLOORS = {"v": (3e-4, 3e-4), "p_a": (2e5, 2e5), "p_b": (2e5, 2e5), "p_s": (1.5e5, 1e5),
-          "xv": (3e-4, 3e-4)}
 
 
 @dataclass(frozen=True)
@@ -75,12 +72,16 @@ def block_stats(e: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
     return means, np.sqrt(np.mean((blocks - means[:, None]) ** 2, axis=1))
 
 
-def calibrate_blocks(name: str, e: np.ndarray, sample_rate_hz: float, false_alarms_per_hour: float,
-                     margin: float = MARGIN, block_s: float = BLOCK_S) -> BlockCalibration:
-    """Allowances and threshold from the healthy settled, baselined residual ``e``."""
+def calibrate_blocks(e: np.ndarray, sample_rate_hz: float, false_alarms_per_hour: float,
+                     floors: tuple[float, float], margin: float = MARGIN,
+                     block_s: float = BLOCK_S) -> BlockCalibration:
+    """Allowances and threshold from the healthy settled, baselined residual ``e``.
+
+    ``floors`` are the least (mean, RMS) allowances, in the residual's unit.
+    """
     size = max(2, int(round(block_s * sample_rate_hz)))
     means, rms = block_stats(e, size)
-    floor_mean, floor_rms = FLOORS[name]
+    floor_mean, floor_rms = floors
     max_mean = float(np.abs(means).max()) if len(means) else 0.0
     max_rms = float(rms.max()) if len(rms) else 0.0
     a_mean = max(margin * max_mean, floor_mean)

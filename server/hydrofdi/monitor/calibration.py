@@ -1,23 +1,11 @@
-"""Detection on one residual channel: baseline, prewhitening, detectors.
+"""Learning the healthy residuals: what each channel looks like before any fault.
 
-For a calibrated channel the chain is
-
-    r  ->  r − r̄(u, v)  (baseline.RegimeBaseline)  ->  AR prewhitening
-       ->  z = clip(e/σ_e, ±clip)  ->  CUSUM(s) on z (μ0 = 0, σ = 1),
-
-applied to the settled samples only (``settle.py``).
-
-The clip (a Huber-type bound, default 4σ) stops one outlier, a sensor spike
-or a short transient the model does not know, from deciding alone, while a
-sustained shift still accumulates at up to clip − k per sample.
-
-Thresholds come from the target false-alarm rate through Siegmund's
-approximation (mean CUSUM) or the run-length integral equation (variance
-CUSUM). That theory assumes i.i.d. Gaussian innovations; model mismatch on a
-real rig makes the healthy residual heavier-tailed. So each threshold is
-also checked against the calibration data: it is raised to ``margin`` × the
-largest statistic the healthy calibration data reached (reported as
-``h_theory`` and ``h`` in the calibration summary).
+A stream's first ``startup_s`` (the observer converging) are skipped, the
+next ``calibration_s`` are collected (:class:`CalibrationWindow`) and each
+residual channel is fitted (:func:`fit_channels`): its baseline r̄(v)
+(``baseline.py``) and the spread, correlation and prewhitening filter of what
+is left (:func:`hydrofdi.detect.calibrate`). Only settled samples count,
+unless too few are settled, in which case gating is off for the stream.
 """
 
 from __future__ import annotations
@@ -26,27 +14,34 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydrofdi.monitor.baseline import RegimeBaseline
-from hydrofdi.detect import Calibration, Cusum, Prewhitener, VarianceCusum, calibrate, calibrated_detector
-from hydrofdi.detect.base import Detector
+from hydrofdi.detect import Calibration, Prewhitener, calibrate
 from hydrofdi.detect.calibrate import MIN_SAMPLES
+from hydrofdi.monitor.baseline import RegimeBaseline
+from hydrofdi.monitor.residuals import ResidualBatch
+from hydrofdi.monitor.settle import MIN_SETTLED_FRACTION
 
-EMPIRICAL_MARGIN = 1.5
+# Least innovation spread per channel (m/s, Pa, m): keeps a noise-free channel's
+# standardised residual finite.
+SIGMA_FLOORS = {"v": 1e-4, "p_a": 2e3, "p_b": 2e3, "p_s": 2e3, "xv": 2e-5}
+
+Healthy = dict[str, np.ndarray]  # calibration samples: u, velocity, and one array per channel
 
 
 @dataclass
 class ChannelCalibration:
-    """Everything learned about one channel from fault-free data."""
+    """Everything learned about one channel from fault-free data (``source``: "data",
+    "recording" or "prior")."""
 
     name: str
     baseline: RegimeBaseline
     calibration: Calibration
-    source: str  # "data" or "prior"
+    source: str
     warnings: list[str] = field(default_factory=list)
 
-    def standardise(self, prewhitener: Prewhitener, u_v: np.ndarray, v_m_s: np.ndarray,
-                    residual: np.ndarray, clip: float) -> np.ndarray:
-        e = prewhitener.run(residual - self.baseline.predict(u_v, v_m_s))
+    def standardise(self, prewhitener: Prewhitener, v_m_s: np.ndarray, residual: np.ndarray,
+                    clip: float) -> np.ndarray:
+        """Baselined, prewhitened residual in innovation-σ units, clipped to ±``clip``."""
+        e = prewhitener.run(residual - self.baseline.predict(v_m_s))
         return np.clip(e / self.calibration.innovation_sigma, -clip, clip)
 
     def to_dict(self) -> dict:
@@ -54,54 +49,84 @@ class ChannelCalibration:
                 **self.calibration.to_dict()}
 
 
-def calibrate_channel(name: str, u_v: np.ndarray, v_m_s: np.ndarray, residual: np.ndarray,
-                      sample_rate_hz: float, sigma_floor: float) -> ChannelCalibration:
-    baseline = RegimeBaseline.fit(u_v, v_m_s, residual)
-    cal = calibrate(residual - baseline.predict(u_v, v_m_s), sample_rate_hz, sigma_floor)
+def calibrate_channel(name: str, v_m_s: np.ndarray, residual: np.ndarray,
+                      sample_rate_hz: float) -> ChannelCalibration:
+    """Baseline and noise model of channel ``name`` from healthy samples."""
+    baseline = RegimeBaseline.fit(v_m_s, residual)
+    cal = calibrate(residual - baseline.predict(v_m_s), sample_rate_hz, SIGMA_FLOORS[name])
     return ChannelCalibration(name, baseline, cal, "data", [f"{name}: {w}" for w in cal.warnings])
 
 
-def make_detectors(kind: str, options: dict, sample_rate_hz: float) -> list[Detector]:
-    """Fresh detectors on standardised innovations for detector ``kind``."""
-    fa = options["false_alarms_per_hour"]
-    # Split the false-alarm budget over the detectors of the channel.
-    if kind == "monitor":
-        fa = fa / 2
-    detectors: list[Detector] = []
-    if kind in ("monitor", "cusum"):
-        detectors.append(Cusum(mu0=0.0, sigma=1.0, shift=options["shift"], false_alarms_per_hour=fa,
-                               sample_rate_hz=sample_rate_hz))
-    if kind in ("monitor", "variance-cusum"):
-        detectors.append(VarianceCusum(mu0=0.0, sigma=1.0, variance_ratio=options["variance_ratio"],
-                                       false_alarms_per_hour=fa, sample_rate_hz=sample_rate_hz))
-    if kind == "sprt":
-        # A unit-σ, white calibration: the input is already standardised innovations.
-        unit = calibrate(np.zeros(MIN_SAMPLES), sample_rate_hz, 1.0)
-        detectors.append(calibrated_detector("sprt", unit, sample_rate_hz, fa, options["shift"]))
-    return detectors
+class CalibrationWindow:
+    """Collects the residuals of ``[t0 + startup_s, t0 + startup_s + calibration_s)``."""
+
+    def __init__(self, startup_s: float, calibration_s: float) -> None:
+        self.startup_s = startup_s
+        self.calibration_s = calibration_s
+        self._buffer: dict[str, list[np.ndarray]] = {}
+
+    def __len__(self) -> int:
+        """Samples collected so far."""
+        return sum(len(part) for part in self._buffer.get("u", ()))
+
+    def collect(self, t0_s: float, res: ResidualBatch, settled: np.ndarray) -> int | None:
+        """Keep the batch's samples inside the window. Returns the index in the batch at
+        which the window closed (detection runs from there), or None while it is open."""
+        t = res.t_s
+        begin = t0_s + self.startup_s
+        end = begin + self.calibration_s
+        inside = (t >= begin) & (t < end)
+        if inside.any():
+            columns = [("u", res.u_v), ("velocity", res.velocity_m_s), ("settled", settled),
+                       *res.residuals.items()]
+            for name, values in columns:
+                self._buffer.setdefault(name, []).append(values[inside])
+        return int(np.searchsorted(t, end)) if t[-1] >= end else None
+
+    def take(self) -> dict[str, np.ndarray]:
+        """The collected columns, and an empty window."""
+        data = {k: np.concatenate(v) for k, v in self._buffer.items()}
+        self._buffer = {}
+        return data
 
 
-def harden_thresholds(detectors: list[Detector], z: np.ndarray) -> list[tuple[float, float]]:
-    """Raise each CUSUM's h to EMPIRICAL_MARGIN × its largest value on healthy ``z``.
+@dataclass(frozen=True)
+class ChannelFit:
+    """The calibration of every channel, the healthy samples it came from, and whether
+    enough of them were settled to gate detection on settling."""
 
-    Returns (h_theory, h) per detector and replaces the detectors in place.
-    """
-    out = []
-    for i, det in enumerate(detectors):
-        if isinstance(det, Cusum):
-            probe = Cusum(mu0=0.0, sigma=1.0, k=det.k, h=1e300, sides=det.sides)
-        elif isinstance(det, VarianceCusum):
-            probe = VarianceCusum(mu0=0.0, sigma=1.0, variance_ratio=det.variance_ratio, h=1e300)
-        else:
-            out.append((det.threshold, det.threshold))
-            continue
-        peak = float(probe.run(z).statistic.max()) if len(z) else 0.0
-        h_theory = det.h
-        h = max(h_theory, EMPIRICAL_MARGIN * peak)
-        if h > h_theory:
-            if isinstance(det, Cusum):
-                detectors[i] = Cusum(mu0=0.0, sigma=1.0, k=det.k, h=h, sides=det.sides)
-            else:
-                detectors[i] = VarianceCusum(mu0=0.0, sigma=1.0, variance_ratio=det.variance_ratio, h=h)
-        out.append((h_theory, h))
-    return out
+    calibrations: dict[str, ChannelCalibration]
+    healthy: Healthy
+    gate_on_settling: bool
+    settled_fraction: float
+
+
+def enough_to_fit(data: dict[str, np.ndarray]) -> bool:
+    """Whether a window holds the :data:`~hydrofdi.detect.calibrate.MIN_SAMPLES` a fit needs."""
+    return len(data.get("u", ())) >= MIN_SAMPLES
+
+
+def fit_channels(data: dict[str, np.ndarray], names: list[str], sample_rate_hz: float) -> ChannelFit:
+    """Calibrate channels ``names`` on a window's columns (:meth:`CalibrationWindow.take`)."""
+    settled = data["settled"].astype(bool)
+    fraction = float(settled.mean())
+    gate = not (fraction < MIN_SETTLED_FRACTION or settled.sum() < MIN_SAMPLES)
+    if not gate:
+        settled = np.ones(len(settled), bool)
+    healthy = {k: v[settled] for k, v in data.items()}
+    calibrations = {name: calibrate_channel(name, healthy["velocity"], healthy[name], sample_rate_hz)
+                    for name in names}
+    return ChannelFit(calibrations, healthy, gate, fraction)
+
+
+def as_prior(calibrations: dict[str, ChannelCalibration],
+             healthy: Healthy) -> tuple[dict[str, ChannelCalibration], Healthy]:
+    """A calibration on a reference run, made a prior: no learned offsets (zero baselines),
+    and healthy residuals with the reference run's own offsets taken out."""
+    fitted = calibrations
+    calibrations = {name: ChannelCalibration(c.name, c.baseline.zero(), c.calibration, "prior",
+                                             c.warnings) for name, c in fitted.items()}
+    healthy = dict(healthy)
+    for name, cal in fitted.items():
+        healthy[name] = healthy[name] - cal.baseline.predict(healthy["velocity"])
+    return calibrations, healthy

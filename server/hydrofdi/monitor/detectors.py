@@ -1,31 +1,146 @@
-"""Detector names and their options: defaults, validation with a message that says what is allowed."""
+"""The detector registry: every detector's name, defaults, validation and stage factory.
+
+One table (:data:`DETECTORS`) that the monitor, the CLI's choices, the REST
+schemas and the page's menus all read:
+
+=================  ===========================================================
+``monitor``        default: block-mean and block-RMS CUSUMs on every residual
+                   channel against allowances learned in calibration
+                   (``block_stage.py``); robust to a real rig's model mismatch
+``cusum``          per-sample two-sided Page CUSUM on the prewhitened residual,
+                   h from the false-alarm target (Siegmund), every channel
+``variance-cusum`` per-sample variance CUSUM, the same way
+``sprt``           restarted two-sided Wald SPRT, the same way
+``thesis-sprt``    eqs. 7.25/7.26 on the raw velocity residual and the
+                   thesis's rule, verbatim, to reproduce Figs. 8.7-8.18
+                   (no calibration)
+=================  ===========================================================
+
+Example
+-------
+>>> from hydrofdi.model.params import preset
+>>> detector_options("monitor", {"margin": 8}, preset("thesis-sim"))
+{'false_alarms_per_hour': 0.1, 'margin': 8.0, 'block_s': 0.2}
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
-from hydrofdi.detect import block_cusum as block
-from hydrofdi.monitor.calibration import make_detectors
-from hydrofdi.detect import ThesisSPRT
+from typing import TYPE_CHECKING
+
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params
 
-DETECTOR_NAMES = ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
-CALIBRATED_OPTIONS = {"false_alarms_per_hour": 0.1, "shift": 1.0, "variance_ratio": 4.0, "clip": 4.0}
-MONITOR_OPTIONS = {"false_alarms_per_hour": 0.1, "margin": block.MARGIN, "block_s": block.BLOCK_S}
+if TYPE_CHECKING:
+    from hydrofdi.monitor.calibration import ChannelCalibration, Healthy
+    from hydrofdi.monitor.stage import DetectionStage
+
+# The stages and tests are imported when first used, so that reading the table
+# (the CLI's choices, ``--help``) costs no compiled kernels.
+StageFactory = Callable[["dict[str, ChannelCalibration]", "Healthy | None", dict, float], "DetectionStage"]
 
 
 def thesis_options(params: Params) -> dict:
+    """The thesis SPRT's α, β, σ, θ0, θ1 of a preset (§8.1 simulation, §8.3 rig)."""
     return {"alpha": params.sprt_alpha, "beta": params.sprt_beta, "sigma": params.sprt_sigma,
             "theta0": params.sprt_theta0, "theta1": params.sprt_theta1}
 
 
+@dataclass(frozen=True)
+class DetectorSpec:
+    """One detector: ``defaults(params)`` gives its options; ``check(options, params)``
+    raises ParameterError for values it cannot take; ``build`` makes its calibrated stage
+    (None for ``thesis-sprt``, which judges the thesis chart and needs no calibration)."""
+
+    name: str
+    summary: str
+    defaults: Callable[[Params], dict]
+    check: Callable[[dict, Params], None]
+    build: StageFactory | None
+
+    @property
+    def calibrated(self) -> bool:
+        return self.build is not None
+
+
+def _check_positive(options: dict, names: tuple[str, ...]) -> None:
+    for key in names:
+        if options[key] <= 0:
+            raise ParameterError(key, options[key], "a number > 0")
+
+
+def _check_monitor(options: dict, params: Params) -> None:
+    _check_positive(options, tuple(options))
+
+
+def _check_per_sample(name: str) -> Callable[[dict, Params], None]:
+    def check(options: dict, params: Params) -> None:
+        from hydrofdi.monitor.sample_stage import make_detectors
+
+        _check_positive(options, ("false_alarms_per_hour", "shift", "clip"))
+        if options["variance_ratio"] <= 1:
+            raise ParameterError("variance_ratio", options["variance_ratio"], "a ratio > 1")
+        make_detectors(name, options, params.sample_rate_hz)  # validates the rest
+    return check
+
+
+def _check_thesis(options: dict, params: Params) -> None:
+    from hydrofdi.detect import ThesisSPRT
+
+    ThesisSPRT(**options)  # validates alpha, beta, sigma, theta0 != theta1
+
+
+def _monitor_defaults(params: Params) -> dict:
+    from hydrofdi.detect.block_cusum import BLOCK_S, MARGIN
+
+    return {"false_alarms_per_hour": 0.1, "margin": MARGIN, "block_s": BLOCK_S}
+
+
+def _build_blocks(calibrations, healthy, options: dict, sample_rate_hz: float):
+    from hydrofdi.monitor.block_stage import BlockDetection
+
+    return BlockDetection(calibrations, healthy, options, sample_rate_hz)
+
+
+def _per_sample(name: str, summary: str) -> DetectorSpec:
+    def build(calibrations, healthy, options: dict, sample_rate_hz: float):
+        from hydrofdi.monitor.sample_stage import SampleDetection
+
+        return SampleDetection(name, calibrations, healthy, options, sample_rate_hz)
+
+    return DetectorSpec(
+        name, summary,
+        lambda params: {"false_alarms_per_hour": 0.1, "shift": 1.0, "variance_ratio": 4.0, "clip": 4.0},
+        _check_per_sample(name), build)
+
+
+DETECTORS: dict[str, DetectorSpec] = {spec.name: spec for spec in (
+    DetectorSpec("monitor", "block-mean and block-RMS CUSUMs on every residual channel (default)",
+                 _monitor_defaults, _check_monitor, _build_blocks),
+    _per_sample("cusum", "per-sample two-sided Page CUSUM on prewhitened residuals"),
+    _per_sample("variance-cusum", "per-sample CUSUM for a rise in residual variance"),
+    _per_sample("sprt", "Wald's SPRT, correctly oriented, restarted after each decision"),
+    DetectorSpec("thesis-sprt", "thesis eqs. 7.25/7.26 and its rule, verbatim (reproduction only)",
+                 thesis_options, _check_thesis, None),
+)}
+DETECTOR_NAMES: tuple[str, ...] = tuple(DETECTORS)
+DEFAULT_DETECTOR = "monitor"
+
+
+def detector_spec(name: str) -> DetectorSpec:
+    """The registry entry of ``name``; ParameterError naming the detectors for an unknown one."""
+    if name not in DETECTORS:
+        raise ParameterError("detector", name, f"one of {', '.join(DETECTOR_NAMES)}")
+    return DETECTORS[name]
+
+
 def detector_options(name: str, options: dict | None, params: Params) -> dict:
     """Validated options of detector ``name``, defaults filled in."""
-    if name not in DETECTOR_NAMES:
-        raise ParameterError("detector", name, f"one of {', '.join(DETECTOR_NAMES)}")
-    defaults = (thesis_options(params) if name == "thesis-sprt" else
-                dict(MONITOR_OPTIONS) if name == "monitor" else dict(CALIBRATED_OPTIONS))
+    spec = detector_spec(name)
+    defaults = spec.defaults(params)
     merged = dict(defaults)
     for key, value in (options or {}).items():
         if key not in defaults:
@@ -33,17 +148,5 @@ def detector_options(name: str, options: dict | None, params: Params) -> dict:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ParameterError(key, value, "a finite number")
         merged[key] = float(value)
-    if name == "thesis-sprt":
-        ThesisSPRT(**merged)  # validates alpha, beta, sigma, theta0 != theta1
-    elif name == "monitor":
-        for key in merged:
-            if merged[key] <= 0:
-                raise ParameterError(key, merged[key], "a number > 0")
-    else:
-        for key in ("false_alarms_per_hour", "shift", "clip"):
-            if merged[key] <= 0:
-                raise ParameterError(key, merged[key], "a number > 0")
-        if merged["variance_ratio"] <= 1:
-            raise ParameterError("variance_ratio", merged["variance_ratio"], "a ratio > 1")
-        make_detectors(name, merged, params.sample_rate_hz)  # validates the rest
+    spec.check(merged, params)
     return merged

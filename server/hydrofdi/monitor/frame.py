@@ -1,4 +1,9 @@
-"""What the monitor hands out per batch: the chart and decision data of each sample."""
+"""What the monitor hands out per batch: the chart and decision data of each sample.
+
+:data:`FRAME_KEYS` is the one definition of a frame's per-sample keys and their
+units: the WebSocket frames (docs/protocol.md), the analysis traces and result
+files, and the page (through ``GET /api/vocabulary``) all derive from it.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +12,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# Per-sample keys of a frame, in order, with their units.
+FRAME_KEYS: dict[str, str] = {
+    "t": "s",
+    "u": "V",
+    "v_measured": "m/s", "v_observed": "m/s",
+    "p_a_measured": "Pa", "p_a_observed": "Pa",
+    "p_b_measured": "Pa", "p_b_observed": "Pa",
+    "residual": "m/s",  # measured − observed velocity: the thesis's residual
+    "residual_sum": "m/s (summed)", "line_lower": "m/s (summed)", "line_upper": "m/s (summed)",
+    "thesis_restart": "true where the thesis test began a new run",
+    "statistic": "detector units", "threshold": "detector units",
+    "alarm": "true where the detector alarmed",
+    "channel": "the residual channel that fired or leads",
+    "decision": "calibrating | normal | fault",
+}
+MEASURED = ("v", "p_a", "p_b")  # a *_measured key is None as a whole when the rig does not record it
+# The keys drawn as numbers (all but time, flags and names).
+NUMERIC_KEYS = tuple(k for k, unit in FRAME_KEYS.items()
+                     if k != "t" and not unit.startswith(("true", "the", "calibrating")))
 
-@dataclass
+
+@dataclass(frozen=True)
 class Frame:
     """What one batch produced; arrays are per accepted sample."""
 
@@ -20,6 +45,7 @@ class Frame:
     residual_sum: np.ndarray
     line_lower: np.ndarray
     line_upper: np.ndarray
+    thesis_restart: np.ndarray
     statistic: np.ndarray
     threshold: np.ndarray
     alarm: np.ndarray
@@ -31,24 +57,53 @@ class Frame:
     def __len__(self) -> int:
         return len(self.t_s)
 
-    def to_json(self) -> dict:
-        """A JSON-ready dict (NaN -> None) for WebSocket frames."""
-        def listed(a: np.ndarray) -> list:
-            return [None if not math.isfinite(x) else x for x in a.tolist()]
+    def columns(self) -> dict[str, np.ndarray | list | None]:
+        """The :data:`FRAME_KEYS` columns of this frame (None for an unrecorded measurement)."""
+        out: dict = {"t": self.t_s, "u": self.u_v}
+        for name in MEASURED:
+            out[f"{name}_measured"] = self.measured.get(name)
+            out[f"{name}_observed"] = self.observed[name]
+        out.update(residual=self.residuals["v"], residual_sum=self.residual_sum,
+                   line_lower=self.line_lower, line_upper=self.line_upper,
+                   thesis_restart=self.thesis_restart, statistic=self.statistic,
+                   threshold=self.threshold, alarm=self.alarm, channel=self.fired, decision=self.state)
+        return out
 
-        out = {"t": self.t_s.tolist(), "u": self.u_v.tolist()}
-        for name in ("v", "p_a", "p_b"):
-            out[f"{name}_measured"] = listed(self.measured[name]) if name in self.measured else None
-            out[f"{name}_observed"] = listed(self.observed[name])
-        out.update(residual=listed(self.residuals["v"]), residual_sum=listed(self.residual_sum),
-                   line_lower=listed(self.line_lower), line_upper=listed(self.line_upper),
-                   statistic=listed(self.statistic), threshold=listed(self.threshold),
-                   alarm=self.alarm.tolist(), channel=self.fired, decision=self.state,
-                   events=self.events, dropped=self.dropped)
+    def to_json(self) -> dict:
+        """A JSON-ready dict (NaN -> None) for WebSocket frames: :data:`FRAME_KEYS`,
+        then ``events`` and ``dropped``."""
+        out = {}
+        for key, column in self.columns().items():
+            if column is None or isinstance(column, list):
+                out[key] = column
+            elif column.dtype == bool or key == "t" or key == "u":
+                out[key] = column.tolist()
+            else:
+                out[key] = [None if not math.isfinite(x) else x for x in column.tolist()]
+        out.update(events=self.events, dropped=self.dropped)
         return out
 
     @classmethod
     def empty(cls, dropped: dict[str, int]) -> "Frame":
         e = np.empty(0)
-        return cls(e, e, {}, {"v": e, "p_a": e, "p_b": e, "x_sp": e}, {"v": e}, e, e, e, e, e,
-                   np.empty(0, bool), [], [], [], dropped)
+        b = np.empty(0, bool)
+        return cls(e, e, {}, {"v": e, "p_a": e, "p_b": e, "x_sp": e}, {"v": e}, e, e, e, b, e, e,
+                   b, [], [], [], dropped)
+
+
+def concatenate(frames: list[Frame]) -> dict[str, np.ndarray]:
+    """Per-sample arrays of a whole run: the numeric :data:`FRAME_KEYS` and ``t``,
+    ``alarm``, one ``r_<channel>`` per residual channel, and ``state`` (the decisions)."""
+    frames = [f for f in frames if len(f)]
+    if not frames:
+        return {}
+    columns = [f.columns() for f in frames]
+    out = {}
+    for key in FRAME_KEYS:
+        if key in ("channel", "decision", "thesis_restart") or columns[0][key] is None:
+            continue
+        out[key] = np.concatenate([c[key] for c in columns])
+    for name in frames[0].residuals:
+        out[f"r_{name}"] = np.concatenate([f.residuals[name] for f in frames])
+    out["state"] = np.array([s for f in frames for s in f.state])
+    return out
