@@ -1,14 +1,15 @@
 """What hydrofdi answers, as one JSON file: for before/after comparisons of a refactor.
 
     python scripts/output_snapshot.py write before.json
-    python scripts/output_snapshot.py compare before.json after.json
+    python scripts/output_snapshot.py compare before.json after.json [NEW_KEY ...]
 
 ``write`` records, on the example recordings, on every scenario and on two
 long simulated runs (calibrated path, position-only rig): the ``analyze
 --json`` object and every per-sample trace for each detector; and, through a
 real server, the REST answers and the concatenated WebSocket
 frames and events of an ingest stream. ``compare`` reports every difference
-beyond a relative 1e-12 and exits 1 if there is one.
+beyond a relative 1e-12 and exits 1 if there is one; NEW_KEY names a key the
+change added on purpose (it may appear, anywhere, only after).
 """
 
 from __future__ import annotations
@@ -128,21 +129,22 @@ def write(path: str) -> int:
     return 0
 
 
-def _differences(a, b, where: str, out: list[str]) -> None:
+def _differences(a, b, where: str, out: list[str], new_keys: frozenset = frozenset()) -> None:
     if len(out) > 50:
         return
     if isinstance(a, dict) and isinstance(b, dict):
+        b = {k: v for k, v in b.items() if k not in new_keys or k in a}
         if set(a) != set(b):
             out.append(f"{where}: keys differ: only before {sorted(set(a) - set(b))}, "
                        f"only after {sorted(set(b) - set(a))}")
         for key in sorted(set(a) & set(b), key=str):
-            _differences(a[key], b[key], f"{where}/{key}", out)
+            _differences(a[key], b[key], f"{where}/{key}", out, new_keys)
     elif isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             out.append(f"{where}: length {len(a)} -> {len(b)}")
             return
         for i, (x, y) in enumerate(zip(a, b)):
-            _differences(x, y, f"{where}[{i}]", out)
+            _differences(x, y, f"{where}[{i}]", out, new_keys)
     elif isinstance(a, float) and isinstance(b, (int, float)) and not isinstance(b, bool):
         if not (a == b or (math.isnan(a) and math.isnan(b))
                 or abs(a - b) <= REL_TOL * max(abs(a), abs(b))):
@@ -151,11 +153,11 @@ def _differences(a, b, where: str, out: list[str]) -> None:
         out.append(f"{where}: {a!r} -> {b!r}")
 
 
-def compare(before: str, after: str) -> int:
+def compare(before: str, after: str, new_keys: list[str]) -> int:
     a = orjson.loads(Path(before).read_bytes())
     b = orjson.loads(Path(after).read_bytes())
     out: list[str] = []
-    _differences(a, b, "", out)
+    _differences(a, b, "", out, frozenset(new_keys))
     print("\n".join(out[:50]) if out else f"no difference beyond a relative {REL_TOL:g}")
     return 1 if out else 0
 
@@ -163,6 +165,6 @@ def compare(before: str, after: str) -> int:
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "write":
         sys.exit(write(sys.argv[2]))
-    if len(sys.argv) == 4 and sys.argv[1] == "compare":
-        sys.exit(compare(sys.argv[2], sys.argv[3]))
+    if len(sys.argv) >= 4 and sys.argv[1] == "compare":
+        sys.exit(compare(sys.argv[2], sys.argv[3], sys.argv[4:]))
     sys.exit(__doc__)

@@ -113,9 +113,13 @@ def _analyze(args: argparse.Namespace) -> int:
         print(f"warning: {warning}")
     if not result["detections"]:
         print("no fault detected")
-    for d in result["detections"]:
-        print(f"FAULT at t = {d['t_s']:.4f} s (sample {d['sample']}), residual {d['channel']}: "
-              f"statistic {d['statistic']:.4g} >= threshold {d['threshold']:.4g}")
+    episodes = [("FAULT", d) for d in result["detections"]] + [("cleared", c) for c in result["cleared"]]
+    for kind, e in sorted(episodes, key=lambda pair: pair[1]["sample"]):
+        if kind == "cleared":
+            print(f"  cleared at t = {e['t_s']:.4f} s (sample {e['sample']})")
+        else:
+            print(f"FAULT at t = {e['t_s']:.4f} s (sample {e['sample']}), residual {e['channel']}: "
+                  f"statistic {e['statistic']:.4g} >= threshold {e['threshold']:.4g}")
     for path in (args.out, args.csv):
         if path:
             print(f"wrote {path}")

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydrofdi.errors import ParameterError
-from hydrofdi.io import open_recording
+from hydrofdi.errors import ParameterError, RecordingError
+from hydrofdi.io import METADATA_NAME, open_recording
 from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.model.params import Params
 from hydrofdi.model.reference import reference_samples
@@ -53,9 +53,11 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     """
     recording = open_recording(path, channel_map=channel_map)
     warnings: list[str] = []
-    params = params_for(recording.metadata, preset, warnings)
-    if "sample_rate_hz" not in recording.metadata:
-        params = _with_measured_rate(params, recording, warnings)
+    try:
+        params = params_for(recording.metadata, preset, warnings)
+    except ParameterError as error:
+        raise RecordingError(path, f"its {METADATA_NAME} metadata record is not usable: {error}") from None
+    params = _checked_rate(params, recording, "sample_rate_hz" in recording.metadata, warnings)
     monitor = _new_monitor(params, detector, options, calibration_s)
     if calibration_path is not None:
         healthy_recording = open_recording(calibration_path, channel_map=channel_map)
@@ -95,15 +97,27 @@ def json_safe(value):
     return value
 
 
-def _with_measured_rate(params: Params, recording, warnings: list[str]) -> Params:
-    """A file that does not state its rate: take the median sample interval of its start."""
-    with contextlib.closing(recording.iter_batches(4096)) as batches:
+RATE_TOLERANCE = 0.05  # a stated rate more than 5 % off the measured one is not believed
+RATE_PROBE_SAMPLES = 4096
+
+
+def _checked_rate(params: Params, recording, stated: bool, warnings: list[str]) -> Params:
+    """The rate to analyse at: the file's stated rate if its samples bear it out, else the
+    median sample interval of its first samples (warned). A rate beyond what the monitor
+    takes (see ``model/params.py``) is a ParameterError, before any work is done."""
+    with contextlib.closing(recording.iter_batches(RATE_PROBE_SAMPLES)) as batches:
         first = next(batches, None)
     if first is None or len(first["t"]) < 3:
         return params
-    rate = 1.0 / float(np.median(np.diff(first["t"])))
-    warnings.append(f"the file does not state sample_rate_hz; measured {rate:.6g} Hz from its first "
-                    f"{len(first['t'])} samples (the {params.name} preset says {params.sample_rate_hz:g})")
+    rate = float(f"{1.0 / float(np.median(np.diff(first['t']))):.6g}")  # 200 Hz, not 199.99999999999983
+    if not stated:
+        warnings.append(f"the file does not state sample_rate_hz; measured {rate:.6g} Hz from its first "
+                        f"{len(first['t'])} samples (the {params.name} preset says {params.sample_rate_hz:g})")
+    elif abs(rate / params.sample_rate_hz - 1.0) > RATE_TOLERANCE:
+        warnings.append(f"the file states sample_rate_hz = {params.sample_rate_hz:g}, but its first "
+                        f"{len(first['t'])} samples come at {rate:.6g} Hz; analysed at {rate:.6g} Hz")
+    else:
+        return params
     return params.replace(sample_rate_hz=rate)
 
 

@@ -4,15 +4,48 @@
 one of ``x``/``v``; fields that are absent are absent. A sample with NaN or
 infinity in any field it carries, with a ``t`` not above the last accepted
 one, or without a required field is dropped and counted under ``"nan"``,
-``"non_increasing_t"`` or ``"missing_field"``.
+``"non_increasing_t"`` or ``"missing_field"``. A finite value the physics
+cannot take (:class:`PhysicalLimits`: a valve command beyond any valve's
+range, a pressure beyond ten times the supply, a position far outside the
+stroke, a speed no cylinder reaches) is dropped and counted under
+``"out_of_range"``: one such sample must not poison the observer's sums.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from hydrofdi.model.params import Params
+
 FIELDS = ("t", "u", "x", "v", "p_a", "p_b", "p_s")
-DROP_REASONS = ("nan", "non_increasing_t", "missing_field")
+DROP_REASONS = ("nan", "non_increasing_t", "missing_field", "out_of_range")
+COMMAND_LIMIT_V = 15.0  # proportional valves take ±10 V; beyond ±15 V no valve is driven
+PRESSURE_LIMIT_SUPPLIES = 10.0  # |p| up to ten times the nominal supply pressure
+POSITION_LIMIT_STROKES = 10.0  # |x| up to ten strokes (an offset encoder, a foreign zero)
+VELOCITY_LIMIT_M_S = 100.0  # no hydraulic cylinder moves at 100 m/s
+TIME_LIMIT_S = 1e12  # t up to about 30 000 years: beyond it float steps exceed a millisecond
+
+
+@dataclass(frozen=True)
+class PhysicalLimits:
+    """Largest magnitude each field may take, in its SI unit.
+
+    Example
+    -------
+    >>> from hydrofdi.model.params import preset
+    >>> PhysicalLimits.for_params(preset("thesis-sim")).bound["p_a"]
+    100000000.0
+    """
+
+    bound: dict[str, float]
+
+    @classmethod
+    def for_params(cls, params: Params) -> "PhysicalLimits":
+        pressure = PRESSURE_LIMIT_SUPPLIES * params.supply_pressure_pa
+        return cls({"t": TIME_LIMIT_S, "u": COMMAND_LIMIT_V, "x": POSITION_LIMIT_STROKES * params.stroke_m,
+                    "v": VELOCITY_LIMIT_M_S, "p_a": pressure, "p_b": pressure, "p_s": pressure})
 
 
 def as_arrays(batch: dict) -> tuple[dict[str, np.ndarray], int]:
@@ -22,7 +55,8 @@ def as_arrays(batch: dict) -> tuple[dict[str, np.ndarray], int]:
     samples as missing (NaN in the array, dropped later as missing fields).
     Returns the arrays and the batch length.
     """
-    lengths = {len(np.atleast_1d(v)) for k, v in batch.items() if k in FIELDS and v is not None}
+    lengths = {len(v) if isinstance(v, (list, tuple, np.ndarray)) else 1
+               for k, v in batch.items() if k in FIELDS and v is not None}
     n = max(lengths) if lengths else 0
     arrays: dict[str, np.ndarray] = {}
     for name in FIELDS:
@@ -51,7 +85,8 @@ def _column(values: object, n: int) -> np.ndarray:
 
 
 def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
-          channels: tuple[str, ...] | None = None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+          channels: tuple[str, ...] | None = None,
+          limits: PhysicalLimits | None = None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     """Drop bad samples; returns the kept arrays and the drop counts.
 
     ``channels`` fixes the stream's fields (the first batch's); later batches
@@ -78,6 +113,15 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
     bad &= keep
     counts["nan"] = int(bad.sum())
     keep &= ~bad
+    if limits is not None:
+        beyond = np.zeros(n, bool)
+        for name in present:
+            if name in arrays and name in limits.bound:
+                with np.errstate(invalid="ignore"):
+                    beyond |= np.abs(arrays[name]) > limits.bound[name]
+        beyond &= keep
+        counts["out_of_range"] = int(beyond.sum())
+        keep &= ~beyond
     if keep.any():
         t = arrays["t"]
         idx = np.flatnonzero(keep)

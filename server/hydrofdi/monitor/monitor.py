@@ -25,7 +25,7 @@ from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import (
     CalibrationWindow, ChannelCalibration, Healthy, as_prior, enough_to_fit, fit_channels,
 )
-from hydrofdi.monitor.contract import DROP_REASONS, FIELDS, as_arrays, clean
+from hydrofdi.monitor.contract import DROP_REASONS, FIELDS, PhysicalLimits, as_arrays, clean
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR, detector_options, detector_spec, thesis_options
 from hydrofdi.monitor.fault_state import FaultState
 from hydrofdi.monitor.frame import Frame
@@ -35,6 +35,8 @@ from hydrofdi.monitor.stage import Detection, DetectionStage
 from hydrofdi.monitor.thesis_chart import ThesisChart, ThesisChartRun
 
 # A reference run for a stream too short to calibrate on: (params, channels, duration_s) -> samples.
+GAP_PERIODS = 10  # a jump in t longer than this many sample periods restarts the observer
+GAP_WARNING = "t jumped"
 NEVER_S = 1e12  # a calibration window that never closes: the probe of calibrate_from
 PriorSamples = Callable[[Params, tuple[str, ...], float], dict[str, np.ndarray]]
 
@@ -71,6 +73,10 @@ class Monitor:
         self.nonlinearity_at = nonlinearity_at
         self.restart_thesis_chart = restart_thesis_chart
         self.prior = prior
+        self.limits = PhysicalLimits.for_params(params)
+        self.max_gap_s = GAP_PERIODS / params.sample_rate_hz
+        self.gaps = 0  # jumps in t that restarted the observer
+        self._first_gap = ""
         self.warnings: list[str] = []
         self.dropped = dict.fromkeys(DROP_REASONS, 0)
         self.samples = 0  # processed (the index of the next sample in results)
@@ -84,7 +90,8 @@ class Monitor:
         self._healthy: Healthy | None = None
         self._stage: DetectionStage | None = None
         self._t0: float | None = None
-        self._last_t = -math.inf
+        self._last_t = -math.inf  # of the last accepted sample
+        self._last_processed_t = -math.inf
         self._pause_until_t = -math.inf
         self.set_detector(detector, options)
 
@@ -156,7 +163,7 @@ class Monitor:
         if self.channels is None and n:
             self.channels = tuple(k for k in FIELDS if k in arrays)
             self._start_stream()
-        kept, counts = clean(arrays, n, self._last_t, self.channels)
+        kept, counts = clean(arrays, n, self._last_t, self.channels, self.limits)
         for key, value in counts.items():
             self.dropped[key] += value
         if len(kept.get("t", ())):
@@ -172,18 +179,65 @@ class Monitor:
         t = kept["t"]
         if self._t0 is None:
             self._t0 = float(t[0])
-        res = self.generator.run(kept)
-        settled = self.settle.run(t, res.u_v, kept.get("x")) & (t >= self._pause_until_t)
         first_index = self.samples
+        res, paused, gap_events = self._residuals(kept, first_index)
+        settled = self.settle.run(t, res.u_v, kept.get("x")) & ~paused & (t >= self._pause_until_t)
         self.samples += len(t)
         chart = self.thesis_chart.run(t, res.residuals["v"], self._t0)
         detection = self._detect(res, chart, settled)
         if self.calibrations or not self.calibrated_detector:
             self.fault.calibrated()
         run = self.fault.advance(t, detection, first_index, res.residuals)
-        return self._frame(kept, res, chart, detection, run.states, run.events, counts)
+        events = sorted(gap_events + run.events, key=lambda e: e["sample"])
+        return self._frame(kept, res, chart, detection, run.states, events, counts)
 
     # --- stages ----------------------------------------------------------------------
+    def _residuals(self, kept: dict[str, np.ndarray],
+                   first_index: int) -> tuple[ResidualBatch, np.ndarray, list[dict]]:
+        """Residuals of a batch, the observer restarted after every jump in t longer than
+        ``max_gap_s`` (never integrated across: u and y are unknown inside a gap). A jump
+        before calibration is done starts the calibration window afresh after it.
+
+        Returns the residuals, a mask of the samples paused for ``startup_s`` after a
+        restart, and one ``observer-restarted`` event per jump.
+        """
+        t = kept["t"]
+        steps = np.diff(np.concatenate(([self._last_processed_t], t)))
+        gaps = np.flatnonzero(steps > self.max_gap_s)
+        if self._last_processed_t == -math.inf:
+            gaps = gaps[gaps > 0]
+        self._last_processed_t = float(t[-1])
+        paused = np.zeros(len(t), bool)
+        if not len(gaps):
+            return self.generator.run(kept), paused, []
+        parts, events = [], []
+        starts = sorted({0, *gaps.tolist()})
+        for lo, hi in zip(starts, [*starts[1:], len(t)]):
+            if lo in gaps:
+                self._restart_after_gap(float(t[lo]), float(steps[lo]))
+                paused |= (t >= t[lo]) & (t < t[lo] + self.startup_s)
+                events.append({"type": "observer-restarted", "t_s": float(t[lo]), "sample": first_index + lo,
+                               "gap_s": float(steps[lo])})
+            if hi > lo:
+                parts.append(self.generator.run({k: v[lo:hi] for k, v in kept.items()}))
+        return _concatenated(parts), paused, events
+
+    def _restart_after_gap(self, t_s: float, gap_s: float) -> None:
+        self.gaps += 1
+        self.generator = ResidualGenerator(self.params, self.channels, None, self.nonlinearity_at)
+        if self._stage is not None:
+            self._stage.restart()
+        if not self.calibrations:  # calibrate on what follows the jump, as on a new stream
+            self._t0 = t_s
+            self._window = CalibrationWindow(self.startup_s, self.calibration_s)
+        if self.gaps == 1:
+            self._first_gap = f"{gap_s:g} s at t = {t_s:g} s"
+        self.warnings[:] = [w for w in self.warnings if not w.startswith(GAP_WARNING)]
+        self.warnings.append(
+            f"{GAP_WARNING} {self.gaps} time(s) by more than {GAP_PERIODS} sample periods "
+            f"({self.max_gap_s:g} s; the first: {self._first_gap}): the observer restarted after "
+            f"each jump, never integrating across one, and detection paused for {self.startup_s:g} s")
+
     def _detect(self, res: ResidualBatch, chart: ThesisChartRun, settled: np.ndarray) -> Detection:
         n = len(res.t_s)
         if not self.calibrated_detector:
@@ -311,6 +365,13 @@ class Monitor:
             return cal.to_dict()
         thresholds = [{"h_theory": a, "h": b} for a, b in self._stage.thresholds.get(name, [])]
         return {**cal.to_dict(), "thresholds": thresholds, **self._stage.summary(name)}
+
+
+def _concatenated(parts: list[ResidualBatch]) -> ResidualBatch:
+    cat = np.concatenate
+    return ResidualBatch(cat([p.t_s for p in parts]), cat([p.u_v for p in parts]),
+                         cat([p.velocity_m_s for p in parts]), np.vstack([p.estimate for p in parts]),
+                         {k: cat([p.residuals[k] for p in parts]) for k in parts[0].residuals})
 
 
 def _joined(first: Detection, second: Detection) -> Detection:
