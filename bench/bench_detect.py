@@ -10,7 +10,9 @@ import time
 
 import numpy as np
 
-from hydrofdi.detect import DETECTOR_NAMES, calibrate, make_detector
+from hydrofdi.detect import Cusum, ThesisSPRT, VarianceCusum, WaldSPRT, calibrate
+
+CLASSES = {cls.name: cls for cls in (ThesisSPRT, WaldSPRT, Cusum, VarianceCusum)}
 
 
 def best_ms(fn, repeat: int = 5) -> float:
@@ -25,8 +27,8 @@ def best_ms(fn, repeat: int = 5) -> float:
 
 def main() -> None:
     x = np.random.default_rng(0).standard_normal(600_000)
-    for name in DETECTOR_NAMES:
-        d = make_detector(name)
+    for name in CLASSES:
+        d = CLASSES[name]()
         print(f"{name:16s} run      {best_ms(lambda d=d: d.run(x)):7.2f} ms")
         t0 = time.perf_counter()
         for v in x[:20_000]:

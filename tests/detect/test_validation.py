@@ -1,40 +1,13 @@
-"""Hyperparameter validation and the registry: refusals say what is allowed."""
+"""Hyperparameter validation: refusals say what is allowed."""
 
 from __future__ import annotations
 
 import pytest
 
-from hydrofdi.detect import (
-    DETECTOR_NAMES, Cusum, ThesisSPRT, VarianceCusum, WaldSPRT, hyperparameter_names,
-    make_detector,
-)
+from hydrofdi.detect import Cusum, ThesisSPRT, VarianceCusum, WaldSPRT
 from hydrofdi.errors import ParameterError
 
-
-def test_registry_names_and_classes() -> None:
-    assert DETECTOR_NAMES == ("thesis-sprt", "sprt", "cusum", "variance-cusum")
-    assert type(make_detector("thesis-sprt")) is ThesisSPRT
-    assert type(make_detector("sprt", mu1=0.5)) is WaldSPRT
-    assert type(make_detector("cusum", h=3.0)) is Cusum
-    assert type(make_detector("variance-cusum")) is VarianceCusum
-
-
-def test_unknown_name_lists_the_names() -> None:
-    with pytest.raises(ParameterError) as info:
-        make_detector("page-hinkley")
-    message = str(info.value)
-    assert "page-hinkley" in message
-    for name in DETECTOR_NAMES:
-        assert name in message
-
-
-def test_unknown_hyperparameter_lists_the_allowed_ones() -> None:
-    with pytest.raises(ParameterError) as info:
-        make_detector("cusum", threshold=4.0)
-    message = str(info.value)
-    assert "threshold" in message
-    for name in hyperparameter_names("cusum"):
-        assert name in message
+CLASSES = {cls.name: cls for cls in (ThesisSPRT, WaldSPRT, Cusum, VarianceCusum)}
 
 
 @pytest.mark.parametrize(("name", "hp", "field", "allowed"), [
@@ -66,6 +39,6 @@ def test_unknown_hyperparameter_lists_the_allowed_ones() -> None:
 ])
 def test_bad_values_are_refused(name: str, hp: dict, field: str, allowed: str) -> None:
     with pytest.raises(ParameterError) as info:
-        make_detector(name, **hp)
+        CLASSES[name](**hp)
     assert info.value.name == field
     assert allowed in str(info.value)

@@ -9,13 +9,14 @@
 =====================  ==========================================================
 
 Coloured residuals are prewhitened first: :func:`calibrate`,
-:func:`calibrated_detector`.
+:func:`calibrated_detector`. :class:`BlockChannel` (``block_cusum.py``) runs two
+CUSUMs on block means and block RMS: the default monitor's test.
 """
 
 from .base import DECISION_TEXT, Detector, DetectorResult, DetectorTrace
 from .calibrate import Calibration, Prewhitener, calibrate, calibrated_detector
 from .cusum import Cusum, VarianceCusum
-from .registry import DETECTOR_NAMES, hyperparameter_names, make_detector
+from .block_cusum import BlockCalibration, BlockChannel, calibrate_blocks
 from .sprt import THESIS_SPRT_RIG, THESIS_SPRT_SIM, ThesisSPRT, WaldSPRT
 from .theory import (
     siegmund_arl, solve_threshold, solve_variance_threshold, sprt_asn, sprt_false_alarm_rate,
@@ -23,9 +24,9 @@ from .theory import (
 )
 
 __all__ = [
-    "DECISION_TEXT", "DETECTOR_NAMES", "THESIS_SPRT_RIG", "THESIS_SPRT_SIM", "Calibration",
+    "BlockCalibration", "BlockChannel", "DECISION_TEXT", "THESIS_SPRT_RIG", "THESIS_SPRT_SIM", "Calibration",
     "Cusum", "Detector", "DetectorResult", "DetectorTrace", "Prewhitener", "ThesisSPRT",
-    "VarianceCusum", "WaldSPRT", "calibrate", "calibrated_detector", "hyperparameter_names",
-    "make_detector", "siegmund_arl", "solve_threshold", "solve_variance_threshold",
+    "VarianceCusum", "WaldSPRT", "calibrate", "calibrate_blocks", "calibrated_detector",
+    "siegmund_arl", "solve_threshold", "solve_variance_threshold",
     "sprt_asn", "sprt_false_alarm_rate", "sprt_oc", "two_sided_arl", "variance_cusum_arl",
 ]

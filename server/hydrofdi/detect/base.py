@@ -105,7 +105,7 @@ def empty_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
 class Detector(ABC):
     """A sequential detector operating on a scalar residual stream.
 
-    Subclasses set ``name`` (the registry key) and implement the abstract
+    Subclasses set ``name`` (how the thesis and the product call it) and implement the abstract
     methods. ``samples_seen`` counts samples since construction or
     :meth:`reset`.
     """
@@ -200,8 +200,3 @@ def check_probability(name: str, value: object) -> float:
     if not 0.0 < v < 0.5:
         raise ParameterError(name, value, "a probability in (0, 0.5)")
     return v
-
-
-def json_float(value: float) -> float | None:
-    """A float for JSON: NaN and infinities become ``None``."""
-    return float(value) if math.isfinite(value) else None

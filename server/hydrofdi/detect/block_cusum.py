@@ -36,10 +36,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hydrofdi.detect import Cusum
-from hydrofdi.detect.calibrate import ljung_box
-from hydrofdi.detect.theory import solve_threshold
 from hydrofdi.errors import ParameterError
+
+from .calibrate import ljung_box
+from .cusum import Cusum
+from .theory import solve_threshold
 
 BLOCK_S = 0.2
 MARGIN = 6.0

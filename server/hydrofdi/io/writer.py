@@ -16,7 +16,7 @@ Example::
 
     with RecordingWriter("run.mcap", {"preset": "thesis-sim", "sample_rate_hz": "1000"}) as w:
         w.write_batch({"t": t, "u": u, "x": x, "v": v})
-        w.write_fault(2.0, "internal_leakage", 1e-9)
+        w.write_fault(2.0, "cross-port-leak", 1e-11)
 """
 
 from __future__ import annotations

@@ -220,12 +220,12 @@ class Observer:
     Restart with :meth:`reset` (e.g. after a gap); creating a new Observer is
     cheap too (no compilation, a few small arrays).
 
-    Example
-    -------
-    >>> obs = Observer(preset("thesis-sim"))
-    >>> trace = obs.run(t, u, v, x_m=x)   # arrays, continues the stream
-    >>> if trace.gap_indices.size:        # restart from the sample after the gap
-    ...     obs.reset(new_estimate)
+    Example::
+
+        obs = Observer(preset("thesis-sim"))
+        trace = obs.run(t, u, v, x_m=x)   # arrays, continues the stream
+        if trace.gap_indices.size:        # restart from the sample after the gap
+            obs.reset(new_estimate)
     """
 
     def __init__(self, params: Params, initial_estimate: np.ndarray | None = None,
