@@ -11,7 +11,7 @@ import pytest
 from server_process import MAX_UPLOAD_MB, Server, start_server, stop_server
 from hydrofdi.analysis import analyze_file
 from hydrofdi.io import write_recording
-from hydrofdi.live.sources import simulate_scenario
+from hydrofdi.live.sources.simulation import simulate_scenario
 from hydrofdi.model.scenarios import load_scenario_file
 
 MAGIC = b"\x89MCAP0\r\n"

@@ -12,6 +12,7 @@ import httpx
 import pytest
 from server_process import Server, start_server, stop_server
 from hydrofdi.io import open_recording
+from hydrofdi.monitor.contract import DROP_REASONS
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
@@ -44,12 +45,13 @@ def test_ingest_counts_and_drops(server: Server, client: httpx.Client) -> None:
     acks = asyncio.run(scenario())
     assert all(a["type"] == "ack" for a in acks)
     assert [a["accepted"] for a in acks] == [0, 10, 3, 0, 1, 0]
-    assert acks[2]["dropped"] == {"nan": 1, "non_increasing_t": 1, "missing_field": 0}
+    none = dict.fromkeys(DROP_REASONS, 0)
+    assert acks[2]["dropped"] == none | {"nan": 1, "non_increasing_t": 1, "missing_field": 0}
     assert acks[3]["dropped"]["missing_field"] == 1
     assert "not JSON" in acks[5]["error"]
     state = client.get("/api/streams/rig1/state").json()
     assert state["samples"] == 14 and state["last_t_s"] == pytest.approx(0.09)
-    assert state["dropped"] == {"nan": 1, "non_increasing_t": 1, "missing_field": 1}
+    assert state["dropped"] == none | {"nan": 1, "non_increasing_t": 1, "missing_field": 1}
     listed = {s["id"]: s for s in client.get("/api/streams").json()}["rig1"]
     assert (listed["source"], listed["preset"], listed["sample_rate_hz"]) == ("ingest", "thesis-rig", 200.0)
 

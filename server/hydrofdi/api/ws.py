@@ -144,28 +144,39 @@ async def ingest_socket(websocket: WebSocket, stream_id: str, token: str | None 
             message = await websocket.receive()
             if message["type"] == "websocket.disconnect":
                 return
-            try:
-                data = orjson.loads(message.get("text") or message.get("bytes") or b"")
-            except orjson.JSONDecodeError as error:
-                await _send(websocket, _ack(0, error=f"not JSON: {error}"))
-                continue
-            if not isinstance(data, dict):
-                await _send(websocket, _ack(0, error="send a JSON object: a sample, a batch or a hello"))
+            data = _decode(message)
+            if isinstance(data, str):
+                await _send(websocket, _ack(0, error=data))
                 continue
             try:
                 if data.get("type") == "hello":
-                    stream = manager.ingest(stream_id, data.get("preset"), data.get("sample_rate_hz"))
+                    stream = await manager.ingest(stream_id, data.get("preset"), data.get("sample_rate_hz"))
                     await _send(websocket, _ack(0))
                     continue
-                stream = stream or manager.ingest(stream_id)
+                stream = stream or await manager.ingest(stream_id)
             except ParameterError as error:
-                await _send(websocket, orjson.dumps({"type": "error", "detail": str(error)}).decode())
+                await _send(websocket, _error(str(error)))
                 await _close(websocket, 1008, "refused: see the error message")
                 return
-            accepted, dropped = stream.ingest(data)
-            await _send(websocket, _ack(accepted, dropped))
+            outcome = await stream.accept(data)
+            await _send(websocket, _ack(outcome.accepted, outcome.dropped))
     except (TimeoutError, *SEND_ERRORS):
         return
+
+
+def _decode(message: dict) -> dict | str:
+    """The JSON object of a message, or why it is not one."""
+    try:
+        data = orjson.loads(message.get("text") or message.get("bytes") or b"")
+    except orjson.JSONDecodeError as error:
+        return f"not JSON: {error}"
+    if not isinstance(data, dict):
+        return "send a JSON object: a sample, a batch or a hello"
+    return data
+
+
+def _error(detail: str) -> str:
+    return orjson.dumps({"type": "error", "detail": detail}).decode()
 
 
 def _ack(accepted: int, dropped: dict[str, int] | None = None, error: str | None = None) -> str:

@@ -1,9 +1,10 @@
-"""Frames as the WebSocket sends them: merging batches and the recent-history ring.
+"""Frames as the WebSocket sends them: the recent history a new viewer gets first.
 
-A frame (docs/protocol.md) is a dict of parallel lists, one entry per sample,
-as :meth:`hydrofdi.monitor.monitor.Frame.to_json` makes them; a ``*_measured`` key is
-``None`` as a whole when the rig does not record it. ``events`` is a list and
-``dropped`` a count per reason.
+A frame (docs/protocol.md) is a dict of parallel lists, one entry per sample
+and one list per key of :data:`hydrofdi.monitor.frame.FRAME_KEYS`, as
+:meth:`hydrofdi.monitor.frame.Frame.to_json` makes them; a ``*_measured`` key
+is ``None`` as a whole when the rig does not record it. ``events`` is a list
+and ``dropped`` a count per reason.
 """
 
 from __future__ import annotations
@@ -12,8 +13,15 @@ from collections import deque
 
 import orjson
 
+from hydrofdi.monitor.frame import FRAME_KEYS
+
 # Keys that are not per-sample arrays.
 _META = ("events", "dropped")
+
+
+def empty_frame() -> dict:
+    """A frame without samples: every key of ``FRAME_KEYS`` an empty list."""
+    return {key: [] for key in FRAME_KEYS} | {"events": [], "dropped": {}}
 
 
 def merge(frames: list[dict]) -> dict:

@@ -1,28 +1,21 @@
-"""The set of live streams: start them from specs, look them up, stop them.
+"""The set of live streams: start them from sources, look them up, stop them.
 
-Every stream runs one asyncio task (its source, or for ingest its flusher).
-Simulations are computed once per scenario in a thread and shared by every
-stream of that scenario.
+Every stream runs one asyncio task, its source's ``run``
+(:mod:`hydrofdi.live.sources`); which source a ``HYDROFDI_STREAMS`` spec
+means is the table :data:`~hydrofdi.live.sources.SOURCES`.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
-import time
-from pathlib import Path
 
-import numpy as np
-
-from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.config import Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
-from hydrofdi.io import open_recording
-from hydrofdi.live import sources
-from hydrofdi.live.stream import Recorder, Stream
-from hydrofdi.model.params import Params, preset
-from hydrofdi.model.scenarios import load_scenario
-from hydrofdi.observe.observer import plant_initial_estimate
+from hydrofdi.live.recorder import Recorder
+from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
+from hydrofdi.live.sources.ingest import check_same
+from hydrofdi.live.stream import Stream
 from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
@@ -34,49 +27,41 @@ class StreamManager:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.streams: dict[str, Stream] = {}
+        self.sources: dict[str, Source] = {}
         self._tasks: dict[str, asyncio.Task] = {}
-        self._simulations: dict[str, dict[str, np.ndarray]] = {}
+        self._context = SourceContext()
 
     async def start(self, specs: tuple[StreamSpec, ...]) -> None:
         """Start the configured streams; one that cannot start is logged and skipped."""
         for spec in specs:
             try:
-                if spec.kind == "sim":
-                    await self.add_simulation(spec.target, spec.speed)
-                else:
-                    await self.add_replay(spec.target, spec.speed, spec.loop)
+                await self.add_spec(spec)
             except HydroFDIError as error:
                 log.error("stream %s:%s not started: %s", spec.kind, spec.target, error)
+
+    async def add_spec(self, spec: StreamSpec) -> Stream:
+        """Start the stream ``spec`` describes (``sim:demo@2``, ``replay:run.mcap``, ...)."""
+        if spec.kind not in SOURCES:
+            raise ParameterError("stream kind", spec.kind, f"one of {', '.join(SOURCES)}")
+        return await self.add(SOURCES[spec.kind](spec, self._context))
 
     async def add_simulation(self, scenario_name: str, speed: float = 1.0) -> Stream:
         """Start a looped simulated stream of the named scenario (raises SpecError if unknown)."""
         if not speed > 0:
             raise ParameterError("speed", speed, "a number > 0 (1 = real time)")
-        scenario = load_scenario(scenario_name)
-        if scenario.name not in self._simulations:
-            self._simulations[scenario.name] = await asyncio.to_thread(sources.simulate_scenario, scenario)
-        start = plant_initial_estimate(scenario.params) if scenario.observer_start == "plant" else None
-        stream = self._new_stream(scenario.name, f"simulator:{scenario.name}",
-                                  Monitor(scenario.params, initial_estimate=start))
-        player = sources.Player(stream, speed)
-        self._run(stream, sources.play_simulation(player, self._simulations[scenario.name]))
+        return await self.add_spec(StreamSpec("sim", scenario_name, speed))
+
+    async def add(self, source: Source) -> Stream:
+        """Open ``source``, make its stream and start feeding it."""
+        info = await source.open()
+        stream = self._new_stream(info)
+        self.sources[stream.id] = source
+        task = asyncio.create_task(source.run(stream), name=f"stream {stream.id}")
+        task.add_done_callback(lambda t: _report(stream.id, t))
+        self._tasks[stream.id] = task
         return stream
 
-    async def add_replay(self, path: str, speed: float = 1.0, loop: bool = True) -> Stream:
-        """Start a replay of an MCAP recording (raises RecordingError if it cannot be read)."""
-        recording = await asyncio.to_thread(open_recording, path)
-        warnings: list[str] = []
-        params = params_for(recording.metadata, None, warnings)
-        for warning in recording.warnings + warnings:
-            log.warning("replay %s: %s", path, warning)
-        start = plant_initial_estimate(params) if recording.metadata.get("observer_start") == "plant" else None
-        stream = self._new_stream(Path(path).stem, f"replay:{Path(path).name}",
-                                  Monitor(params, initial_estimate=start))
-        self._run(stream, sources.play_recording(sources.Player(stream, speed), recording, loop))
-        return stream
-
-    def ingest(self, stream_id: str, preset_name: str | None = None,
-               sample_rate_hz: float | None = None) -> Stream:
+    async def ingest(self, stream_id: str, preset_name: object = None, sample_rate_hz: object = None) -> Stream:
         """The ingest stream ``stream_id``, created on first use with that preset and rate.
 
         Raises ParameterError for an unknown preset or rate, for a stream of
@@ -84,24 +69,20 @@ class StreamManager:
         """
         stream = self.streams.get(stream_id)
         if stream is not None:
-            if stream.source != "ingest":
+            if not isinstance(self.sources.get(stream_id), IngestSource):
                 raise ParameterError("stream", stream_id, f"an ingest stream (this one is {stream.source})")
-            _check_same(stream.params, preset_name, sample_rate_hz)
+            check_same(stream.params, preset_name, sample_rate_hz)
             return stream
-        params = preset(preset_name or "thesis-sim")
-        if sample_rate_hz is not None:
-            params = params.replace(sample_rate_hz=_rate(sample_rate_hz))
-        stream = self._new_stream(stream_id, "ingest", Monitor(params), unique=False)
-        self._run(stream, sources.flush_every(stream))
-        return stream
+        return await self.add(IngestSource(stream_id, preset_name, sample_rate_hz))
 
     async def remove(self, stream_id: str) -> None:
         """Stop stream ``stream_id`` (KeyError if unknown)."""
         stream = self.streams.pop(stream_id)
+        self.sources.pop(stream_id, None)
         task = self._tasks.pop(stream_id)
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
-        stream.close()
+        await stream.close()
 
     async def close(self) -> None:
         """Stop every stream."""
@@ -109,41 +90,23 @@ class StreamManager:
             await self.remove(stream_id)
 
     # ---------------------------------------------------------------- helpers
-    def _new_stream(self, base: str, source: str, monitor: Monitor, unique: bool = True) -> Stream:
-        stream_id, n = base, 1
-        while unique and stream_id in self.streams:
+    def _new_stream(self, info: SourceInfo) -> Stream:
+        stream_id, n = info.id_base, 1
+        while not info.exact_id and stream_id in self.streams:
             n += 1
-            stream_id = f"{base}-{n}"
+            stream_id = f"{info.id_base}-{n}"
+
+        def make_monitor(detector: str, options: dict | None) -> Monitor:
+            return Monitor(info.params, detector, options, initial_estimate=info.initial_estimate)
+
         recorder = None
         if self.settings.record:
-            folder = self.settings.data_dir / "live"
-            folder.mkdir(parents=True, exist_ok=True)
-            stamp = time.strftime("%Y%m%dT%H%M%S")
-            recorder = Recorder(str(folder / f"{stream_id}-{stamp}.mcap"), monitor.params, source)
-        stream = Stream(stream_id, source, monitor, recorder)
+            recorder = Recorder.in_folder(self.settings.data_dir / "live", stream_id, info.params, info.label)
+        stream = Stream(stream_id, info.label, make_monitor, recorder)
         self.streams[stream_id] = stream
         return stream
-
-    def _run(self, stream: Stream, work) -> None:
-        task = asyncio.create_task(work, name=f"stream {stream.id}")
-        task.add_done_callback(lambda t: _report(stream.id, t))
-        self._tasks[stream.id] = task
 
 
 def _report(stream_id: str, task: asyncio.Task) -> None:
     if not task.cancelled() and task.exception() is not None:
         log.error("stream %s stopped: %s", stream_id, task.exception(), exc_info=task.exception())
-
-
-def _rate(value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 1e5:
-        raise ParameterError("sample_rate_hz", value, "a number of Hz, 0 < rate <= 100000")
-    return float(value)
-
-
-def _check_same(params: Params, preset_name: str | None, sample_rate_hz: float | None) -> None:
-    if preset_name is not None and preset_name != params.name:
-        raise ParameterError("preset", preset_name, f"{params.name}, the preset this stream was started with")
-    if sample_rate_hz is not None and _rate(sample_rate_hz) != params.sample_rate_hz:
-        raise ParameterError("sample_rate_hz", sample_rate_hz,
-                             f"{params.sample_rate_hz:g}, the rate this stream was started with")

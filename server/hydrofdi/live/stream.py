@@ -1,9 +1,10 @@
 """One live stream: a Monitor, its recent history, its recorder and its viewers.
 
-A source (simulator, replay, ingest socket) calls :meth:`Stream.feed` with
-batches as they come and :meth:`Stream.flush` about 25 times a second; each
-flush sends every viewer one ``frame`` message with every sample fed since
-the previous flush, then one ``event`` message per fault event
+A source (simulator, replay, ingest socket) hands :meth:`Stream.accept`
+batches as they come (validated once, at once: the ingest ack) and calls
+:meth:`Stream.tick` about 25 times a second. A tick runs the accepted samples
+through the monitor, records them, and sends every viewer one ``frame``
+message with them, then one ``event`` message per fault event
 (docs/protocol.md). Processing is synchronous and runs in the event loop: a
 1 kHz stream costs about 0.4 ms per 40-sample batch (bench/bench_streams.py).
 """
@@ -11,26 +12,23 @@ the previous flush, then one ``event`` message per fault event
 from __future__ import annotations
 
 import logging
-import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 import orjson
 
 from hydrofdi.errors import HydroFDIError
-from hydrofdi.io import RecordingWriter
-from hydrofdi.live.frames import History, merge
-from hydrofdi.model.params import Params
-from hydrofdi.monitor.frame import Frame
+from hydrofdi.live.frames import History, empty_frame
+from hydrofdi.live.recorder import Recorder
+from hydrofdi.monitor.contract import DROP_REASONS
 from hydrofdi.monitor.monitor import Monitor
-from hydrofdi.monitor.contract import as_arrays, clean
 
 log = logging.getLogger("hydrofdi.live")
 
-FRAME_KEYS = ("t", "u", "v_measured", "v_observed", "p_a_measured", "p_a_observed", "p_b_measured",
-              "p_b_observed", "residual", "residual_sum", "line_lower", "line_upper", "statistic",
-              "threshold", "alarm", "channel", "decision")
-RECORD_CHUNK_BYTES = 64 * 1024  # a crash loses at most one chunk, about 1 s at 1 kHz
+DEFAULT_DETECTOR = "monitor"
+MonitorFactory = Callable[[str, "dict | None"], Monitor]  # (detector, options) -> a fresh Monitor
 
 
 class Viewer(Protocol):
@@ -41,121 +39,104 @@ class Viewer(Protocol):
     def end(self) -> None: ...
 
 
-class Recorder:
-    """Writes a stream's accepted samples to MCAP with small chunks."""
+@dataclass(frozen=True)
+class Accepted:
+    """What :meth:`Stream.accept` did with a batch: samples kept and drops by reason."""
 
-    def __init__(self, path: str, params: Params, source: str) -> None:
-        self.path = path
-        self._meta = {"preset": params.name, "sample_rate_hz": str(params.sample_rate_hz),
-                      "source": source}
-        self._writer: RecordingWriter | None = None
-
-    def write(self, samples: dict[str, np.ndarray]) -> None:
-        if self._writer is None:
-            self._writer = RecordingWriter(self.path, self._meta, chunk_size=RECORD_CHUNK_BYTES,
-                                           fields=list(samples))
-        self._writer.write_batch(samples)
-
-    def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
+    accepted: int
+    dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
 
 
 class Stream:
     """A live stream ``stream_id`` from ``source`` (``simulator:<name>``, ``replay:<file>``, ``ingest``).
 
-    ``monitor`` does the detection; ``recorder``, when given, keeps the
-    accepted samples. ``history_s`` is how much a new viewer gets first.
+    ``make_monitor(detector, options)`` builds its monitor; ``recorder``,
+    when given, keeps the accepted samples; ``history_s`` is how much a new
+    viewer gets first.
     """
 
-    def __init__(self, stream_id: str, source: str, monitor: Monitor,
+    def __init__(self, stream_id: str, source: str, make_monitor: MonitorFactory,
                  recorder: Recorder | None = None, history_s: float = 10.0) -> None:
         self.id = stream_id
         self.source = source
-        self.monitor = monitor
-        self.params = monitor.params
+        self.monitor = make_monitor(DEFAULT_DETECTOR, None)
+        self.params = self.monitor.params
         self.recorder = recorder
         self.history = History(history_s, max_samples=int(2 * history_s * self.params.sample_rate_hz))
         self.viewers: set[Viewer] = set()
-        self._pending: list[dict] = []
-        self._accepted: list[dict[str, np.ndarray]] = []  # ingested, not yet processed
+        self._accepted: list[tuple[dict[str, np.ndarray], dict[str, int]]] = []
 
     # ---------------------------------------------------------------- describing
+    def state(self) -> dict:
+        """``Monitor.state()``, as ``GET /api/streams/{id}/state`` answers."""
+        return self.monitor.state()
+
     def info(self) -> dict:
         """``{id, source, preset, sample_rate_hz, state}`` as ``GET /api/streams`` lists it."""
         return {"id": self.id, "source": self.source, "preset": self.params.name,
-                "sample_rate_hz": self.params.sample_rate_hz, "state": self.monitor.state()["state"]}
+                "sample_rate_hz": self.params.sample_rate_hz, "state": self.state()["state"]}
 
     def hello(self) -> str:
-        return _text({"type": "hello", "stream": self.info(), "state": self.monitor.state()})
+        return _text({"type": "hello", "stream": self.info(), "state": self.state()})
 
     def history_message(self) -> str:
-        empty = {key: [] for key in FRAME_KEYS} | {"events": [], "dropped": {}}
-        return _text({"type": "history", **self.history.frame(empty)})
+        return _text({"type": "history", **self.history.frame(empty_frame())})
 
     # ---------------------------------------------------------------- data path
-    def feed(self, batch: dict) -> Frame:
-        """Run one batch (dict of parallel arrays, or of scalars for one sample) through the monitor."""
-        arrays, n = as_arrays(batch)
-        last_t = self.monitor.state()["last_t_s"]
-        frame = self.monitor.process(arrays)
-        if len(frame):
-            self._pending.append(frame.to_json())
-            if self.recorder is not None:
-                kept, _ = clean(arrays, n, -math.inf if last_t is None else last_t, self.monitor.channels)
-                self._record(self.recorder, kept)
-        return frame
-
-    def ingest(self, batch: dict) -> tuple[int, dict[str, int]]:
-        """A pushed batch: validated now (for the ack), processed at the next flush.
-
-        Coalescing pushes per frame tick costs one monitor call per tick instead
-        of one per message (a sample at a time at 1 kHz: ~0.2 ms each).
-        Returns the accepted count and the drop counts of this batch.
-        """
+    async def accept(self, batch: dict) -> Accepted:
+        """Validate ``batch`` (parallel arrays, or scalars for one sample) now, through
+        ``Monitor.accept``; the kept samples are processed at the next :meth:`tick`."""
         kept, counts = self.monitor.accept(batch)
         n = len(kept.get("t", ()))
         if n:
-            self._accepted.append(kept)
-        return n, counts
+            self._accepted.append((kept, counts))
+        return Accepted(n, counts)
 
-    def _process_accepted(self) -> None:
-        parts, self._accepted = self._accepted, []
-        if not parts:
-            return
-        kept = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        frame = self.monitor.process_accepted(kept)
-        if len(frame):
-            self._pending.append(frame.to_json())
-            if self.recorder is not None:
-                self._record(self.recorder, kept)
+    async def tick(self) -> None:
+        """Process what was accepted and send it to every viewer."""
+        self._process()
 
-    def flush(self) -> None:
-        """Send every viewer what was fed since the last flush (nothing if no sample came)."""
-        self._process_accepted()
-        frames, self._pending = self._pending, []
-        if not frames:
-            return
-        merged = merge(frames)
-        body = orjson.dumps(merged)
-        self.history.add(merged, body)
-        state = orjson.dumps(self.monitor.state())
-        message = (b'{"type":"frame","state":' + state + b"," + body[1:]).decode()
-        events = [_text({"type": "event", "event": e}) for e in merged["events"]]
-        for viewer in list(self.viewers):
-            viewer.offer(message)
-            for event in events:
-                viewer.offer(event, droppable=False)
+    async def restart_observer(self) -> None:
+        """The rig jumped (a loop starts over): see ``Monitor.restart_observer``."""
+        self.monitor.restart_observer()
 
-    def close(self) -> None:
+    async def set_detector(self, name: str, options: dict | None = None) -> dict:
+        """Switch the detector (ParameterError for a bad name or option); returns the new state."""
+        self.monitor.set_detector(name, options)
+        return self.state()
+
+    async def close(self) -> None:
         """Stop: process what was accepted, end every viewer's connection, finish the recording."""
-        self._process_accepted()
+        self._process()
         for viewer in list(self.viewers):
             viewer.end()
         self.viewers.clear()
         if self.recorder is not None:
             self.recorder.close()
             self.recorder = None
+
+    # ---------------------------------------------------------------- helpers
+    def _process(self) -> None:
+        parts, self._accepted = self._accepted, []
+        if not parts:
+            return
+        kept = {k: np.concatenate([p[k] for p, _ in parts]) for k in parts[0][0]}
+        counts = {reason: sum(c.get(reason, 0) for _, c in parts) for reason in DROP_REASONS}
+        frame = self.monitor.process_accepted(kept, counts)
+        if not len(frame):
+            return
+        if self.recorder is not None:
+            self._record(self.recorder, kept)
+        message = frame.to_json()
+        body = orjson.dumps(message)
+        self.history.add(message, body)
+        state = orjson.dumps(self.state())
+        text = (b'{"type":"frame","state":' + state + b"," + body[1:]).decode()
+        events = [_text({"type": "event", "event": e}) for e in message["events"]]
+        for viewer in list(self.viewers):
+            viewer.offer(text)
+            for event in events:
+                viewer.offer(event, droppable=False)
 
     def _record(self, recorder: Recorder, kept: dict[str, np.ndarray]) -> None:
         try:

@@ -1,0 +1,67 @@
+"""Pacing by the wall clock, shared by every source that plays stored samples.
+
+A :class:`Player` hands a stream the samples that are due (``speed`` × real
+time) once a frame tick (:data:`TICK_S`). Looping shifts ``t`` by the loop's
+length each pass (:attr:`Player.offset_s`), so ``t`` keeps increasing and the
+monitor keeps running across the seam.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from hydrofdi.live.stream import Stream
+
+TICK_S = 0.04  # 25 frames a second
+MAX_CATCH_UP_S = 1.0  # at most this much stream time per tick when behind
+
+
+def loop_period_s(t: np.ndarray, sample_rate_hz: float) -> float:
+    """How far ``t`` is shifted per loop: the run's span plus one sample period."""
+    return float(t[-1] - t[0]) + 1.0 / sample_rate_hz
+
+
+class Player:
+    """Feeds blocks of samples to a stream when the wall clock says they are due."""
+
+    def __init__(self, stream: Stream, speed: float = 1.0) -> None:
+        self.stream = stream
+        self.speed = speed
+        self.offset_s = 0.0  # added to t: grows by one loop period per pass
+        self._origin: tuple[float, float] | None = None  # (first t, wall clock then)
+        self._max_per_tick = max(1, int(MAX_CATCH_UP_S * stream.params.sample_rate_hz))
+
+    def _due(self) -> float:
+        assert self._origin is not None
+        t0, wall0 = self._origin
+        return t0 + (time.monotonic() - wall0) * self.speed
+
+    async def play(self, block: dict[str, np.ndarray]) -> None:
+        """Feed ``block`` (parallel arrays, ``t`` increasing) in real time; returns when all is fed."""
+        t = block["t"] + self.offset_s
+        if not len(t):
+            return
+        if self._origin is None:
+            self._origin = (float(t[0]), time.monotonic())
+        i = 0
+        while i < len(t):
+            j = min(int(np.searchsorted(t, self._due(), side="right")), i + self._max_per_tick)
+            if j > i:
+                batch = {k: v[i:j] for k, v in block.items()}
+                batch["t"] = t[i:j]
+                await self.stream.accept(batch)
+                await self.stream.tick()
+                i = j
+            if i < len(t):
+                await asyncio.sleep(TICK_S)
+
+    async def loop_done(self, period_s: float) -> None:
+        """One pass is over: shift ``t`` by ``period_s`` and restart the observer
+        (the plant or recording starts over, which is not a fault)."""
+        self.offset_s += period_s
+        await self.stream.restart_observer()
