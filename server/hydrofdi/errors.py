@@ -61,3 +61,13 @@ class SampleError(HydroFDIError, ValueError):
         self.index = index
         self.problem = problem
         super().__init__(f"sample {index}: {problem}")
+
+
+class NotFoundError(HydroFDIError, LookupError):
+    """Something asked for by name does not exist; ``hint`` says where to look instead."""
+
+    def __init__(self, kind: str, name: str, hint: str = "") -> None:
+        self.kind = kind
+        self.name = name
+        self.hint = hint
+        super().__init__(f"no {kind} {name!r}" + (f"; {hint}" if hint else ""))

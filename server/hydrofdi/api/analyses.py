@@ -6,12 +6,14 @@ import shutil
 
 import numpy as np
 import orjson
-from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import FileResponse
 
-from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
 from hydrofdi.analysis.traces import chart
+from hydrofdi.api.errors import NotReadyError
+from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
 from hydrofdi.api.uploads import receive_upload
+from hydrofdi.errors import NotFoundError, ParameterError
 from hydrofdi.model.params import PRESETS
 from hydrofdi.monitor.detectors import DETECTOR_NAMES
 
@@ -26,14 +28,14 @@ def _jobs(request: Request) -> JobStore:
 def _job(request: Request, job_id: str) -> Job:
     job = _jobs(request).jobs.get(job_id)
     if job is None:
-        raise HTTPException(404, f"no analysis {job_id!r}")
+        raise NotFoundError("analysis", job_id)
     return job
 
 
 def _done(request: Request, job_id: str) -> Job:
     job = _job(request, job_id)
     if job.status != "done":
-        raise HTTPException(409, f"analysis {job_id} is {job.status}" + (f": {job.error}" if job.error else ""))
+        raise NotReadyError("analysis", job_id, job.status, job.error)
     return job
 
 
@@ -53,10 +55,9 @@ async def upload(request: Request) -> dict:
                                                 request.app.state.settings.max_upload_bytes)
         options = {k: fields[k] for k in ("preset", "detector") if fields.get(k)}
         if options.get("preset", "thesis-sim") not in PRESETS:
-            raise HTTPException(422, f"preset={options['preset']!r} is not allowed: one of {', '.join(PRESETS)}")
+            raise ParameterError("preset", options["preset"], f"one of {', '.join(PRESETS)}")
         if options.get("detector", "monitor") not in DETECTOR_NAMES:
-            raise HTTPException(422, f"detector={options['detector']!r} is not allowed: "
-                                f"one of {', '.join(DETECTOR_NAMES)}")
+            raise ParameterError("detector", options["detector"], f"one of {', '.join(DETECTOR_NAMES)}")
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
@@ -85,6 +86,6 @@ def traces(request: Request, job_id: str,
 def result_file(request: Request, job_id: str, name: str) -> FileResponse:
     """``results.mcap`` (``/fdi/...`` topics) or ``results.csv``."""
     if name not in RESULT_FILES:
-        raise HTTPException(404, f"no file {name!r}; there are {', '.join(RESULT_FILES)}")
+        raise NotFoundError("file", name, f"there are {', '.join(RESULT_FILES)}")
     job = _done(request, job_id)
     return FileResponse(job.folder / name, media_type=RESULT_FILES[name], filename=f"{job_id}-{name}")

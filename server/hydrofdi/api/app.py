@@ -1,5 +1,9 @@
 """The web application: REST and WebSocket routes, docs, Plotly and the browser page.
 
+Routes per resource: ``catalogue`` (health, detectors, scenarios,
+vocabulary), ``streams``, ``analyses``, ``ws``; errors become HTTP answers
+in ``errors`` only.
+
 :func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
 streams start with the app (lifespan) and stop with it. Every asset is served
 locally: Swagger UI from ``api/static/swagger`` (swagger-ui-dist), Plotly from
@@ -14,13 +18,13 @@ from contextlib import asynccontextmanager
 from importlib.util import find_spec
 from pathlib import Path
 
-from fastapi import FastAPI, HTTPException, Request
-from fastapi.exceptions import RequestValidationError
+from fastapi import FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from hydrofdi.api import analyses, routes, ws
+from hydrofdi.api import analyses, catalogue, errors, streams, ws
+from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
 from hydrofdi.config import Settings
 from hydrofdi.live.manager import StreamManager
@@ -55,8 +59,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="hydrofdi", summary="Fault detection for electro-hydraulic actuators",
                   version="0.1.0", docs_url=None, redoc_url=None, lifespan=lifespan)
     app.state.settings = settings
-    app.add_exception_handler(RequestValidationError, _validation_error)
-    app.include_router(routes.router)
+    errors.install(app)
+    app.include_router(catalogue.router)
+    app.include_router(streams.router)
     app.include_router(analyses.router)
     app.include_router(ws.router)
 
@@ -72,7 +77,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def plotly() -> FileResponse:
         path = plotly_js()
         if path is None or not path.is_file():
-            raise HTTPException(404, "plotly.min.js not found: install the plotly package (>= 5.18)")
+            raise MissingAsset("plotly.min.js", "install the plotly package (>= 5.18)")
         return FileResponse(path, media_type="text/javascript")
 
     app.mount("/static/swagger", StaticFiles(directory=SWAGGER), name="swagger")
@@ -82,9 +87,3 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         log.warning("no browser page: %s is not a folder (set HYDROFDI_WEB_DIR)", settings.web_dir)
     return app
 
-
-async def _validation_error(request: Request, error: Exception) -> JSONResponse:
-    """422 with one readable ``detail`` string, as docs/protocol.md promises."""
-    assert isinstance(error, RequestValidationError)
-    parts = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in error.errors()]
-    return JSONResponse({"detail": "; ".join(parts)}, status_code=422)

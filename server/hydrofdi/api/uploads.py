@@ -11,10 +11,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import HTTPException, Request
+from fastapi import Request
 from python_multipart import MultipartParser
 from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import parse_options_header
+
+from hydrofdi.api.errors import UploadRefused, UploadTooLarge, mib
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 FIELD_LIMIT = 1024  # bytes of one text field
@@ -63,7 +65,7 @@ class _Form:
             filename = options.get(b"filename", b"").decode("utf-8", "replace")
             self.filename = Path(filename.replace("\\", "/")).name[:200] or "upload.mcap"
             if self._file is not None:
-                raise HTTPException(400, "send one multipart field 'file', not several")
+                raise UploadRefused("send one multipart field 'file', not several")
             self._file = open(self.dest, "wb")  # noqa: SIM115 - closed in _end or close
 
     def _data(self, data: bytes, start: int, end: int) -> None:
@@ -71,24 +73,23 @@ class _Form:
         if self._name != "file":
             self._text += chunk
             if len(self._text) > FIELD_LIMIT:
-                raise HTTPException(400, f"form field {self._name!r} is longer than {FIELD_LIMIT} bytes")
+                raise UploadRefused(f"form field {self._name!r} is longer than {FIELD_LIMIT} bytes")
             return
         if len(self._head) < len(MCAP_MAGIC):
             self._head += chunk[:len(MCAP_MAGIC) - len(self._head)]
             if not MCAP_MAGIC.startswith(self._head):
-                raise HTTPException(400, f"not an MCAP file: it starts with {self._head!r}, an MCAP "
+                raise UploadRefused(f"not an MCAP file: it starts with {self._head!r}, an MCAP "
                                     f"recording starts with {MCAP_MAGIC!r}")
         self.file_bytes += len(chunk)
         if self.file_bytes > self.limit:
-            raise HTTPException(413, f"the file is larger than the limit of {_mib(self.limit)} "
-                                "(HYDROFDI_MAX_UPLOAD_MB)")
+            raise UploadTooLarge("the file", self.limit)
         self._file.write(chunk)  # type: ignore[union-attr]
 
     def _end(self) -> None:
         if self._name == "file":
             self.close()
             if len(self._head) < len(MCAP_MAGIC):
-                raise HTTPException(400, f"not an MCAP file: only {self.file_bytes} bytes, fewer than "
+                raise UploadRefused(f"not an MCAP file: only {self.file_bytes} bytes, fewer than "
                                     "its 8-byte magic")
         elif self._name:
             self.fields[self._name] = self._text.decode("utf-8", "replace").strip()
@@ -106,17 +107,16 @@ async def receive_upload(request: Request, dest: Path, limit: int) -> tuple[str,
     """Write the ``file`` part of a multipart body to ``dest``; returns its file name
     (without folders) and the text fields.
 
-    Raises HTTPException 400 (not multipart, not MCAP, no ``file``), 413
-    (over ``limit`` bytes); ``dest`` is removed then.
+    Raises UploadRefused (not multipart, not MCAP, no ``file``: 400) or
+    UploadTooLarge (over ``limit`` bytes: 413); ``dest`` is removed then.
     """
     kind, options = parse_options_header(request.headers.get("content-type", ""))
     boundary = options.get(b"boundary")
     if kind != b"multipart/form-data" or not boundary:
-        raise HTTPException(400, "send the recording as multipart/form-data with the field 'file'")
+        raise UploadRefused("send the recording as multipart/form-data with the field 'file'")
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit + FORM_SLACK:
-        raise HTTPException(413, f"the upload ({_mib(int(declared))}) is larger than the limit of "
-                            f"{_mib(limit)} (HYDROFDI_MAX_UPLOAD_MB)")
+        raise UploadTooLarge(f"the upload ({mib(int(declared))})", limit)
     form = _Form(dest, limit)
     parser = MultipartParser(boundary, form.callbacks())
     received = 0
@@ -124,22 +124,17 @@ async def receive_upload(request: Request, dest: Path, limit: int) -> tuple[str,
         async for chunk in request.stream():
             received += len(chunk)
             if received > limit + FORM_SLACK:
-                raise HTTPException(413, f"the upload is larger than the limit of {_mib(limit)} "
-                                    "(HYDROFDI_MAX_UPLOAD_MB)")
+                raise UploadTooLarge("the upload", limit)
             parser.write(chunk)
         parser.finalize()
         if not form.has_file:
-            raise HTTPException(400, "the multipart field 'file' is missing")
+            raise UploadRefused("the multipart field 'file' is missing")
     except MultipartParseError as error:
         form.close()
         dest.unlink(missing_ok=True)
-        raise HTTPException(400, f"malformed multipart body: {error}") from None
+        raise UploadRefused(f"malformed multipart body: {error}") from None
     except BaseException:
         form.close()
         dest.unlink(missing_ok=True)
         raise
     return form.filename, form.fields
-
-
-def _mib(n: int) -> str:
-    return f"{n / 1048576:.3g} MiB"

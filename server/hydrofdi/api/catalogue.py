@@ -1,0 +1,58 @@
+"""REST: what the server knows (docs/protocol.md): health, detectors, scenarios, vocabulary.
+
+``GET /api/vocabulary`` hands the page the server's own tables (detector
+registry, presets, fault kinds, frame keys, residual units), so its menus
+and chart columns are never a second copy of them.
+"""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from hydrofdi.model.faults import FAULT_KINDS, PLANT_FAULTS, SENSOR_FAULTS
+from hydrofdi.model.params import PRESETS, preset
+from hydrofdi.model.scenarios import list_scenarios
+from hydrofdi.monitor.detectors import DETECTOR_NAMES, detector_options
+from hydrofdi.monitor.frame import FRAME_KEYS
+from hydrofdi.monitor.residuals import RESIDUAL_UNITS
+
+router = APIRouter(prefix="/api")
+DEFAULTS_PRESET = "thesis-sim"  # the detector defaults shown are this preset's (thesis values)
+
+
+def _detectors() -> dict[str, dict]:
+    params = preset(DEFAULTS_PRESET)
+    return {name: detector_options(name, None, params) for name in DETECTOR_NAMES}
+
+
+@router.get("/health")
+async def health() -> dict:
+    """``{"status": "ok"}`` while the server runs."""
+    return {"status": "ok"}
+
+
+@router.get("/detectors")
+def detectors() -> dict:
+    """Every detector with its options and their defaults (thesis values of ``thesis-sim``)."""
+    return _detectors()
+
+
+@router.get("/scenarios")
+def scenarios() -> list[dict]:
+    """Every scenario: ``{name, title, figure, preset, duration_s}``."""
+    return [{"name": s.name, "title": s.title, "figure": s.figure, "preset": s.params.name,
+             "duration_s": s.duration_s} for s in list_scenarios()]
+
+
+@router.get("/vocabulary")
+def vocabulary() -> dict:
+    """The server's tables for the page: ``detectors`` (name: default options, the
+    first the default), ``presets`` (name: sample rate), ``fault_kinds`` (kind:
+    what its value means), ``frame_keys`` (key: unit, in frame order) and
+    ``residual_units`` (residual channel: unit)."""
+    faults = {**PLANT_FAULTS, **SENSOR_FAULTS}
+    return {"detectors": _detectors(),
+            "presets": {name: {"sample_rate_hz": p.sample_rate_hz} for name, p in PRESETS.items()},
+            "fault_kinds": {kind: faults[kind][2] for kind in FAULT_KINDS},
+            "frame_keys": dict(FRAME_KEYS),
+            "residual_units": dict(RESIDUAL_UNITS)}
