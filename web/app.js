@@ -3,7 +3,8 @@
 import { LiveView } from "./live.js";
 import { RecordedView } from "./recorded.js";
 import { ScenarioView } from "./scenarios.js";
-import { $ } from "./util.js";
+import { setFrameKeys } from "./ring.js";
+import { api, channelName, errorText, $ } from "./util.js";
 
 const VIEWS = ["live", "recorded", "scenarios"];
 const live = new LiveView();
@@ -46,6 +47,13 @@ for (const tab of tabs) {
 window.addEventListener("hashchange", () => showView(location.hash.slice(1)));
 
 showView(location.hash.slice(1) || "live");
-window.hydrofdi = { live, recorded, scenarios, showView };
-live.init().then(() => recorded.setDetectors(live.detectors));
+window.hydrofdi = { live, recorded, scenarios, showView, channelName };
+// The server's tables (detectors, presets, frame keys, units) come first: the
+// menus and the chart columns are built from them.
+api("GET", "/api/vocabulary").then((vocabulary) => {
+  setFrameKeys(vocabulary.frame_keys);
+  live.setVocabulary(vocabulary);
+  recorded.setVocabulary(vocabulary);
+  return live.init();
+}).catch((err) => live.showProblem(`Cannot load the server's vocabulary: ${errorText(err)}`));
 scenarios.init();

@@ -50,8 +50,8 @@ export const CHART_SPECS = [
     yTitle: "Σ residual (m/s)", annotate: true,
     traces: [
       { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6 },
-      { key: "line_upper", name: "upper threshold", color: COLORS.upper, dash: "dot", width: 2, breakOnReset: true },
-      { key: "line_lower", name: "lower threshold", color: COLORS.lower, dash: "dot", width: 2, breakOnReset: true },
+      { key: "line_upper", name: "upper threshold", color: COLORS.upper, dash: "dot", width: 2, breakOnRestart: true },
+      { key: "line_lower", name: "lower threshold", color: COLORS.lower, dash: "dot", width: 2, breakOnRestart: true },
     ],
   },
   {
@@ -67,29 +67,23 @@ export const CHART_SPECS = [
 /**
  * Min/max-per-pixel-column decimation of ring column `key` over logical
  * indices [i0, i1]. Writes into outX/outY and returns the point count.
- * A NaN sample breaks the line (one NaN point per column at most).
+ * A NaN sample breaks the line (one NaN point per column at most). With
+ * `breakOnRestart`, the line also breaks before each sample the server
+ * marked `thesis_restart` (the live thesis test began a new run), so each
+ * run shows as its own ramp; without that key there are no such breaks.
  */
-export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, breakOnReset = false) {
+export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, breakOnRestart = false) {
   const T = ring.cols.t, Y = ring.cols[key], cap = ring.capacity, h = ring.head;
+  const R = breakOnRestart && ring.present.thesis_restart ? ring.cols.thesis_restart : null;
   const limit = outX.length - 3;
   let n = 0;
   if (i1 < i0) return 0;
   if (i1 - i0 + 1 <= 2 * columns) {
-    // Few enough samples to draw each one. A restarted test's lines (a jump
-    // back against their slope) get a gap so each run shows as its own ramp.
-    let prev = NaN, prevStep = 0;
+    // Few enough samples to draw each one.
     for (let i = i0; i <= i1 && n < limit; i++) {
       const p = (h + i) % cap;
-      const y = Y[p];
-      if (breakOnReset) {
-        const step = y - prev;
-        if (prevStep !== 0 && step * prevStep < 0 && Math.abs(step) > 1.5 * Math.abs(prevStep)) {
-          outX[n] = T[p]; outY[n] = NaN; n++;
-        }
-        if (step === step) prevStep = step;
-        prev = y;
-      }
-      outX[n] = T[p]; outY[n] = y * scale; n++;
+      if (R && i > i0 && R[p] === 1) { outX[n] = T[p]; outY[n] = NaN; n++; }
+      outX[n] = T[p]; outY[n] = Y[p] * scale; n++;
     }
     return n;
   }
@@ -112,6 +106,10 @@ export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, 
     const p = (h + i) % cap;
     const t = T[p], y = Y[p];
     const c = Math.floor((t - xa) * k);
+    if (R && i > i0 && R[p] === 1 && n < limit) { // a new thesis run: break before it
+      flush();
+      outX[n] = t; outY[n] = NaN; n++;
+    }
     if (y !== y) { // NaN: gap
       flush();
       if (c !== gapCol && n < limit) { outX[n] = t; outY[n] = NaN; n++; gapCol = c; }
@@ -301,7 +299,7 @@ export class ChartSet {
         let buf = chart.buffers[j][flip];
         const need = 4 * columns + 16;
         if (!buf.x || buf.x.length < need) { buf.x = new Float64Array(need); buf.y = new Float64Array(need); }
-        const count = n ? decimate(ring, tr.key, i0, i1, xa, xb, columns, tr.scale || 1, buf.x, buf.y, tr.breakOnReset) : 0;
+        const count = n ? decimate(ring, tr.key, i0, i1, xa, xb, columns, tr.scale || 1, buf.x, buf.y, tr.breakOnRestart) : 0;
         return {
           type: "scatter", mode: "lines", name: tr.name,
           x: buf.x.subarray(0, count), y: buf.y.subarray(0, count),

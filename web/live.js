@@ -62,9 +62,22 @@ export class LiveView {
     });
   }
 
-  async init() {
-    await Promise.all([this.refreshStreams(), this.loadDetectors()]);
+  /** Detector menu and defaults from GET /api/vocabulary. */
+  setVocabulary(vocabulary) {
+    this.detectors = vocabulary.detectors || {};
+    const sel = $("#detector-select");
+    sel.replaceChildren();
+    for (const name of Object.keys(this.detectors)) sel.append(new Option(name, name));
+    const current = this.state && this.state.detector;
+    if (current && this.detectors[current]) sel.value = current;
+    this.renderOptions(sel.value);
   }
+
+  async init() {
+    await this.refreshStreams();
+  }
+
+  showProblem(text) { this._setBannerText("unknown", "NO SERVER", text); }
 
   show(visible) {
     this.visible = visible;
@@ -239,12 +252,9 @@ export class LiveView {
     if (s === "fault") {
       head = "FAULT";
       const since = Number.isFinite(st.since_t_s) ? `since t = ${st.since_t_s.toFixed(3)} s` : "";
-      // The residual that fired is the one of the detection event that opened this
-      // fault; state.channel is the residual leading now (it may have moved on).
-      const ev = this.events.findLast?.((e) => e.type === "fault-detected" && Math.abs(e.t_s - st.since_t_s) < 1e-9);
-      const fired = ev && ev.channel ? `residual fired: ${channelName(ev.channel)}` : "";
-      const lead = st.channel && (!ev || st.channel !== ev.channel) ? `now leading: ${channelName(st.channel)}` : "";
-      text = [since, fired, lead].filter(Boolean).join(" — ");
+      // In the fault state the server's `channel` is the residual that opened this fault.
+      const fired = st.channel ? `residual fired: ${channelName(st.channel)}` : "";
+      text = [since, fired].filter(Boolean).join(" — ");
     } else if (s === "calibrating") {
       head = "CALIBRATING";
       text = "learning the healthy residuals; detection starts when calibration ends";
@@ -305,7 +315,6 @@ export class LiveView {
       this.eventKeys.delete(`${old.type}|${old.sample}|${old.t_s}`);
     }
     this._renderEvents();
-    if (e.type === "fault-detected" && this.state) this.applyState(this.state);
     this.dirty = true;
   }
 
@@ -388,21 +397,6 @@ export class LiveView {
   }
 
   // ── detector settings ─────────────────────────────────────────────────
-  async loadDetectors() {
-    try {
-      this.detectors = await api("GET", "/api/detectors");
-    } catch (err) {
-      this._detectorMsg(`Cannot load detectors: ${errorText(err)}`, true);
-      return;
-    }
-    const sel = $("#detector-select");
-    sel.replaceChildren();
-    for (const name of Object.keys(this.detectors)) sel.append(new Option(name, name));
-    const current = this.state && this.state.detector;
-    if (current && this.detectors[current]) sel.value = current;
-    this.renderOptions(sel.value);
-  }
-
   renderOptions(name) {
     const box = $("#detector-options");
     box.replaceChildren();

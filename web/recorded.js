@@ -7,6 +7,8 @@ import { api, detailOf, errorText, $, channelName, fmtNum } from "./util.js";
 
 const POLL_MS = 300;
 
+function withUnit(text, unit) { return unit && text !== "–" ? `${text} ${unit}` : text; }
+
 export class RecordedView {
   constructor() {
     this.ring = null;
@@ -19,6 +21,7 @@ export class RecordedView {
     this.analysisId = null;
     this.charts = null; // built on first result (charts need a visible container to size)
     this.visible = false;
+    this.residualUnits = {};
     this._wire();
   }
 
@@ -42,9 +45,13 @@ export class RecordedView {
     window.addEventListener("drop", (e) => e.preventDefault());
   }
 
-  setDetectors(detectors) {
-    const sel = $("#rec-detector");
-    for (const name of Object.keys(detectors || {})) sel.append(new Option(name, name));
+  /** Preset and detector menus and residual units from GET /api/vocabulary. */
+  setVocabulary(vocabulary) {
+    const presets = $("#rec-preset");
+    for (const name of Object.keys(vocabulary.presets || {})) presets.append(new Option(name, name));
+    const detectors = $("#rec-detector");
+    for (const name of Object.keys(vocabulary.detectors || {})) detectors.append(new Option(name, name));
+    this.residualUnits = vocabulary.residual_units || {};
   }
 
   show(visible) {
@@ -195,7 +202,7 @@ export class RecordedView {
     detections.forEach((d, i) => {
       const tr = document.createElement("tr");
       const cells = [String(i + 1), d.t_s.toFixed(4), String(d.sample), channelName(d.channel),
-        fmtNum(d.residual), fmtNum(d.statistic), fmtNum(d.threshold)];
+        withUnit(fmtNum(d.residual), this.residualUnits[d.channel]), fmtNum(d.statistic), fmtNum(d.threshold)];
       cells.forEach((c, j) => {
         const td = document.createElement("td");
         td.textContent = c;

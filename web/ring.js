@@ -4,11 +4,16 @@
 
 export const DECISION_CODE = { calibrating: 0, normal: 1, fault: 2 };
 
-export const SERIES_KEYS = [
-  "t", "u", "v_measured", "v_observed", "p_a_measured", "p_a_observed",
-  "p_b_measured", "p_b_observed", "residual", "residual_sum", "line_lower",
-  "line_upper", "statistic", "threshold", "alarm", "decision",
-];
+// Per-sample keys that hold names, not numbers: not kept in a column.
+const TEXT_KEYS = new Set(["channel"]);
+
+// The columns: the server's frame keys (GET /api/vocabulary), set once at start.
+export let SERIES_KEYS = [];
+
+/** Take the column keys from the vocabulary's `frame_keys` ({key: unit}, in frame order). */
+export function setFrameKeys(frameKeys) {
+  SERIES_KEYS = Object.keys(frameKeys || {}).filter((k) => !TEXT_KEYS.has(k));
+}
 
 export class Ring {
   constructor(capacity, keys = SERIES_KEYS) {

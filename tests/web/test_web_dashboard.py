@@ -59,13 +59,17 @@ def test_live_charts_advance_and_threshold_lines_are_dotted(watched_page, server
 def test_banner_turns_to_fault_and_matches_rest_state(watched_page, server):
     page, _ = watched_page
     open_live(page, server)
-    page.wait_for_function("() => document.getElementById('banner').dataset.state === 'fault'", timeout=40000)
+    # The banner's text is read at the moment it shows the fault (it may clear soon after).
+    text = page.wait_for_function("() => document.getElementById('banner').dataset.state === 'fault'"
+                                  " && document.getElementById('banner').innerText", timeout=40000).json_value()
     rest = httpx.get(f"{server}/api/streams/{STREAM}/state").json()
-    text = page.inner_text("#banner")
     assert "FAULT" in text
     if rest["state"] == "fault":  # it may have cleared in between
         assert f"t = {rest['since_t_s']:.3f} s" in text
         assert rest["detector"] in text
+        # The residual named is the server's: in the fault state, `channel` opened the fault.
+        named = page.evaluate("(ch) => (window.hydrofdi.channelName || (c => c))(ch)", rest["channel"])
+        assert f"residual fired: {named}" in text, (text, rest["channel"])
     # The detection is marked on the charts: a vertical line plus an annotation with time and sample.
     page.wait_for_function("""() => {
         const gd = document.getElementById('live-residual_sum');
@@ -75,6 +79,45 @@ def test_banner_turns_to_fault_and_matches_rest_state(watched_page, server):
     assert any("sample" in n and " s " in n for n in notes), notes
     assert page.locator("#event-list li .tag.det").count() >= 1
     page.screenshot(path=str(SCREENSHOTS / "live-fault.png"), full_page=True)
+
+
+def test_menus_and_columns_come_from_the_vocabulary(watched_page, server):
+    page, _ = watched_page
+    open_live(page, server)
+    vocabulary = httpx.get(f"{server}/api/vocabulary").json()
+    detectors = page.evaluate("() => [...document.querySelectorAll('#detector-select option')].map(o => o.value)")
+    assert detectors == list(vocabulary["detectors"])
+    presets = page.evaluate("() => [...document.querySelectorAll('#rec-preset option')].map(o => o.value)")
+    assert presets == ["", *vocabulary["presets"]]
+    recorded = page.evaluate("() => [...document.querySelectorAll('#rec-detector option')].map(o => o.value)")
+    assert recorded == ["", *vocabulary["detectors"]]
+    keys = page.evaluate("() => window.hydrofdi.live.ring.keys")
+    assert keys == [k for k in vocabulary["frame_keys"] if k != "channel"]
+
+
+def test_thesis_lines_break_where_the_server_restarted_the_test(watched_page, server):
+    """Each 2 s thesis run is its own ramp: a gap in the dotted lines at every thesis_restart."""
+    page, _ = watched_page
+    open_live(page, server)
+    time.sleep(1.0)
+    page.click("#pause-btn")
+    time.sleep(0.4)
+    found = page.evaluate("""() => {
+        const ring = window.hydrofdi.live.frozen, gd = document.getElementById('live-residual_sum');
+        const [xa, xb] = gd.layout.xaxis.range;
+        const restarts = [];
+        for (let i = 1; i < ring.length; i++) {
+            const t = ring.at('t', i);
+            if (ring.at('thesis_restart', i) === 1 && t > xa && t <= xb) restarts.push(t);
+        }
+        const line = gd.data[1];
+        const gaps = [];
+        for (let j = 0; j < line.y.length; j++) if (Number.isNaN(line.y[j])) gaps.push(line.x[j]);
+        return {restarts, gaps};
+    }""")
+    page.click("#pause-btn")
+    assert len(found["restarts"]) >= 2, found
+    assert found["gaps"] == found["restarts"], found
 
 
 def test_pause_resume_and_linked_zoom(watched_page, server):
