@@ -296,12 +296,23 @@ class Observer:
 
     def _gaps(self, t_s: np.ndarray) -> np.ndarray:
         """True where the interval from the previous sample is not in (0, max_gap_s]."""
-        if t_s.shape[0] == 0:
-            return np.zeros(0, np.bool_)
-        previous = self._carry[_T_PREV] if self._carry[_STARTED] != 0.0 else t_s[0] - self.max_gap_s
-        with np.errstate(invalid="ignore", over="ignore"):
-            dt = np.diff(t_s, prepend=previous)
-            gap = ~((dt > 0.0) & (dt <= self.max_gap_s))
-        if self._carry[_STARTED] == 0.0:
-            gap[0] = False  # the first sample only starts the stream
-        return gap
+        return gap_mask(t_s, self._carry[_T_PREV], self._carry[_STARTED] != 0.0, self.max_gap_s)
+
+
+@njit(cache=True, nogil=True)
+def gap_mask(t_s: np.ndarray, previous_t_s: float, started: bool, max_gap_s: float) -> np.ndarray:
+    """True where the interval from the previous sample is not in (0, ``max_gap_s``] (NaN
+    and infinite intervals too); the first sample of a stream only starts it. Compiled
+    without fastmath, so NaN comparisons hold, and called per batch: numpy's errstate
+    alone cost 50 µs a call."""
+    n = t_s.shape[0]
+    gap = np.zeros(n, np.bool_)
+    previous = previous_t_s
+    for i in range(n):
+        if i == 0 and not started:
+            previous = t_s[0]
+            continue
+        dt = t_s[i] - previous
+        gap[i] = not (dt > 0.0 and dt <= max_gap_s)
+        previous = t_s[i]
+    return gap
