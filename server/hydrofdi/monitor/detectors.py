@@ -43,6 +43,23 @@ if TYPE_CHECKING:
 StageFactory = Callable[["dict[str, ChannelCalibration]", "Healthy | None", dict, float], "DetectionStage"]
 
 
+# What each option may be: (least, greatest, what it is). Outside these the theory's
+# formulas overflow or divide by zero, or the detector would never (or always) fire.
+OPTION_RANGES: dict[str, tuple[float, float, str]] = {
+    "false_alarms_per_hour": (1e-6, 3600.0, "false alarms an hour"),
+    "shift": (0.05, 20.0, "the mean shift to detect, in residual standard deviations"),
+    "variance_ratio": (1.05, 100.0, "the variance ratio to detect"),
+    "clip": (0.5, 100.0, "the clip of standardised residuals, in standard deviations"),
+    "margin": (1.0, 100.0, "the allowance as a multiple of the calibration extremes"),
+    "block_s": (0.01, 10.0, "the block length in s"),
+    "alpha": (1e-12, 0.4999, "a probability"),
+    "beta": (1e-12, 0.4999, "a probability"),
+    "sigma": (1e-12, 1e3, "the residual standard deviation"),
+    "theta0": (-1e3, 1e3, "the mean under H0"),
+    "theta1": (-1e3, 1e3, "the mean under H1"),
+}
+
+
 def thesis_options(params: Params) -> dict:
     """The thesis SPRT's α, β, σ, θ0, θ1 of a preset (§8.1 simulation, §8.3 rig)."""
     return {"alpha": params.sprt_alpha, "beta": params.sprt_beta, "sigma": params.sprt_sigma,
@@ -140,6 +157,9 @@ def detector_spec(name: str) -> DetectorSpec:
 def detector_options(name: str, options: dict | None, params: Params) -> dict:
     """Validated options of detector ``name``, defaults filled in."""
     spec = detector_spec(name)
+    if options is not None and not isinstance(options, dict):
+        raise ParameterError("options", options, 'a JSON object of option names and numbers, e.g. '
+                             '{"false_alarms_per_hour": 0.5}')
     defaults = spec.defaults(params)
     merged = dict(defaults)
     for key, value in (options or {}).items():
@@ -147,6 +167,13 @@ def detector_options(name: str, options: dict | None, params: Params) -> dict:
             raise ParameterError(key, value, f"an option of {name}: {', '.join(defaults)}")
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ParameterError(key, value, "a finite number")
+        low, high, meaning = OPTION_RANGES[key]
+        if not low <= value <= high:
+            raise ParameterError(key, value, f"{meaning}, from {low:g} to {high:g}")
         merged[key] = float(value)
-    spec.check(merged, params)
+    try:
+        spec.check(merged, params)
+    except (ArithmeticError, np.linalg.LinAlgError) as error:  # a combination the theory cannot take
+        raise ParameterError("options", options, f"options {name} can be designed with "
+                             f"(the design failed: {error}); move them toward the defaults {defaults}") from None
     return merged
