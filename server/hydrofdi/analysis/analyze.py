@@ -18,6 +18,7 @@ import numpy as np
 from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import METADATA_NAME, open_recording
 from hydrofdi.io.recording_metadata import params_for
+from hydrofdi.analysis.priors import prior_samples
 from hydrofdi.model.params import Params
 from hydrofdi.model.reference import reference_samples
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
@@ -69,12 +70,12 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
         monitor.calibrate_from(healthy_recording.read_all())
     elif recording.message_count is not None and monitor.calibrated_detector:
         if recording.message_count / params.sample_rate_hz < monitor.startup_s + calibration_s:
-            _calibrate_on_prior(monitor, recording.channels)
+            _calibrate_on_prior(monitor, recording)
     frames = _run(monitor, recording, progress)
     if not monitor.calibrations and monitor.calibrated_detector and frames:
         # Too short to calibrate, and the file did not say so up front: rerun on priors.
         monitor = _new_monitor(params, detector, options, calibration_s)
-        _calibrate_on_prior(monitor, recording.channels)
+        _calibrate_on_prior(monitor, recording)
         frames = _run(monitor, recording, progress)
     warnings = recording.warnings + warnings + monitor.warnings
     result = json_safe(_summary(monitor, frames, params, recording, warnings))
@@ -127,10 +128,14 @@ def _new_monitor(params: Params, detector: str | None, options: dict | None,
                    restart_thesis_chart=False, prior=reference_samples)
 
 
-def _calibrate_on_prior(monitor: Monitor, channels: list[str]) -> None:
-    """A recording too short to calibrate on: calibrate on a reference run of its preset."""
+def _calibrate_on_prior(monitor: Monitor, recording) -> None:
+    """A recording too short to calibrate on: calibrate on a reference run of its preset,
+    as noisy as the recording (``priors.py``)."""
+    with contextlib.closing(recording.iter_batches(BATCH_SAMPLES)) as batches:
+        head = next(batches, {})
     duration_s = monitor.startup_s + monitor.calibration_s
-    monitor.calibrate_from(reference_samples(monitor.params, tuple(channels), duration_s), prior=True)
+    samples, noise = prior_samples(monitor.params, head, tuple(recording.channels), duration_s)
+    monitor.calibrate_from(samples, prior=True, prior_noise=noise)
 
 
 def _run(monitor: Monitor, recording, progress) -> list[Frame]:

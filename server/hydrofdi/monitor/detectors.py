@@ -28,8 +28,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params

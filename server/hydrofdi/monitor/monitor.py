@@ -114,15 +114,17 @@ class Monitor:
         elif self.calibrations:
             self._build_stage()
 
-    def calibrate_from(self, samples: dict[str, np.ndarray], prior: bool = False) -> None:
+    def calibrate_from(self, samples: dict[str, np.ndarray], prior: bool = False,
+                       prior_noise: str = "with its sensor noise") -> None:
         """Calibrate on a healthy recording's samples instead of this stream's start.
 
         The stream must then carry the same channels. With ``prior`` the samples are a
         reference run (not this rig): the calibration keeps their noise but none of
-        their offsets, and says so in the warnings.
+        their offsets, and says so in the warnings, describing the run's noise as
+        ``prior_noise``.
         """
         if prior:
-            self._calibrate_on_prior(samples)
+            self._calibrate_on_prior(samples, prior_noise)
             return
         probe = Monitor(self.params, DEFAULT_DETECTOR, None, NEVER_S, self.startup_s,
                         initial_estimate=self.initial_estimate, nonlinearity_at=self.nonlinearity_at)
@@ -279,7 +281,8 @@ class Monitor:
         self.calibrations, self._healthy = fit.calibrations, fit.healthy
         self._build_stage()
 
-    def _calibrate_on_prior(self, samples: dict[str, np.ndarray] | None) -> None:
+    def _calibrate_on_prior(self, samples: dict[str, np.ndarray] | None,
+                            noise: str = "with its sensor noise") -> None:
         """Calibrate on a reference run's samples (given, or made by ``self.prior``)."""
         if self.calibrations or not self.calibrated_detector:
             return
@@ -302,8 +305,8 @@ class Monitor:
         self._build_stage()
         self.warnings.append(
             f"the recording is shorter than startup_s + calibration_s = {duration_s:g} s, "
-            f"so the detectors were calibrated on a simulated healthy run of {self.params.name} with its "
-            "sensor noise, not on this rig (give a healthy recording with --calibration to calibrate properly)")
+            f"so the detectors were calibrated on a simulated healthy run of {self.params.name} {noise}, "
+            "not on this rig (give a healthy recording with --calibration to calibrate properly)")
 
     def _build_stage(self) -> None:
         """A fresh stage for the active detector, thresholds hardened on the healthy data if any."""
