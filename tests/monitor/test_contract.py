@@ -30,3 +30,12 @@ def test_one_impossible_command_does_not_stop_a_stream():
     frame = monitor.process({"t": t, "u": u, "x": np.full(2000, 0.3)})
     assert len(frame) == 1999 and monitor.state()["dropped"]["out_of_range"] == 1
     assert np.isfinite(frame.observed["v"]).all() and np.isfinite(frame.residual_sum).all()
+
+
+def test_a_first_batch_without_required_fields_does_not_fix_the_streams_fields():
+    """Found by the fuzz harness: {"t": 0} first locked the stream to (t,), dropping all after."""
+    monitor = Monitor(preset("thesis-sim"))
+    assert len(monitor.process({"t": 0.0})) == 0
+    assert len(monitor.process({"t": 0.0, "x": 0.3})) == 0
+    frame = monitor.process({"t": [0.001, 0.002], "u": [0.1, 0.1], "x": [0.3, 0.3]})
+    assert len(frame) == 2 and monitor.channels == ("t", "u", "x")

@@ -84,6 +84,11 @@ def _column(values: object, n: int) -> np.ndarray:
     return column
 
 
+def has_required_fields(arrays: dict[str, np.ndarray]) -> bool:
+    """Whether a batch carries ``t``, ``u`` and one of ``x``/``v``."""
+    return "t" in arrays and "u" in arrays and ("x" in arrays or "v" in arrays)
+
+
 def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
           channels: tuple[str, ...] | None = None,
           limits: PhysicalLimits | None = None) -> tuple[dict[str, np.ndarray], dict[str, int]]:

@@ -25,7 +25,9 @@ from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import (
     CalibrationWindow, ChannelCalibration, Healthy, as_prior, enough_to_fit, fit_channels,
 )
-from hydrofdi.monitor.contract import DROP_REASONS, FIELDS, PhysicalLimits, as_arrays, clean
+from hydrofdi.monitor.contract import (
+    DROP_REASONS, FIELDS, PhysicalLimits, as_arrays, clean, has_required_fields,
+)
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR, detector_options, detector_spec, thesis_options
 from hydrofdi.monitor.fault_state import FaultState
 from hydrofdi.monitor.frame import Frame
@@ -159,11 +161,12 @@ class Monitor:
         """Validate a batch only (the contract's drop rules, counted in the state).
 
         Returns the kept samples, to be passed, in order, to :meth:`process_accepted`
-        (a live ingest acknowledges at once and processes once a frame tick).
+        (a live ingest acknowledges at once and processes once a frame tick). The
+        first batch with every required field fixes the stream's fields.
         """
         arrays, n = as_arrays(batch)
-        if self.channels is None and n:
-            self.channels = tuple(k for k in FIELDS if k in arrays)
+        if self.channels is None and n and has_required_fields(arrays):
+            self.channels = tuple(k for k in FIELDS if k in arrays)  # the stream's fields, for good
             self._start_stream()
         kept, counts = clean(arrays, n, self._last_t, self.channels, self.limits)
         for key, value in counts.items():
