@@ -11,6 +11,7 @@ def test_thesis_gains_fail_the_sufficient_condition_honestly():
     assert not report.hurwitz and not report.holds
     assert min(abs(e) for e in report.error_eigenvalues) < 1e-6
     assert "DOES NOT HOLD" in report.text()
+    assert report.advice() and "record p_a or p_b" in report.text()  # it says what to change
 
 
 def test_lyapunov_solution_on_a_hurwitz_error_matrix():

@@ -66,7 +66,22 @@ class StabilityReport:
             f"allowed gamma = lmin(q)/(2 lmax(p))  {self.gamma_allowed:.4g}",
             f"Lipschitz gamma of f        {self.lipschitz_gamma:.4g}",
             f"verdict                     {verdict}",
+            *self.advice(),
         ])
+
+    def advice(self) -> list[str]:
+        """What to change when the condition does not hold (empty when it does)."""
+        if self.holds:
+            return []
+        if not self.hurwitz:
+            return ["what to do: no choice of K can move that eigenvalue, since velocity alone does "
+                    "not see the pressure mode; measure a chamber pressure (record p_a or p_b: hydrofdi "
+                    "then uses its residual directly), or judge convergence by simulation instead "
+                    "(hydrofdi simulate, then hydrofdi analyze: a healthy run's residuals settle to the "
+                    "sensor noise within startup_s)"]
+        return ["what to do: raise the gains K (faster error dynamics shrink lambda_max(p)) or pick q "
+                "with a larger lambda_min(q); the Lipschitz gamma of the orifice terms grows near "
+                "zero pressure drop, so operating away from p_a = p_s or p_b = p_r also helps"]
 
 
 def linear_part(params: Params, position_m: float) -> np.ndarray:
