@@ -59,7 +59,7 @@ def _loop_seen(messages: list[dict]) -> bool:
 def test_stream_listed(client: httpx.Client) -> None:
     short = {s["id"]: s for s in client.get("/api/streams").json()}["short"]
     assert short | {"state": None} == {"id": "short", "source": "simulator:short", "preset": "thesis-sim",
-                                       "sample_rate_hz": 1000.0, "state": None}
+                                       "sample_rate_hz": 1000.0, "state": None, "error": None}
     assert short["state"] in ("calibrating", "normal", "fault")
     assert client.get("/api/streams/nope/state").status_code == 404
 

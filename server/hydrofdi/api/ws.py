@@ -19,6 +19,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.manager import StreamManager
+from hydrofdi.model.params import PRESETS
 from hydrofdi.monitor.contract import DROP_REASONS
 
 STALL_S = 5.0  # a send stuck this long closes the client (the 10 s history is ~3 MB at 1 kHz)
@@ -150,16 +151,24 @@ async def ingest_socket(websocket: WebSocket, stream_id: str, token: str | None 
                 continue
             try:
                 if data.get("type") == "hello":
+                    problem = _hello_problem(data)
+                    if problem:
+                        await _send(websocket, _error(problem))
+                        continue
                     stream = await manager.ingest(stream_id, data.get("preset"), data.get("sample_rate_hz"))
                     await _send(websocket, _ack(0))
                     continue
-                stream = stream or await manager.ingest(stream_id)
+                if stream is None or stream.stopped:
+                    stream = await manager.ingest(stream_id)
             except ParameterError as error:
                 await _send(websocket, _error(str(error)))
                 await _close(websocket, 1008, "refused: see the error message")
                 return
             outcome = await stream.accept(data)
-            await _send(websocket, _ack(outcome.accepted, outcome.dropped))
+            await _send(websocket, _ack(outcome.accepted, outcome.dropped, outcome.error))
+            if stream.stopped:
+                await _close(websocket, 1011, "the stream stopped: see the error message")
+                return
     except (TimeoutError, *SEND_ERRORS):
         return
 
@@ -173,6 +182,16 @@ def _decode(message: dict) -> dict | str:
     if not isinstance(data, dict):
         return "send a JSON object: a sample, a batch or a hello"
     return data
+
+
+def _hello_problem(hello: dict) -> str | None:
+    """Why a hello is malformed (answered, the socket kept open), or None."""
+    name, rate = hello.get("preset"), hello.get("sample_rate_hz")
+    if name is not None and not isinstance(name, str):
+        return f"preset={name!r} is not allowed: a preset name, one of {', '.join(PRESETS)}"
+    if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float))):
+        return f"sample_rate_hz={rate!r} is not allowed: a number of Hz"
+    return None
 
 
 def _error(detail: str) -> str:

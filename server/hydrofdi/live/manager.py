@@ -2,23 +2,29 @@
 
 Every stream runs one asyncio task, its source's ``run``
 (:mod:`hydrofdi.live.sources`); which source a ``HYDROFDI_STREAMS`` spec
-means is the table :data:`~hydrofdi.live.sources.SOURCES`.
+means is the table :data:`~hydrofdi.live.sources.SOURCES`. The monitors of
+all streams run in one pool of worker threads, off the event loop.
+
+A source that fails is logged and its stream stopped, with the reason in its
+state; a stopped ingest stream is started afresh by its rig's next connection.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+from concurrent.futures import ThreadPoolExecutor
 
 from hydrofdi.config import Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
 from hydrofdi.live.sources.ingest import check_same
-from hydrofdi.live.stream import Stream
+from hydrofdi.live.stream import Stream, check_stream_id, stream_id_base
 from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
+MONITOR_THREADS = 8  # a stream stuck in a heavy batch holds one; the others go on
 
 
 class StreamManager:
@@ -30,6 +36,7 @@ class StreamManager:
         self.sources: dict[str, Source] = {}
         self._tasks: dict[str, asyncio.Task] = {}
         self._context = SourceContext()
+        self._executor = ThreadPoolExecutor(MONITOR_THREADS, thread_name_prefix="hydrofdi-monitor")
 
     async def start(self, specs: tuple[StreamSpec, ...]) -> None:
         """Start the configured streams; one that cannot start is logged and skipped."""
@@ -56,18 +63,23 @@ class StreamManager:
         info = await source.open()
         stream = self._new_stream(info)
         self.sources[stream.id] = source
-        task = asyncio.create_task(source.run(stream), name=f"stream {stream.id}")
-        task.add_done_callback(lambda t: _report(stream.id, t))
+        task = asyncio.create_task(self._run(source, stream), name=f"stream {stream.id}")
+        stream.on_stop = task.cancel
         self._tasks[stream.id] = task
         return stream
 
     async def ingest(self, stream_id: str, preset_name: object = None, sample_rate_hz: object = None) -> Stream:
         """The ingest stream ``stream_id``, created on first use with that preset and rate.
 
-        Raises ParameterError for an unknown preset or rate, for a stream of
-        another source, or for a preset or rate that differs from the stream's.
+        Raises ParameterError for a bad id, an unknown preset or rate, for a
+        stream of another source, or for a preset or rate that differs from
+        the stream's. A stopped ingest stream is replaced by a fresh one.
         """
+        check_stream_id(stream_id)
         stream = self.streams.get(stream_id)
+        if stream is not None and stream.stopped and isinstance(self.sources.get(stream_id), IngestSource):
+            await self.remove(stream_id)
+            stream = None
         if stream is not None:
             if not isinstance(self.sources.get(stream_id), IngestSource):
                 raise ParameterError("stream", stream_id, f"an ingest stream (this one is {stream.source})")
@@ -85,16 +97,21 @@ class StreamManager:
         await stream.close()
 
     async def close(self) -> None:
-        """Stop every stream."""
+        """Stop every stream, then the monitor threads."""
         for stream_id in list(self.streams):
             await self.remove(stream_id)
+        self._executor.shutdown(wait=False, cancel_futures=True)
 
     # ---------------------------------------------------------------- helpers
     def _new_stream(self, info: SourceInfo) -> Stream:
-        stream_id, n = info.id_base, 1
-        while not info.exact_id and stream_id in self.streams:
-            n += 1
-            stream_id = f"{info.id_base}-{n}"
+        if info.exact_id:
+            stream_id = check_stream_id(info.id_base)
+        else:
+            base = stream_id_base(info.id_base)
+            stream_id, n = base, 1
+            while stream_id in self.streams:
+                n += 1
+                stream_id = f"{base}-{n}"
 
         def make_monitor(detector: str, options: dict | None) -> Monitor:
             return Monitor(info.params, detector, options, initial_estimate=info.initial_estimate)
@@ -102,11 +119,15 @@ class StreamManager:
         recorder = None
         if self.settings.record:
             recorder = Recorder.in_folder(self.settings.data_dir / "live", stream_id, info.params, info.label)
-        stream = Stream(stream_id, info.label, make_monitor, recorder)
+        stream = Stream(stream_id, info.label, make_monitor, recorder, executor=self._executor)
         self.streams[stream_id] = stream
         return stream
 
-
-def _report(stream_id: str, task: asyncio.Task) -> None:
-    if not task.cancelled() and task.exception() is not None:
-        log.error("stream %s stopped: %s", stream_id, task.exception(), exc_info=task.exception())
+    async def _run(self, source: Source, stream: Stream) -> None:
+        try:
+            await source.run(stream)
+        except asyncio.CancelledError:
+            raise
+        except Exception as error:  # noqa: BLE001 - a failing source stops its stream, visibly
+            log.error("stream %s: its source failed", stream.id, exc_info=error)
+            stream.stop(f"the source {stream.source} failed ({type(error).__name__}: {error}); the stream stopped")

@@ -1,34 +1,81 @@
 """One live stream: a Monitor, its recent history, its recorder and its viewers.
 
 A source (simulator, replay, ingest socket) hands :meth:`Stream.accept`
-batches as they come (validated once, at once: the ingest ack) and calls
+batches as they come (validated at once: the ingest ack) and calls
 :meth:`Stream.tick` about 25 times a second. A tick runs the accepted samples
-through the monitor, records them, and sends every viewer one ``frame``
-message with them, then one ``event`` message per fault event
-(docs/protocol.md). Processing is synchronous and runs in the event loop: a
-1 kHz stream costs about 0.4 ms per 40-sample batch (bench/bench_streams.py).
+through the monitor and sends every viewer one ``frame`` message with them,
+then one ``event`` message per fault event (docs/protocol.md).
+
+A heavy tick never runs on the event loop: it runs in a worker thread
+(``executor``), so it delays neither the server nor the other streams. Heavy
+is a tick with more than :data:`INLINE_MAX_SAMPLES` samples, one whose
+samples span a jump in ``t``, or any tick of a stream whose last tick took
+over :data:`INLINE_MAX_COST_S`. A usual tick (about 0.4 ms for 40 samples)
+is processed at once: a thread hop and the GIL hand-overs around it would
+cost the event loop more than the work, at 25 ticks a second per stream,
+and the ingest-to-viewer latency stays what bench_latency measures. A
+per-stream lock keeps the monitor's processing to one caller at a time (a
+call that finds it busy waits in a worker thread). Validation
+(``Monitor.accept``) touches only the monitor's contract state (fields, last
+accepted ``t``, drop counts), so it runs at once on the event loop, beside
+a tick, under a short queue lock.
+
+A stream survives its monitor: an exception while processing is logged,
+the batch is discarded, the stream gets a fresh monitor (same detector,
+calibrating again), and ``error`` in its state says what happened. After
+:data:`MAX_FAILURES_IN_A_ROW` failures without a good tick in between it
+stops (state ``stopped``). At most ``max_pending_s`` of accepted samples wait
+for a tick; beyond that a batch is refused with a message.
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
+import re
+import threading
+import time
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import orjson
 
-from hydrofdi.errors import HydroFDIError
+from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.live.frames import History, empty_frame
 from hydrofdi.live.recorder import Recorder
-from hydrofdi.monitor.contract import DROP_REASONS
+from hydrofdi.monitor.contract import DROP_REASONS, FIELDS
 from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
 
+STREAM_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+STREAM_ID_RULE = "1 to 64 characters, each a letter A-Z or a-z, a digit, '_', '.' or '-'"
+MAX_FAILURES_IN_A_ROW = 3
+INLINE_MAX_SAMPLES = 2000  # more in one tick: processed in a worker thread
+INLINE_MAX_COST_S = 0.005  # a stream whose last tick took longer: its ticks go to a worker thread
+INLINE_MAX_JUMP_S = 1.0  # samples spanning a jump in t longer than this: to a worker thread
+MAX_PENDING_S = 10.0  # stream time of accepted samples that may wait for a tick
+MIN_PENDING_SAMPLES = 10_000
 DEFAULT_DETECTOR = "monitor"
+
+T = TypeVar("T")
 MonitorFactory = Callable[[str, "dict | None"], Monitor]  # (detector, options) -> a fresh Monitor
+
+
+def check_stream_id(value: object) -> str:
+    """``value`` if it is an allowed stream id; ParameterError saying what is allowed otherwise."""
+    if not isinstance(value, str) or not STREAM_ID.fullmatch(value):
+        raise ParameterError("stream_id", value, STREAM_ID_RULE)
+    return value
+
+
+def stream_id_base(name: str, room: int = 8) -> str:
+    """An allowed id made from ``name`` (a scenario or file name): other characters
+    become ``_``, and ``room`` characters are left for a ``-N`` suffix."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)[: 64 - room] or "stream"
 
 
 class Viewer(Protocol):
@@ -41,22 +88,34 @@ class Viewer(Protocol):
 
 @dataclass(frozen=True)
 class Accepted:
-    """What :meth:`Stream.accept` did with a batch: samples kept and drops by reason."""
+    """What :meth:`Stream.accept` did with a batch: samples kept, drops by reason, or why refused."""
 
     accepted: int
     dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class _Tick:
+    """A tick's outcome, built in the worker and published on the event loop."""
+
+    frame: dict | None = None
+    body: bytes = b""
+    error: str | None = None
 
 
 class Stream:
     """A live stream ``stream_id`` from ``source`` (``simulator:<name>``, ``replay:<file>``, ``ingest``).
 
-    ``make_monitor(detector, options)`` builds its monitor; ``recorder``,
-    when given, keeps the accepted samples; ``history_s`` is how much a new
-    viewer gets first.
+    ``make_monitor(detector, options)`` builds its monitor (again after a
+    failure); ``recorder``, when given, keeps the accepted samples;
+    ``history_s`` is how much a new viewer gets first; ``executor`` runs the
+    monitor (the event loop's default executor when ``None``).
     """
 
     def __init__(self, stream_id: str, source: str, make_monitor: MonitorFactory,
-                 recorder: Recorder | None = None, history_s: float = 10.0) -> None:
+                 recorder: Recorder | None = None, history_s: float = 10.0,
+                 executor: Executor | None = None, max_pending_s: float = MAX_PENDING_S) -> None:
         self.id = stream_id
         self.source = source
         self.monitor = make_monitor(DEFAULT_DETECTOR, None)
@@ -64,17 +123,40 @@ class Stream:
         self.recorder = recorder
         self.history = History(history_s, max_samples=int(2 * history_s * self.params.sample_rate_hz))
         self.viewers: set[Viewer] = set()
+        self.error: str | None = None  # the last failure, for the state and the page
+        self.stopped = False
+        self.on_stop: Callable[[], None] | None = None  # set by the manager: ends the source
+        self._make_monitor = make_monitor
+        self._executor = executor
+        self._lock = threading.Lock()  # one processing call at a time
+        self._queue = threading.Lock()  # the accepted samples and the monitor reference; held briefly
         self._accepted: list[tuple[dict[str, np.ndarray], dict[str, int]]] = []
+        self._pending = 0
+        self._max_pending = max(MIN_PENDING_SAMPLES, int(max_pending_s * self.params.sample_rate_hz))
+        self._failures = 0
+        self._restarts = 0
+        self._last_cost_s = 0.0  # of the last tick's processing
+        self._processed_t = -np.inf  # t of the last processed sample
+        self._state = self.monitor.state()
 
     # ---------------------------------------------------------------- describing
     def state(self) -> dict:
-        """``Monitor.state()``, as ``GET /api/streams/{id}/state`` answers."""
-        return self.monitor.state()
+        """``Monitor.state()`` plus ``error``; while the monitor is busy, the last one taken."""
+        if self._lock.acquire(blocking=False):
+            try:
+                self._state = self.monitor.state()
+            finally:
+                self._lock.release()
+        state = {**self._state, "error": self.error}
+        if self.stopped:
+            state["state"] = "stopped"
+        return state
 
     def info(self) -> dict:
-        """``{id, source, preset, sample_rate_hz, state}`` as ``GET /api/streams`` lists it."""
+        """``{id, source, preset, sample_rate_hz, state, error}`` as ``GET /api/streams`` lists it."""
+        state = self.state()
         return {"id": self.id, "source": self.source, "preset": self.params.name,
-                "sample_rate_hz": self.params.sample_rate_hz, "state": self.state()["state"]}
+                "sample_rate_hz": self.params.sample_rate_hz, "state": state["state"], "error": self.error}
 
     def hello(self) -> str:
         return _text({"type": "hello", "stream": self.info(), "state": self.state()})
@@ -84,68 +166,197 @@ class Stream:
 
     # ---------------------------------------------------------------- data path
     async def accept(self, batch: dict) -> Accepted:
-        """Validate ``batch`` (parallel arrays, or scalars for one sample) now, through
-        ``Monitor.accept``; the kept samples are processed at the next :meth:`tick`."""
-        kept, counts = self.monitor.accept(batch)
-        n = len(kept.get("t", ()))
-        if n:
-            self._accepted.append((kept, counts))
-        return Accepted(n, counts)
+        """Validate ``batch`` (parallel arrays, or scalars for one sample) now; it is
+        processed at the next :meth:`tick`. Never raises for what the batch holds."""
+        if self.stopped:
+            return Accepted(0, error=f"stream {self.id} has stopped: {self.error}")
+        if self._pending >= self._max_pending:
+            return Accepted(0, error=f"stream {self.id} is behind: {self._pending} accepted samples wait "
+                            "to be processed; this batch is refused, send more slowly")
+        problem = _shape_problem(batch)
+        if problem:
+            return Accepted(0, error=problem)
+        try:
+            return self._accept(batch)
+        except Exception as error:  # noqa: BLE001 - a bad batch must not end the stream
+            log.warning("stream %s: a batch could not be read: %r", self.id, error)
+            return Accepted(0, error=f"cannot read this batch ({type(error).__name__}: {error})")
 
     async def tick(self) -> None:
-        """Process what was accepted and send it to every viewer."""
-        self._process()
+        """Process what was accepted (in a worker thread) and send it to every viewer."""
+        if self.stopped or not self._accepted:
+            return
+        outcome = await (self._call(self._process) if self._light() else self._offload(self._process))
+        self._publish(outcome)
 
     async def restart_observer(self) -> None:
         """The rig jumped (a loop starts over): see ``Monitor.restart_observer``."""
-        self.monitor.restart_observer()
+        await self._call(lambda: self.monitor.restart_observer())
 
     async def set_detector(self, name: str, options: dict | None = None) -> dict:
         """Switch the detector (ParameterError for a bad name or option); returns the new state."""
-        self.monitor.set_detector(name, options)
+        await self._call(lambda: self.monitor.set_detector(name, options))
         return self.state()
+
+    def stop(self, reason: str) -> None:
+        """Stop for good (the source failed): say why in the state and to the viewers."""
+        if self.stopped:
+            return
+        self.stopped = True
+        self.error = reason
+        self._publish(_Tick(error=reason))
 
     async def close(self) -> None:
         """Stop: process what was accepted, end every viewer's connection, finish the recording."""
-        self._process()
+        if not self.stopped and self._accepted:
+            self._publish(await self._offload(self._process))
         for viewer in list(self.viewers):
             viewer.end()
         self.viewers.clear()
         if self.recorder is not None:
-            self.recorder.close()
-            self.recorder = None
+            await self._offload(self._close_recorder)
 
-    # ---------------------------------------------------------------- helpers
-    def _process(self) -> None:
-        parts, self._accepted = self._accepted, []
+    # ---------------------------------------------------------------- in the lock
+    def _accept(self, batch: dict) -> Accepted:
+        with self._queue:
+            kept, counts = self.monitor.accept(batch)
+            n = len(kept.get("t", ()))
+            if n:
+                self._accepted.append((kept, counts))
+                self._pending += n
+        return Accepted(n, counts)
+
+    def _light(self) -> bool:
+        """Whether the next tick is predictably quick (see the module docstring)."""
+        with self._queue:
+            parts = list(self._accepted)
+        if not parts or self._last_cost_s > INLINE_MAX_COST_S or self._pending > INLINE_MAX_SAMPLES:
+            return not parts
+        rate = self.params.sample_rate_hz
+        previous = self._processed_t
+        for kept, _ in parts:
+            t = kept["t"]
+            steps = np.diff(t) if previous == -np.inf else np.diff(t, prepend=previous)
+            if len(steps) and steps.max() > max(INLINE_MAX_JUMP_S, 4.0 / rate):
+                return False
+            previous = t[-1]
+        return True
+
+    def _process(self) -> _Tick:
+        start = time.perf_counter()
+        try:
+            return self._process_accepted()
+        finally:
+            self._last_cost_s = time.perf_counter() - start
+
+    def _process_accepted(self) -> _Tick:
+        with self._queue:
+            parts, self._accepted, self._pending = self._accepted, [], 0
         if not parts:
-            return
+            return _Tick()
+        self._processed_t = float(parts[-1][0]["t"][-1])
         kept = {k: np.concatenate([p[k] for p, _ in parts]) for k in parts[0][0]}
         counts = {reason: sum(c.get(reason, 0) for _, c in parts) for reason in DROP_REASONS}
-        frame = self.monitor.process_accepted(kept, counts)
-        if not len(frame):
-            return
-        if self.recorder is not None:
+        try:
+            frame = self.monitor.process_accepted(kept, counts)
+            message = frame.to_json() if len(frame) else None
+            body = orjson.dumps(message) if message is not None else b""
+        except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
+            return self._failed(error, kept["t"])
+        self._failures = 0
+        if message is not None and self.recorder is not None:
             self._record(self.recorder, kept)
-        message = frame.to_json()
-        body = orjson.dumps(message)
-        self.history.add(message, body)
-        state = orjson.dumps(self.state())
-        text = (b'{"type":"frame","state":' + state + b"," + body[1:]).decode()
-        events = [_text({"type": "event", "event": e}) for e in message["events"]]
-        for viewer in list(self.viewers):
-            viewer.offer(text)
-            for event in events:
-                viewer.offer(event, droppable=False)
+        self._state = self.monitor.state()
+        return _Tick(message, body)
+
+    def _failed(self, error: Exception, t: np.ndarray) -> _Tick:
+        where = f"{len(t)} samples, t = {t[0]:.6g} to {t[-1]:.6g} s"
+        log.error("stream %s: the monitor failed on %s", self.id, where, exc_info=error)
+        self._failures += 1
+        what = f"the monitor failed on {where} ({type(error).__name__}: {error})"
+        if self._failures >= MAX_FAILURES_IN_A_ROW:
+            with self._queue:
+                self.stopped, self._accepted, self._pending = True, [], 0
+            self.error = f"{what}; that was {self._failures} failures in a row, so the stream stopped"
+            log.error("stream %s stopped: %s", self.id, self.error)
+            return _Tick(error=self.error)
+        detector, options = self.monitor.detector, self.monitor.options
+        try:
+            fresh = self._make_monitor(detector, options)
+        except HydroFDIError:
+            fresh = self._make_monitor(DEFAULT_DETECTOR, None)
+        with self._queue:  # what the old monitor accepted meanwhile goes with it
+            self.monitor, self._accepted, self._pending = fresh, [], 0
+        self._restarts += 1
+        self.error = (f"{what}; those samples were discarded and the stream restarted with a fresh monitor, "
+                      f"calibrating again (restart {self._restarts})")
+        self._state = self.monitor.state()
+        return _Tick(error=self.error)
 
     def _record(self, recorder: Recorder, kept: dict[str, np.ndarray]) -> None:
         try:
             recorder.write(kept)
-        except (HydroFDIError, OSError) as error:
+        except (HydroFDIError, OSError, ValueError) as error:
             log.error("stream %s: recording to %s stopped: %s", self.id, recorder.path, error)
             self.recorder = None
             recorder.close()
 
+    def _close_recorder(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
+
+    # ---------------------------------------------------------------- plumbing
+    def _publish(self, outcome: _Tick) -> None:
+        """On the event loop: history and viewers get the frame (or the failure)."""
+        if outcome.error is not None:
+            text = _text({"type": "error", "detail": outcome.error, "state": self.state()})
+            for viewer in list(self.viewers):
+                viewer.offer(text, droppable=False)
+            if self.stopped and self.on_stop is not None:
+                self.on_stop()
+            return
+        if outcome.frame is None:
+            return
+        self.history.add(outcome.frame, outcome.body)
+        state = orjson.dumps(self.state())
+        message = (b'{"type":"frame","state":' + state + b"," + outcome.body[1:]).decode()
+        events = [_text({"type": "event", "event": e}) for e in outcome.frame["events"]]
+        for viewer in list(self.viewers):
+            viewer.offer(message)
+            for event in events:
+                viewer.offer(event, droppable=False)
+
+    async def _call(self, fn: Callable[..., T], *args: Any) -> T:
+        """``fn(*args)`` holding the lock: at once when free, else in a worker thread."""
+        if self._lock.acquire(blocking=False):
+            try:
+                return fn(*args)
+            finally:
+                self._lock.release()
+        return await self._offload(fn, *args)
+
+    async def _offload(self, fn: Callable[..., T], *args: Any) -> T:
+        return await asyncio.get_running_loop().run_in_executor(self._executor, self._locked, fn, args)
+
+    def _locked(self, fn: Callable[..., T], args: tuple) -> T:
+        with self._lock:
+            return fn(*args)
+
+
+def _shape_problem(batch: dict) -> str | None:
+    """Why ``batch`` is not a sample or a batch of flat parallel arrays (None if it is)."""
+    for key in FIELDS:
+        value = batch.get(key)
+        if isinstance(value, dict) or (isinstance(value, list)
+                                       and any(isinstance(x, (list, dict)) for x in value)):
+            return (f"field {key!r} holds nested lists or objects: send one number per sample, "
+                    "as a number or a flat list of numbers")
+    return None
+
 
 def _text(message: dict) -> str:
     return orjson.dumps(message).decode()
+
+
+__all__ = ["Accepted", "MonitorFactory", "Stream", "Viewer", "check_stream_id", "stream_id_base"]
