@@ -99,7 +99,8 @@ export class LiveView {
       sel.append(o);
     }
     for (const s of this.streams) {
-      sel.append(new Option(`${s.id} — ${s.source} (${s.preset}, ${s.sample_rate_hz} Hz)`, s.id));
+      const note = s.state === "stopped" ? " — stopped" : s.error ? " — restarted after an error" : "";
+      sel.append(new Option(`${s.id} — ${s.source} (${s.preset}, ${s.sample_rate_hz} Hz)${note}`, s.id));
     }
     const want = selectId ?? this.streamId ?? (this.streams[0] && this.streams[0].id);
     if (want && this.streams.some((s) => String(s.id) === String(want))) {
@@ -227,6 +228,9 @@ export class LiveView {
       case "event":
         if (msg.event) this.addEvent(msg.event);
         break;
+      case "error": // the stream's monitor or source failed: it restarted or stopped
+        if (msg.state) this.applyState(msg.state);
+        break;
       case "dropped":
         this.dropped += Number(msg.frames) || 0;
         this._showDropped();
@@ -261,10 +265,14 @@ export class LiveView {
     } else if (s === "normal") {
       head = "NORMAL";
       text = Number.isFinite(st.since_t_s) ? `no fault · last fault cleared at t = ${st.since_t_s.toFixed(3)} s` : "no fault";
+    } else if (s === "stopped") {
+      head = "STOPPED";
+      text = "the stream stopped; it gets no more samples";
     } else {
       head = String(s || "UNKNOWN").toUpperCase();
       text = "";
     }
+    if (st.error) text = [text, `⚠ ${st.error}`].filter(Boolean).join(" — ");
     this._setBannerText(s, head, text);
     const fmt = (v) => (v === null || v === undefined || !Number.isFinite(v) ? "–" : Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : v.toPrecision(4));
     this._fact("#fact-detector", st.detector || "–");

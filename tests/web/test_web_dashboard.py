@@ -120,6 +120,21 @@ def test_thesis_lines_break_where_the_server_restarted_the_test(watched_page, se
     assert found["gaps"] == found["restarts"], found
 
 
+def test_a_stream_error_is_shown_in_the_banner(watched_page, server):
+    """The server's `error` (a stream restarted or stopped after a failure) reaches the banner."""
+    page, _ = watched_page
+    open_live(page, server)
+    state = httpx.get(f"{server}/api/streams/{STREAM}/state").json()
+    assert state["error"] is None
+    page.evaluate("() => window.hydrofdi.live.disconnect()")  # no live frames overwrite the banner
+    error = "the monitor failed on 10 samples, t = 1 to 1.009 s (OverflowError: math range error)"
+    page.evaluate("""([st, error]) => window.hydrofdi.live.onMessage(
+        {type: "error", detail: error, state: {...st, state: "stopped", error}})""", [state, error])
+    text = page.inner_text("#banner")
+    assert "STOPPED" in text and error in text, text
+    assert page.get_attribute("#banner", "data-state") == "stopped"
+
+
 def test_pause_resume_and_linked_zoom(watched_page, server):
     page, _ = watched_page
     open_live(page, server)
