@@ -58,16 +58,23 @@ def damage_text(sc: Scan) -> str:
 
 
 class _Peek:
-    """First messages of each channel, found by walking blocks from the start."""
+    """First messages of each channel, found by walking blocks from the start.
+
+    A message whose bytes are not JSON (``decode.py``) is passed over for the
+    next one: the reader drops it, so it must not decide the fields. The first
+    such message of a channel is kept in ``unreadable`` to name the problem
+    when no message of the channel can be read.
+    """
 
     def __init__(self, recording: Recording) -> None:
         self.rec, self.sc = recording, recording._scan
         self.first: dict[int, bytes] = {}
+        self.unreadable: dict[int, PayloadError] = {}
         self.walked = 0
 
     def until(self, done: Callable[[], bool], max_blocks: int | None = None) -> None:
         sc = self.sc
-        with open(self.rec.path, "rb") as f:
+        with self.rec._open() as f:
             while self.walked < len(sc.blocks) and not (self.walked and done()):
                 if max_blocks is not None and self.walked >= max_blocks:
                     return
@@ -85,9 +92,19 @@ class _Peek:
                 except ValueError as error:
                     raise self.rec._corrupt(block, error) from None
                 for cid, (payloads, _) in sinks.items():
-                    if payloads:
-                        self.first[cid] = bytes(payloads[0])
+                    self._keep_first(cid, payloads)
                 self.walked += 1
+
+    def _keep_first(self, cid: int, payloads: list) -> None:
+        for payload in payloads:
+            try:
+                decode_one(payload, 0)
+            except PayloadError as error:
+                if error.unreadable:
+                    self.unreadable.setdefault(cid, error)
+                    continue
+            self.first[cid] = bytes(payload)
+            return
 
     def has(self, topic: str) -> bool:
         return any(c.topic == topic and c.id in self.first for c in self.sc.channels.values())
@@ -99,6 +116,11 @@ class _Peek:
                     return decode_one(self.first[channel.id], 0)
                 except PayloadError as error:
                     raise RecordingError(self.rec.path, f"the first message of {topic} {error}") from None
+        for channel in self.sc.channels.values():
+            if channel.topic == topic and channel.id in self.unreadable:
+                raise RecordingError(self.rec.path, f"the first message of {topic} "
+                                     f"{self.unreadable[channel.id]}, and so is every later one "
+                                     "looked at")
         return None
 
     def found(self) -> list[str]:
@@ -108,6 +130,10 @@ class _Peek:
         for topic, encoding in self.rec.topics.items():
             if encoding != "json":
                 out.append(f"{topic} ({encoding} messages, not JSON)")
+                continue
+            ids = {c.id for c in self.sc.channels.values() if c.topic == topic}
+            if not ids & self.first.keys() and ids & self.unreadable.keys():
+                out.append(f"{topic} (no message seen is valid JSON)")
                 continue
             obj = self.message(topic)
             fields = " ".join(leaf_paths(obj)) if obj else ""

@@ -11,6 +11,13 @@ Policies (rig-data.md):
 - Samples with a missing field, a NaN/null/inf value or a ``t`` not greater
   than every earlier ``t`` are dropped and counted in :attr:`Recording.dropped`
   (keys ``missing_field``, ``nan``, ``non_increasing_t``), with a warning.
+- Messages that never become samples are skipped and counted in
+  :attr:`Recording.skipped`, with a warning: ``unreadable`` (bytes that are
+  not JSON: not UTF-8, empty, cut, nested too deep), ``undeclared_channel``
+  (a channel id no Channel record declares), ``unknown_record`` (a record
+  that does not belong inside a chunk, or a Message too short for its header).
+- Only regular files are read: a FIFO or a device is refused up front.
+- Message encoding ``json`` is matched in any case (``JSON`` too).
 - A file cut short (crashed recorder) yields every complete chunk, then a
   warning saying how much was lost; if not one sample can be read it raises.
 - A chunk that fails to decompress or whose CRC does not match raises
@@ -30,12 +37,17 @@ import numpy as np
 from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import plan as planning
 from hydrofdi.io.channels import FAULT_TOPIC, Aligner
-from hydrofdi.io.decode import PayloadError, column, decode_objects
-from hydrofdi.io.scan import Block, NotMcap, Scan, prepare, scan, walk
+from hydrofdi.io.decode import PayloadError, column, decode_objects, decode_one
+from hydrofdi.io.scan import Block, NotMcap, NotRegularFile, Scan, open_regular, prepare, scan, walk
 
 from hydrofdi.io.writer import METADATA_NAME
 _DROP_TEXT = {"missing_field": "lacking a field", "nan": "with a NaN, null, inf or non-number",
               "non_increasing_t": "with a t not after the previous sample"}
+_SKIP_TEXT = {"unreadable": "message(s) whose bytes are not JSON (not UTF-8, empty, cut or "
+                            "nested too deep)",
+              "undeclared_channel": "message(s) on a channel id no Channel record declares",
+              "unknown_record": "record(s) that are no Schema, Channel or Message (an unknown "
+                                "opcode, or a Message shorter than its header)"}
 
 
 class Recording:
@@ -44,8 +56,10 @@ class Recording:
     Attributes: ``path``; ``metadata`` (the ``hydrofdi.rig`` record, ``{}`` if
     absent); ``preset``; ``channels`` (fields found, canonical order);
     ``topics`` (topic -> message encoding); ``message_count`` (samples in the
-    file per its summary, else None); ``warnings``; ``dropped`` (counts of
-    the last read); ``file_size`` and ``bytes_read`` in bytes.
+    file per its summary, else None); ``warnings``; ``dropped`` (samples of
+    the last read, counted by reason) and ``skipped`` (messages and records
+    of the last read that were no sample, by reason); ``file_size`` and
+    ``bytes_read`` in bytes.
     """
 
     def __init__(self, path: str, found: Scan, fast: bool, validate_crc: bool) -> None:
@@ -56,6 +70,8 @@ class Recording:
         self.warnings: list[str] = list(found.problems)
         self._open_warnings = len(self.warnings)
         self.dropped: dict[str, int] = {}
+        self.skipped: dict[str, int] = {}
+        self._skip_examples: dict[str, str] = {}
         self.message_count: int | None = None
         self.preset = ""
         self.channels: list[str] = []
@@ -63,7 +79,9 @@ class Recording:
 
     @property
     def topics(self) -> dict[str, str]:
-        return {c.topic: c.encoding for c in self._scan.channels.values()}
+        """Topic -> message encoding; ``json`` in any case is reported as ``json``."""
+        return {c.topic: "json" if c.encoding.lower() == "json" else c.encoding
+                for c in self._scan.channels.values()}
 
     @property
     def progress(self) -> float:
@@ -78,6 +96,7 @@ class Recording:
         assert plan is not None
         del self.warnings[self._open_warnings:]
         self.dropped = dict.fromkeys(_DROP_TEXT, 0)
+        self.skipped, self._skip_examples = dict.fromkeys(_SKIP_TEXT, 0), {}
         self._last_t, self._t0, self._read, self.bytes_read = -np.inf, None, 0, 0
         pending: list[dict[str, np.ndarray]] = []
         held = 0
@@ -102,16 +121,29 @@ class Recording:
         return batches[0] if batches else {f: np.empty(0) for f in self.channels}
 
     # ---------------------------------------------------------------- reading
+    def _open(self):
+        """The file, open for reading; RecordingError if it went or is no longer a file."""
+        try:
+            return open_regular(self.path)
+        except (OSError, NotRegularFile) as error:
+            raise RecordingError(self.path, f"cannot be read any more ({_os_text(error)})") from None
+
     def _load(self, f, block: Block):
         """(records, located) of a block, see ``scan.prepare``; corrupt -> RecordingError."""
         try:
             return prepare(f, block, self._crc)
         except ValueError as error:
             raise self._corrupt(block, error) from None
+        except OSError as error:
+            raise RecordingError(self.path, f"reading {self._what(block)} at byte {block.offset} "
+                                 f"failed ({_os_text(error)})") from None
+
+    @staticmethod
+    def _what(block: Block) -> str:
+        return f"chunk {block.number}" if block.is_chunk else f"record run {block.number}"
 
     def _corrupt(self, block: Block, error: Exception) -> RecordingError:
-        what = f"chunk {block.number}" if block.is_chunk else f"record run {block.number}"
-        return RecordingError(self.path, f"{what} at byte {block.offset} is corrupt: {error}. "
+        return RecordingError(self.path, f"{self._what(block)} at byte {block.offset} is corrupt: {error}. "
                               "Data before it is intact, none after it can be trusted; "
                               "re-export or re-record the file")
 
@@ -126,13 +158,15 @@ class Recording:
             if channel is not None and channel.topic in by_topic:
                 sinks.setdefault(channel.id, by_topic[channel.topic])
 
-        with open(self.path, "rb") as f:
+        with self._open() as f:
             for block in sc.blocks:
                 buf, located = self._load(f, block)
                 try:
-                    walk(buf, sinks, on_record, located)
+                    skipped = walk(buf, sinks, on_record, located, sc.channels)
                 except ValueError as error:
                     raise self._corrupt(block, error) from None
+                if skipped:
+                    self._note_skipped(skipped, block)
                 self.bytes_read = block.end
                 for topic, (payloads, times) in by_topic.items():
                     if payloads:
@@ -147,12 +181,23 @@ class Recording:
         yield aligner.emit(final=True)
 
     def _decode(self, plan: planning.Plan, topic: str, payloads: list, times: list, block: Block):
+        bad: list[int] = []
         try:
-            objects = decode_objects(payloads, self._fast)
+            objects = decode_objects(payloads, self._fast, bad)
         except PayloadError as error:
-            what = "chunk" if block.is_chunk else "record run"
-            raise RecordingError(self.path, f"message {error.index} of {topic} in {what} "
-                                 f"{block.number} (byte {block.offset}) {error}") from None
+            raise RecordingError(self.path, f"message {error.index} of {topic} in "
+                                 f"{self._what(block)} (byte {block.offset}) {error}") from None
+        if bad:
+            self.skipped["unreadable"] += len(bad)
+            if "unreadable" not in self._skip_examples:
+                try:
+                    decode_one(payloads[bad[0]], bad[0])
+                except PayloadError as error:
+                    self._skip_examples["unreadable"] = (
+                        f"message {bad[0]} of {topic} in {self._what(block)} (byte "
+                        f"{block.offset}) {error}")
+            lost = set(bad)
+            times = [log for i, log in enumerate(times) if i not in lost]
         values, missing = {}, np.zeros(len(objects), bool)
         for field, path in plan.fields_of(topic):
             values[field], lacking = column(objects, path, self._fast)
@@ -180,8 +225,22 @@ class Recording:
         rows = np.flatnonzero(keep)[later]
         return {f: values[f][rows] for f in self.channels}
 
+    def _note_skipped(self, skipped, block: Block) -> None:
+        """Count what ``walk`` skipped in ``block``; the first of each kind is described."""
+        for (kind, number), count in skipped.items():
+            key = "undeclared_channel" if kind == "channel" else "unknown_record"
+            self.skipped[key] += count
+            what = {"channel": f"channel id {number}", "opcode": f"opcode {number:#04x}"}.get(
+                kind, "a Message shorter than its header")
+            self._skip_examples.setdefault(key, f"{what} in {self._what(block)} at byte "
+                                                f"{block.offset}")
+
     def _finish_warnings(self) -> None:
         sc, read = self._scan, f"{self._read:,}".replace(",", " ")
+        for key, count in self.skipped.items():
+            if count:
+                self.warnings.append(f"skipped {count} {_SKIP_TEXT[key]}; the first: "
+                                     f"{self._skip_examples.get(key, '?')}")
         total = sum(self.dropped.values())
         if total:
             parts = [f"{n} {_DROP_TEXT[k]}" for k, n in self.dropped.items() if n]
@@ -212,16 +271,7 @@ def open_recording(path: str | os.PathLike[str], channel_map: Mapping[str, str] 
     Raises ``RecordingError`` (or ``MissingChannelError``) with what to do.
     """
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            found = scan(f, os.fstat(f.fileno()).st_size)
-    except FileNotFoundError:
-        raise RecordingError(path, "no such file; check the path") from None
-    except NotMcap as error:
-        raise RecordingError(path, f"{error.args[0]}. hydrofdi reads MCAP recordings "
-                             "(.mcap files written by hydrofdi or converted with the mcap CLI)") from None
-    except OSError as error:
-        raise RecordingError(path, f"cannot be read ({error.strerror or error})") from None
+    found = _scan_file(path)
     recording = Recording(path, found, fast, validate_crc)
     recording._plan = plan = planning.make_plan(recording, dict(channel_map or {}))
     recording.channels = plan.channels
@@ -240,11 +290,7 @@ def open_recording(path: str | os.PathLike[str], channel_map: Mapping[str, str] 
 def read_faults(path: str | os.PathLike[str]) -> list[dict]:
     """Ground-truth faults ``{"t": s, "kind": str, "value": SI}`` from ``/rig/fault`` (tests, charts)."""
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            found = scan(f, os.fstat(f.fileno()).st_size)
-    except (OSError, NotMcap) as error:
-        raise RecordingError(path, f"cannot be read: {error}") from None
+    found = _scan_file(path)
     reader = Recording(path, found, True, True)
     sink: tuple[list, list] = ([], [])
     sinks = {c.id: sink for c in found.channels.values() if c.topic == FAULT_TOPIC}
@@ -255,7 +301,7 @@ def read_faults(path: str | os.PathLike[str]) -> list[dict]:
         if channel is not None and channel.topic == FAULT_TOPIC:
             sinks[channel.id] = sink
 
-    with open(path, "rb") as f:
+    with reader._open() as f:
         for block in found.blocks:
             buf, located = reader._load(f, block)
             try:
@@ -268,6 +314,26 @@ def read_faults(path: str | os.PathLike[str]) -> list[dict]:
                 raise RecordingError(path, f"fault message {error.index}: {error}") from None
             sink[0].clear()
     return out
+
+
+def _scan_file(path: str) -> Scan:
+    """:func:`scan` a regular file; RecordingError saying what is wrong otherwise."""
+    try:
+        with open_regular(path) as f:
+            return scan(f, os.fstat(f.fileno()).st_size)
+    except FileNotFoundError:
+        raise RecordingError(path, "no such file; check the path") from None
+    except NotRegularFile as error:
+        raise RecordingError(path, error.args[0]) from None
+    except NotMcap as error:
+        raise RecordingError(path, f"{error.args[0]}. hydrofdi reads MCAP recordings "
+                             "(.mcap files written by hydrofdi or converted with the mcap CLI)") from None
+    except OSError as error:
+        raise RecordingError(path, f"cannot be read ({_os_text(error)})") from None
+
+
+def _os_text(error: Exception) -> str:
+    return (error.strerror if isinstance(error, OSError) else None) or str(error)
 
 
 def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:

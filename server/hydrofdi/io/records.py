@@ -28,6 +28,8 @@ RECORD_HEAD = struct.Struct("<BQ")  # opcode, body length
 MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
 MESSAGE_WALK = struct.Struct("<BQHIQ")  # the first 23 bytes, enough to route a message
 CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression len
+#: Largest uncompressed chunk read (bytes): hydrofdi writes 64 KiB-1 MiB, the mcap CLI 4 MiB.
+MAX_CHUNK_BYTES = 256 << 20
 FOOTER_SIZE = 9 + 20  # record head + summary_start, summary_offset_start, crc
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 
@@ -206,25 +208,40 @@ def parse_statistics(body: bytes | memoryview) -> tuple[int, dict[int, int]]:
 
 
 def unpack_chunk(body: bytes | memoryview, validate_crc: bool = True) -> bytes:
-    """Decompress a Chunk record body to its records; ``ValueError`` if damaged."""
+    """Decompress a Chunk record body to its records; ``ValueError`` if damaged.
+
+    The output is bounded by the size the chunk states (at most
+    :data:`MAX_CHUNK_BYTES`), so a hostile chunk cannot make it allocate more.
+    """
     _, _, size, crc, name_len = CHUNK_FIXED.unpack_from(body, 0)
     cur = Cursor(body)
     cur.pos = CHUNK_FIXED.size
     compression = str(cur.take(name_len), "utf-8")
     data = cur.take(cur.u64())
+    if size > MAX_CHUNK_BYTES:
+        raise ValueError(f"it says it holds {size} bytes of records, more than the "
+                         f"{MAX_CHUNK_BYTES >> 20} MiB hydrofdi accepts in one chunk")
     try:
-        if compression == "zstd":
-            content = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-        elif compression == "lz4":
-            content = lz4.frame.decompress(data)
-        elif compression == "":
-            content = bytes(data)
-        else:
-            raise ValueError(f"unsupported compression {compression!r} (zstd, lz4 or none)")
-    except (zstandard.ZstdError, RuntimeError, OverflowError) as error:
-        raise ValueError(f"{compression} decompression failed ({error})") from error
+        content = _decompress(data, compression, size)
+    except (zstandard.ZstdError, RuntimeError, OverflowError, MemoryError) as error:
+        raise ValueError(f"{compression} decompression failed ({error or type(error).__name__})"
+                         ) from error
     if len(content) != size:
         raise ValueError(f"decompressed to {len(content)} bytes, the chunk says {size}")
     if validate_crc and crc and zlib.crc32(content) != crc:
         raise ValueError(f"CRC mismatch (stored {crc:#010x}, computed {zlib.crc32(content):#010x})")
     return content
+
+
+def _decompress(data: memoryview, compression: str, size: int) -> bytes:
+    """At most ``size + 1`` bytes of ``data`` decompressed (one more tells it is too long)."""
+    if compression == "zstd":
+        stated = zstandard.get_frame_parameters(data).content_size
+        if stated not in (0, zstandard.CONTENTSIZE_UNKNOWN) and stated != size:
+            raise ValueError(f"its zstd frame says {stated} bytes, the chunk says {size}")
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size + 1)
+    if compression == "lz4":
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
+    if compression == "":
+        return bytes(data)
+    raise ValueError(f"unsupported compression {compression!r} (zstd, lz4 or none)")

@@ -9,11 +9,15 @@ recorder is still read up to its last complete chunk.
 
 from __future__ import annotations
 
+import os
+import stat
 import struct
-
-import numpy as np
+from collections import Counter
+from collections.abc import Container
 from dataclasses import dataclass, field, replace
 from typing import BinaryIO
+
+import numpy as np
 
 from hydrofdi.io import records as rec
 
@@ -61,6 +65,42 @@ class Scan:
 
 class NotMcap(Exception):
     """The file is not MCAP; ``args[0]`` says why."""
+
+
+class NotRegularFile(Exception):
+    """The path is a FIFO, a device, a directory or a socket; ``args[0]`` says which."""
+
+
+_KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISDIR, "a directory"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def open_regular(path: str) -> BinaryIO:
+    """Open ``path`` for binary reading if it is a regular file, else ``NotRegularFile``.
+
+    A FIFO would block the open (and every read) until a writer comes, and a
+    device such as ``/dev/zero`` has no size: neither is a recording. The
+    file is opened non-blocking and checked again, so a path swapped for a
+    FIFO after the first check cannot stall the open either. ``OSError`` as
+    ``open`` raises it (no such file, permission denied).
+    """
+    _check_regular(os.stat(path).st_mode)
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        _check_regular(os.fstat(fd).st_mode)
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _check_regular(mode: int) -> None:
+    if not stat.S_ISREG(mode):
+        kind = next((text for test, text in _KINDS if test(mode)), "something other than a file")
+        raise NotRegularFile(f"it is {kind}, not a regular file; hydrofdi reads recordings "
+                             "from regular files only (save the data to a file first)")
 
 
 def scan(f: BinaryIO, size: int) -> Scan:
@@ -224,7 +264,8 @@ def prepare(f: BinaryIO, block: Block, validate_crc: bool = True):
     return buf, (_indexed(buf, index) if index else None)
 
 
-def walk(buf: bytes, sinks: dict[int, tuple[list, list]], on_record, located=None) -> None:
+def walk(buf: bytes, sinks: dict[int, tuple[list, list]], on_record, located=None,
+         known: Container[int] = ()) -> Counter:
     """Route every Message of a channel in ``sinks`` to (payloads, log_times_ns).
 
     Schema and Channel records go to ``on_record(opcode, body)``, which may add
@@ -232,8 +273,15 @@ def walk(buf: bytes, sinks: dict[int, tuple[list, list]], on_record, located=Non
     :func:`prepare`: the chunk holds only messages, all in its Message Index)
     the payloads are sliced from vectorised offsets; otherwise the records are
     walked one by one. ``ValueError`` if a record is cut.
+
+    Returns what was skipped that no reader could place: ``("channel", id)``
+    for messages of a channel neither in ``sinks`` nor in ``known`` (no
+    Channel record declared it), ``("opcode", n)`` for records other than
+    Schema, Channel and Message, ``("short", 5)`` for messages too short to
+    hold their own header; each with its count.
     """
     mv = memoryview(buf)
+    skipped: Counter = Counter()
     if located is not None:
         chans, starts, ends, logs = located
         ids = [int(c) for c in np.unique(chans)]
@@ -242,11 +290,13 @@ def walk(buf: bytes, sinks: dict[int, tuple[list, list]], on_record, located=Non
             for cid in ids:
                 sink = sinks.get(cid)
                 if sink is None:
+                    if cid not in known:
+                        skipped["channel", cid] += int((chans == cid).sum())
                     continue
                 sel = slice(None) if len(ids) == 1 else chans == cid
                 sink[0].extend([mv[s:e] for s, e in zip(starts[sel].tolist(), ends[sel].tolist())])
                 sink[1].extend(logs[sel].tolist())
-            return
+            return skipped
     n, pos = len(buf), 0
     walk23, head = rec.MESSAGE_WALK.unpack_from, rec.RECORD_HEAD.unpack_from
     try:
@@ -258,13 +308,20 @@ def walk(buf: bytes, sinks: dict[int, tuple[list, list]], on_record, located=Non
             end = pos + 9 + length
             if end > n:
                 raise ValueError(f"a record at byte {pos} of the chunk runs past its end")
-            if opcode == 5:
+            if opcode == 5 and length < 22:
+                skipped["short", 5] += 1  # too short for a Message's own fields
+            elif opcode == 5:
                 sink = sinks.get(channel_id)
                 if sink is not None:
                     sink[0].append(mv[pos + 31:end])
                     sink[1].append(log_ns)
+                elif channel_id not in known:
+                    skipped["channel", channel_id] += 1
             elif opcode == 3 or opcode == 4:
                 on_record(opcode, mv[pos + 9:end])
+            else:
+                skipped["opcode", opcode] += 1
             pos = end
     except struct.error as error:
         raise ValueError(f"a record head at byte {pos} of the chunk is cut ({error})") from None
+    return skipped
