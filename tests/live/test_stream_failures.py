@@ -12,6 +12,7 @@ import orjson
 import pytest
 
 from hydrofdi.errors import ParameterError
+from hydrofdi.live import stream as stream_module
 from hydrofdi.live.stream import MAX_FAILURES_IN_A_ROW, Stream, check_stream_id, stream_id_base
 from hydrofdi.model.params import preset
 from hydrofdi.monitor.monitor import Monitor
@@ -156,8 +157,10 @@ def test_processing_leaves_the_event_loop_free() -> None:
     assert stream.state()["samples"] == 12
 
 
-def test_usual_ticks_stay_on_the_loop_and_heavy_ones_do_not() -> None:
+def test_usual_ticks_stay_on_the_loop_and_heavy_ones_do_not(monkeypatch: pytest.MonkeyPatch) -> None:
     """Which ticks go to a worker thread: many samples, a jump in t, or a slow last tick."""
+    monkeypatch.setattr(stream_module, "INLINE_MAX_COST_S", 0.05)  # a loaded test machine is slow
+    Monitor(PARAMS).process(_batch(0.0, 10))  # compiled kernels loaded before timing
     threads: list[str] = []
 
     class Watching(Monitor):
@@ -174,7 +177,7 @@ def test_usual_ticks_stay_on_the_loop_and_heavy_ones_do_not() -> None:
         for t0, n in ((0.0, 10), (0.05, 10), (0.1, 3000), (17.0, 10)):  # 3000 samples; a 1.9 s jump
             await stream.accept(_batch(t0, n))
             await stream.tick()
-        stream.monitor.delay_s = 0.01
+        stream.monitor.delay_s = 0.1
         for t0 in (18.0, 18.05, 18.1):  # the first quick, then each after a slow one
             await stream.accept(_batch(t0, 10))
             await stream.tick()
