@@ -13,7 +13,7 @@ from __future__ import annotations
 __all__ = ["Frame", "Monitor"]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> type:
     if name == "Monitor":
         from hydrofdi.monitor.monitor import Monitor
 

@@ -117,14 +117,16 @@ def _monitor_defaults(params: Params) -> dict:
     return {"false_alarms_per_hour": 0.1, "margin": MARGIN, "block_s": BLOCK_S}
 
 
-def _build_blocks(calibrations, healthy, options: dict, sample_rate_hz: float):
+def _build_blocks(calibrations: dict[str, ChannelCalibration], healthy: Healthy | None, options: dict,
+                  sample_rate_hz: float) -> DetectionStage:
     from hydrofdi.monitor.block_stage import BlockDetection
 
     return BlockDetection(calibrations, healthy, options, sample_rate_hz)
 
 
 def _per_sample(name: str, summary: str) -> DetectorSpec:
-    def build(calibrations, healthy, options: dict, sample_rate_hz: float):
+    def build(calibrations: dict[str, ChannelCalibration], healthy: Healthy | None, options: dict,
+              sample_rate_hz: float) -> DetectionStage:
         from hydrofdi.monitor.sample_stage import SampleDetection
 
         return SampleDetection(name, calibrations, healthy, options, sample_rate_hz)

@@ -330,7 +330,7 @@ class Monitor:
         if text not in self.warnings:
             self.warnings.append(text)
 
-    def _frame(self, kept, res: ResidualBatch, chart: ThesisChartRun, detection: Detection,
+    def _frame(self, kept: dict[str, np.ndarray], res: ResidualBatch, chart: ThesisChartRun, detection: Detection,
                states: list[str], events: list[dict], counts: dict[str, int]) -> Frame:
         measured = {"v": res.velocity_m_s, **{k: kept[k] for k in ("p_a", "p_b") if k in kept}}
         z = res.estimate

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydrofdi.detect import Cusum, VarianceCusum, calibrate, calibrated_detector
+from hydrofdi.detect import Cusum, Prewhitener, VarianceCusum, calibrate, calibrated_detector
 from hydrofdi.detect.base import Detector
 from hydrofdi.detect.calibrate import MIN_SAMPLES
 from hydrofdi.monitor.calibration import ChannelCalibration, Healthy
@@ -84,7 +84,7 @@ class SampleDetection:
         self.calibrations = calibrations
         self.clip = options["clip"]
         self.detectors: dict[str, list[Detector]] = {}
-        self.whiteners = {}
+        self.whiteners: dict[str, Prewhitener] = {}
         self._thresholds: dict[str, list[tuple[float, float]]] = {}
         self.warnings = [w for cal in calibrations.values() for w in cal.warnings]
         self._last = (0.0, np.nan, "")
