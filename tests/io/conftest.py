@@ -35,3 +35,35 @@ def meta():
     return dict(META)
 
 
+@pytest.fixture
+def hand_made():
+    """Write a file record by record: hand_made(path, content) gives header, schema 1 and
+    channel 1 on /rig/sample, then one chunk of ``content`` (records), DataEnd and magic."""
+    from hydrofdi.io import records as rec
+
+    def write(path, content: bytes, compression: str = "zstd"):
+        schema = rec.schema(1, "hydrofdi.RigSample", "jsonschema", b'{"type": "object"}')
+        channel = rec.channel(1, 1, "/rig/sample", "json")
+        chunk = rec.chunk(0, 10**9, content, rec.compress(content, compression), compression)
+        path.write_bytes(rec.MAGIC + rec.header("", "test") + schema + channel + chunk
+                         + rec.record(rec.DATA_END, bytes(4)) + rec.MAGIC)
+        return path
+
+    return write
+
+
+def message_record(channel_id: int, i: int) -> bytes:
+    """A Message record of sample ``i`` (t = i ms) on ``channel_id``."""
+    import json
+
+    from hydrofdi.io import records as rec
+
+    payload = json.dumps({"t": i / 1e3, "u": 1.0, "x": 2.0}).encode()
+    return rec.MESSAGE_HEAD.pack(rec.MESSAGE, 22 + len(payload), channel_id, i, i * 10**6,
+                                 i * 10**6) + payload
+
+
+@pytest.fixture
+def message():
+    """message(channel_id, i): a Message record of sample i (see ``message_record``)."""
+    return message_record

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -82,7 +81,7 @@ def test_huge_integer_through_the_json_fallback_is_a_bad_value(tmp_path, raw_wri
         assert len(r.read_all()["t"]) == 99 and r.dropped["nan"] == 1
 
 
-def test_deeply_nested_fields_in_an_error_message(tmp_path, raw_writer):
+def test_deeply_nested_fields_in_an_errormessage(tmp_path, raw_writer):
     deep = b'{"a":' * 1000 + b"1" + b"}" * 1000
     path = raw_writer(tmp_path / "foreign.mcap", [("/foo", 0, deep)])
     with pytest.raises(RecordingError, match=r"found /foo \(fields: a\.a\.a\.a\.a\.a\.a\.a\.a\.\.\.\)"):
@@ -96,27 +95,12 @@ def test_message_encoding_json_in_any_case(tmp_path, raw_writer, encoding):
     assert r.topics == {"/rig/sample": "json"} and len(r.read_all()["t"]) == 100
 
 
-def _chunked_file(path, content: bytes, compression: str = "zstd"):
-    """A file by hand: header, schema and channel 1 on /rig/sample, one chunk of ``content``."""
-    schema = rec.schema(1, "hydrofdi.RigSample", "jsonschema", b'{"type": "object"}')
-    channel = rec.channel(1, 1, "/rig/sample", "json")
-    chunk = rec.chunk(0, 10**9, content, rec.compress(content, compression), compression)
-    path.write_bytes(rec.MAGIC + rec.header("", "test") + schema + channel + chunk
-                     + rec.record(rec.DATA_END, bytes(4)) + rec.MAGIC)
-    return path
-
-
-def _message(channel_id: int, i: int) -> bytes:
-    payload = json.dumps(GOOD[i]).encode()
-    return rec.MESSAGE_HEAD.pack(rec.MESSAGE, 22 + len(payload), channel_id, i, i * 10**6, i * 10**6) + payload
-
-
-def test_unknown_channel_and_opcode_inside_a_chunk_are_counted_and_warned(tmp_path):
+def test_unknown_channel_and_opcode_inside_a_chunk_are_counted_and_warned(tmp_path, hand_made, message):
     """Defect 9: such records were dropped without a word."""
-    content = (b"".join(_message(1, i) for i in range(10)) + _message(9, 10) + _message(9, 11)
+    content = (b"".join(message(1, i) for i in range(10)) + message(9, 10) + message(9, 11)
                + rec.record(0x42, b"private") + rec.record(rec.MESSAGE, b"short")
-               + b"".join(_message(1, i) for i in range(12, 20)))
-    r = open_recording(_chunked_file(tmp_path / "odd.mcap", content))
+               + b"".join(message(1, i) for i in range(12, 20)))
+    r = open_recording(hand_made(tmp_path / "odd.mcap", content))
     np.testing.assert_array_equal(r.read_all()["t"], [g["t"] for g in GOOD[:10] + GOOD[12:20]])
     assert r.skipped == {"unreadable": 0, "undeclared_channel": 2, "unknown_record": 2}
     text = "\n".join(r.warnings)
@@ -124,8 +108,8 @@ def test_unknown_channel_and_opcode_inside_a_chunk_are_counted_and_warned(tmp_pa
     assert "skipped 2 record(s) that are no Schema, Channel or Message" in text and "opcode 0x42" in text
 
 
-def test_a_chunk_claiming_an_impossible_size_is_corrupt_not_a_memory_error(tmp_path):
-    path = _chunked_file(tmp_path / "bomb.mcap", b"".join(_message(1, i) for i in range(20)))
+def test_a_chunk_claiming_an_impossible_size_is_corrupt_not_a_memory_error(tmp_path, hand_made, message):
+    path = hand_made(tmp_path / "bomb.mcap", b"".join(message(1, i) for i in range(20)))
     data = bytearray(path.read_bytes())
     pos = len(rec.MAGIC)
     while data[pos] != rec.CHUNK:
@@ -137,9 +121,10 @@ def test_a_chunk_claiming_an_impossible_size_is_corrupt_not_a_memory_error(tmp_p
 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4"])
-def test_a_chunk_that_decompresses_beyond_its_stated_size_is_corrupt(tmp_path, compression):
-    content = b"".join(_message(1, i) for i in range(20))
-    path = _chunked_file(tmp_path / "long.mcap", content, compression)
+def test_a_chunk_that_decompresses_beyond_its_stated_size_is_corrupt(tmp_path, compression, hand_made,
+                                                                  message):
+    content = b"".join(message(1, i) for i in range(20))
+    path = hand_made(tmp_path / "long.mcap", content, compression)
     data = bytearray(path.read_bytes())
     pos = data.index(rec.compress(content, compression)) - (8 + 4 + len(compression) + 4 + 8)
     data[pos:pos + 8] = (len(content) - 7).to_bytes(8, "little")  # states 7 bytes fewer

@@ -88,9 +88,10 @@ def chunk_index(start_ns: int, end_ns: int, offset: int, length: int,
 
 
 def statistics(message_count: int, schema_count: int, channel_count: int, metadata_count: int,
-               chunk_count: int, start_ns: int, end_ns: int, per_channel: Mapping[int, int]) -> bytes:
+               chunk_count: int, start_ns: int, end_ns: int, per_channel: Mapping[int, int],
+               attachment_count: int = 0) -> bytes:
     counts = b"".join(struct.pack("<HQ", k, v) for k, v in per_channel.items())
-    body = struct.pack("<QHIIIIQQ", message_count, schema_count, channel_count, 0,
+    body = struct.pack("<QHIIIIQQ", message_count, schema_count, channel_count, attachment_count,
                        metadata_count, chunk_count, start_ns, end_ns)
     return record(STATISTICS, body + _U32.pack(len(counts)) + counts)
 
@@ -241,7 +242,11 @@ def _decompress(data: memoryview, compression: str, size: int) -> bytes:
             raise ValueError(f"its zstd frame says {stated} bytes, the chunk says {size}")
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size + 1)
     if compression == "lz4":
-        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
+        decompressor = lz4.frame.LZ4FrameDecompressor()
+        content = decompressor.decompress(data, max_length=size + 1)
+        if len(content) <= size and not decompressor.eof:
+            raise ValueError("its lz4 frame is incomplete")
+        return content
     if compression == "":
         return bytes(data)
     raise ValueError(f"unsupported compression {compression!r} (zstd, lz4 or none)")
