@@ -126,6 +126,16 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recover(args: argparse.Namespace) -> int:
+    from hydrofdi.io.recover import recover
+
+    report = recover(args.file, args.out)
+    print(report.text())
+    print(f"wrote {args.out} with a summary and footer: it opens in hydrofdi and in the mcap "
+          "package's reader")
+    return 0
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from hydrofdi.analysis.reproduce import reproduce
 
@@ -198,6 +208,13 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--csv", help="write results as CSV")
     ana.add_argument("--quiet", action="store_true", help="no progress bar")
     ana.set_defaults(func=_analyze)
+
+    rcv = sub.add_parser("recover", help="rewrite a recording whose writer never finished "
+                         "(crash, kill -9) as a finished MCAP file")
+    rcv.add_argument("file", metavar="IN.mcap", help="the unfinished recording (left unchanged)")
+    rcv.add_argument("out", metavar="OUT.mcap", help="the recovered file: every complete chunk, "
+                     "with a summary and footer")
+    rcv.set_defaults(func=_recover)
 
     rep = sub.add_parser("reproduce", help="run every thesis scenario, write Fig. 8.x charts")
     rep.add_argument("--out-dir", default="reproduction")

@@ -1,5 +1,6 @@
 """Random mutants of small valid recordings: every one reads, or fails with a RecordingError
-that says why; no other exception escapes (hardening issue 12, defect 8).
+that says why; no other exception escapes (hardening issue 12, defect 8). Recovered, every
+mutant opens in the mcap package's reader (defect 10).
 
 Bounded and seeded here (about 1000 cases); raise ``HYDROFDI_FUZZ_CASES`` for a longer run.
 """
@@ -12,8 +13,11 @@ import random
 import numpy as np
 import pytest
 
-from hydrofdi.errors import HydroFDIError
+from mcap.reader import make_reader
+
+from hydrofdi.errors import HydroFDIError, RecordingError
 from hydrofdi.io import RecordingWriter, open_recording, read_faults
+from hydrofdi.io.recover import recover
 
 CASES = int(os.environ.get("HYDROFDI_FUZZ_CASES", "250"))
 HOSTILE = [b"", b"\xff\xfe", b"[" * 5000, b'{"t": NaN, "u": ' + b"[" * 5000, b"1" * 5000, b"null",
@@ -90,3 +94,29 @@ def test_hostile_payloads_read_or_fail_with_a_recording_error(tmp_path, raw_writ
             _read(path)
         except Exception as error:  # noqa: BLE001
             raise AssertionError(f"case {case}: {type(error).__name__}: {error}") from error
+
+
+@pytest.mark.parametrize("compression", ["", "zstd", "lz4"])
+def test_recovered_mutants_open_in_the_mcap_reader(tmp_path, compression):
+    base = _valid(tmp_path / "base.mcap", compression)
+    rng = random.Random(f"recover-{compression}")
+    path, out = tmp_path / "mutant.mcap", tmp_path / "recovered.mcap"
+    for case in range(CASES // 2):
+        mutant = _mutate(base, rng)
+        path.write_bytes(mutant)
+        try:
+            report = recover(path, out)
+        except RecordingError as error:
+            assert str(error)
+            continue
+        try:
+            with open(out, "rb") as f:
+                reader = make_reader(f, validate_crcs=True)
+                assert len(list(reader.iter_messages())) == report.messages
+                list(reader.iter_metadata())
+                list(reader.iter_attachments())
+            _read(out)
+        except Exception as error:  # noqa: BLE001
+            (tmp_path / f"escaped-{case}.mcap").write_bytes(mutant)
+            raise AssertionError(f"case {case} ({compression or 'uncompressed'}): "
+                                 f"{type(error).__name__}: {error}") from error
