@@ -3,7 +3,8 @@
 Writing lives in ``writer.py``, reading in ``reader.py`` (policies for damaged
 files and bad samples are documented there), the binary format in
 ``records.py``, bulk JSON decoding in ``decode.py``, channel maps and
-multi-topic alignment in ``channels.py`` and ``plan.py``.
+multi-topic alignment in ``channels.py`` and ``plan.py``, recovery of files
+whose writer never finished in ``recover.py``.
 """
 
 from hydrofdi.io.channels import (
@@ -16,10 +17,11 @@ from hydrofdi.io.channels import (
     sample_schema,
 )
 from hydrofdi.io.reader import METADATA_NAME, Recording, open_recording, read_faults
+from hydrofdi.io.recover import RecoveryReport, recover, recover_folder
 from hydrofdi.io.writer import RecordingWriter, write_recording
 
 __all__ = [
     "FAULT_SCHEMA", "FAULT_TOPIC", "FIELDS", "METADATA_NAME", "SAMPLE_SCHEMA", "SAMPLE_TOPIC",
-    "Recording", "RecordingWriter", "open_recording", "parse_channel_map", "read_faults",
-    "sample_schema", "write_recording",
+    "Recording", "RecordingWriter", "RecoveryReport", "open_recording", "parse_channel_map",
+    "read_faults", "recover", "recover_folder", "sample_schema", "write_recording",
 ]

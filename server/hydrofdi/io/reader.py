@@ -20,6 +20,7 @@ Policies (rig-data.md):
 - Message encoding ``json`` is matched in any case (``JSON`` too).
 - A file cut short (crashed recorder) yields every complete chunk, then a
   warning saying how much was lost; if not one sample can be read it raises.
+  ``recover.py`` writes a finished copy of such a file for other tools.
 - A chunk that fails to decompress or whose CRC does not match raises
   :class:`RecordingError` naming the chunk and its byte offset. Batches before
   it have been yielded, but the file is not read past it: skipping a chunk
@@ -254,10 +255,12 @@ class Recording:
             head = "file truncated" if sc.damage == "truncated" else f"file damaged ({sc.damage})"
             self.warnings.append(
                 f"{head}: read {read} messages, the last {100 * lost / sc.size:.0f} % of the file "
-                f"({_size(lost)}) could not be read; was the recorder stopped without closing it?")
+                f"({_size(lost)}) could not be read; was the recorder stopped without closing it? "
+                "(`hydrofdi recover IN OUT` writes a finished copy other tools can open)")
         elif not sc.data_end:
             self.warnings.append(f"the file has no summary or footer (the writer did not finish); "
-                                 f"all {read} messages of its data section were read")
+                                 f"all {read} messages of its data section were read "
+                                 "(`hydrofdi recover IN OUT` writes a finished copy)")
 
 
 def open_recording(path: str | os.PathLike[str], channel_map: Mapping[str, str] | None = None,
