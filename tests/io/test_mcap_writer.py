@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -132,3 +133,23 @@ def test_writes_600k_samples_in_order(tmp_path, meta):
     assert len(back["t"]) == n
     np.testing.assert_array_equal(back["t"], cols["t"])
     np.testing.assert_array_equal(back["u"], cols["u"])
+
+
+@pytest.mark.parametrize("t_bad, words", [(1e300, "past the last log time"), (1e12, "past the last log time"),
+                                          (-1e300, "before the start")])
+def test_a_time_beyond_what_mcap_holds_is_a_sample_error(tmp_path, meta, t_bad, words):
+    """Issue 12, defect 8: t = 1e300 raised OverflowError (1e12 s: struct.error) in the writer."""
+    t = np.arange(10) / 1000.0
+    t[5] = t_bad
+    with pytest.raises(SampleError, match=re.escape(f"sample 5: t={t_bad} s is {words}")):
+        write_recording(tmp_path / "batch.mcap", {"t": t, "u": np.zeros(10), "x": np.zeros(10)}, meta)
+    with RecordingWriter(tmp_path / "one.mcap", meta) as writer:
+        with pytest.raises(SampleError, match=words):
+            writer.write_sample({"t": t_bad, "u": 0.0, "x": 0.0})
+        channel = writer.add_topic("/fdi/x", "x", {"type": "object"})
+        with pytest.raises(SampleError, match=words):
+            writer.write_message(channel, t_bad, {"a": 1})
+        with pytest.raises(SampleError, match=words):
+            writer.write_rows(channel, {"t": np.array([0.0, t_bad]), "a": np.zeros(2)})
+        writer.write_sample({"t": 9.2e9, "u": 0.0, "x": 0.0})  # the year 2261 still fits
+    assert open_recording(tmp_path / "one.mcap").read_all()["t"].tolist() == [9.2e9]

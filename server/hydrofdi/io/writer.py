@@ -43,6 +43,7 @@ from hydrofdi.io.channels import (
 )
 
 METADATA_NAME = "hydrofdi.rig"
+_LOG_LIMIT_NS = 2**63  # log times are uint64 ns; int64 arithmetic here keeps them below 2**63
 _ROWS_PER_SLICE = 50_000  # bounds the Python objects alive while serializing
 _HEAD33 = np.dtype([("close", "u1"), ("op", "u1"), ("len", "<u8"), ("ch", "<u2"),
                     ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8"), ("open", "u1")])
@@ -201,11 +202,17 @@ class RecordingWriter:
         return self._fields
 
     def _log_ns(self, t_s: float, index: int) -> int:
-        log = self.start_time_ns + round(t_s * 1e9) if np.isfinite(t_s) else self._last_log
-        if log < 0:
+        if not np.isfinite(t_s):
+            return self._last_log
+        at = self.start_time_ns + t_s * 1e9  # float: t_s * 1e9 may be inf
+        if at >= _LOG_LIMIT_NS:
+            raise SampleError(index, f"t={t_s} s is past the last log time MCAP holds "
+                              f"(log time = start + t must stay below {_LOG_LIMIT_NS} ns, "
+                              "the year 2262); check the time column")
+        if at < 0:
             raise SampleError(index, f"t={t_s} s is before the start (log time < 0); "
                               "raise start_time_ns or shift t")
-        return log
+        return max(self.start_time_ns + round(t_s * 1e9), 0)
 
     # ---------------------------------------------------------------- chunks
     def _write(self, data: bytes) -> None:
@@ -246,6 +253,12 @@ class RecordingWriter:
         assert len(pieces) == n
         t = cols[fields.index("t")]
         ok = np.isfinite(t)
+        with np.errstate(over="ignore", invalid="ignore"):
+            at = self.start_time_ns + np.where(ok, t, 0.0) * 1e9
+        far = (at >= _LOG_LIMIT_NS) | (at < 0)
+        if far.any():
+            first = int(np.flatnonzero(far)[0])
+            self._log_ns(float(t[first]), self._counts[channel_id] + first)  # raises
         log = self.start_time_ns + np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64)
         if not ok.all():  # NaN t: reuse the previous message's log time
             prev = np.maximum.accumulate(np.where(ok, np.arange(n), -1))
