@@ -1,4 +1,4 @@
-"""The ``hydrofdi`` command: simulate, scenarios, analyze, observer-check, reproduce, serve."""
+"""The ``hydrofdi`` command: simulate, scenarios, analyze, recover, observer-check, reproduce, serve."""
 
 from __future__ import annotations
 
