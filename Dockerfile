@@ -1,6 +1,8 @@
 # hydrofdi server: the live dashboard and the analysis API on port 8000.
 #   docker build -t hydrofdi .
-#   docker run -p 8000:8000 -v hydrofdi-data:/data hydrofdi
+#   docker run -p 8000:8000 -e HYDROFDI_API_TOKEN=<token> -v hydrofdi-data:/data hydrofdi
+# It listens on 0.0.0.0: without HYDROFDI_API_TOKEN it refuses to start
+# (HYDROFDI_ALLOW_OPEN=1 runs it open on purpose). docker compose: see .env.example.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \

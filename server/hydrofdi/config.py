@@ -1,29 +1,46 @@
 """Server settings, read from environment variables (and an optional TOML file).
 
-==========================  ==========================================================
-variable                    meaning (default)
-==========================  ==========================================================
-``HYDROFDI_DATA_DIR``       folder for uploads, analyses and live recordings
-                            (``./data``; created when needed)
-``HYDROFDI_MAX_UPLOAD_MB``  largest accepted upload, MiB (``512``); a larger
-                            ``POST /api/analyses`` is answered 413
-``HYDROFDI_STREAMS``        live streams started with the server, a comma list
-                            (``sim:demo``; empty = none):
-                            ``sim:SCENARIO[@SPEED]`` a simulated scenario, looped,
-                            paced by the wall clock (``@10`` = ten times real time);
-                            ``replay:FILE.mcap[@SPEED]`` a recording, looped;
-                            ``replay-once:FILE.mcap[@SPEED]`` played once
-``HYDROFDI_RECORD``         ``1`` records every live stream to MCAP in
-                            ``DATA_DIR/live/`` (64 KiB chunks: a crash loses
-                            about a second); ``0`` does not (``0``)
-``HYDROFDI_INGEST_TOKEN``   when set, ``/ws/ingest/{id}`` needs ``?token=...``
-                            equal to it (unset: anyone may write)
-``HYDROFDI_WEB_DIR``        the browser page served at ``/`` (the repo's ``web/``)
-``HYDROFDI_CONFIG``         a TOML file with the same settings in lower case
-                            without the prefix (``data_dir = "/data"``,
-                            ``streams = ["sim:demo"]``, ``record = true``, ...);
-                            environment variables override it
-==========================  ==========================================================
+==============================  ========================================================
+variable                        meaning (default)
+==============================  ========================================================
+``HYDROFDI_DATA_DIR``           folder for uploads, analyses and live recordings
+                                (``./data``; created when needed)
+``HYDROFDI_MAX_UPLOAD_MB``      largest accepted upload, MiB (``512``); a larger
+                                ``POST /api/analyses`` is answered 413
+``HYDROFDI_STREAMS``            live streams started with the server, a comma list
+                                (``sim:demo``; empty = none):
+                                ``sim:SCENARIO[@SPEED]`` a simulated scenario, looped,
+                                paced by the wall clock (``@10`` = ten times real time);
+                                ``replay:FILE.mcap[@SPEED]`` a recording, looped;
+                                ``replay-once:FILE.mcap[@SPEED]`` played once;
+                                ``SPEED`` at most 100 (:data:`MAX_SPEED`)
+``HYDROFDI_RECORD``             ``1`` records every live stream to MCAP in
+                                ``DATA_DIR/live/`` (64 KiB chunks: a crash loses
+                                about a second); ``0`` does not (``0``)
+``HYDROFDI_INGEST_TOKEN``       when set, ``/ws/ingest/{id}`` needs ``?token=...``
+                                equal to it (or the API token)
+``HYDROFDI_API_TOKEN``          when set, every write (POST, PUT, DELETE, the upload)
+                                needs ``Authorization: Bearer ...`` and the ingest
+                                socket ``?token=...`` (or the header); unset: none
+``HYDROFDI_ALLOWED_ORIGINS``    browser origins besides the server's own that may
+                                open its WebSockets and write (comma list, e.g.
+                                ``https://dash.example.com``; ``*`` for any)
+``HYDROFDI_ALLOW_OPEN``         ``1`` lets the server listen on a non-loopback address
+                                without an API token (``0``: it refuses to start)
+``HYDROFDI_MAX_STREAMS``        most live streams at once (``200``); more is answered 429
+``HYDROFDI_MAX_SIM_LOAD``       most samples a second of all simulated and replayed
+                                streams together, speed x sample rate summed
+                                (``50000``, about what 2 cores keep up with); more: 429
+``HYDROFDI_INGEST_IDLE_S``      an ingest stream without samples this long is
+                                removed, s (``300``)
+``HYDROFDI_ANALYSES_MAX_GB``    disk kept for analyses, GiB (``10``); over it the
+                                oldest finished analyses are deleted
+``HYDROFDI_WEB_DIR``            the browser page served at ``/`` (the repo's ``web/``)
+``HYDROFDI_CONFIG``             a TOML file with the same settings in lower case
+                                without the prefix (``data_dir = "/data"``,
+                                ``streams = ["sim:demo"]``, ``record = true``, ...);
+                                environment variables override it
+==============================  ========================================================
 
 Scenario files come from ``HYDROFDI_SCENARIO_DIR`` (see
 :func:`hydrofdi.model.scenarios.scenario_dir`).
@@ -33,6 +50,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -41,7 +59,9 @@ from pathlib import Path
 from hydrofdi.errors import ParameterError, SpecError
 
 STREAM_KINDS = ("sim", "replay", "replay-once")
-_KEYS = ("data_dir", "max_upload_mb", "streams", "record", "ingest_token", "web_dir")
+MAX_SPEED = 100.0  # x real time, for simulated and replayed streams (the total is HYDROFDI_MAX_SIM_LOAD)
+_KEYS = ("data_dir", "max_upload_mb", "streams", "record", "ingest_token", "web_dir", "api_token",
+         "allowed_origins", "allow_open", "max_streams", "max_sim_load", "ingest_idle_s", "analyses_max_gb")
 
 
 @dataclass(frozen=True)
@@ -72,8 +92,8 @@ def parse_stream(text: str) -> StreamSpec:
         except ValueError:
             raise SpecError("stream", text, "a speed after @ (a number, e.g. @10)") from None
         target = head
-    if not (math.isfinite(speed) and speed > 0):
-        raise SpecError("stream", text, "a speed > 0 (1 = real time)")
+    if not (math.isfinite(speed) and 0 < speed <= MAX_SPEED):
+        raise SpecError("stream", text, f"a speed > 0 and <= {MAX_SPEED:g} (1 = real time)")
     return StreamSpec(kind, target, speed)
 
 
@@ -98,6 +118,13 @@ class Settings:
     record: bool = False
     ingest_token: str | None = None
     web_dir: Path = field(default_factory=default_web_dir)
+    api_token: str | None = None
+    allowed_origins: tuple[str, ...] = ()
+    allow_open: bool = False
+    max_streams: int = 200
+    max_sim_load: float = 50_000.0  # samples/s, speed x rate summed over simulated and replayed streams
+    ingest_idle_s: float = 300.0
+    analyses_max_bytes: int = 10 * 1024**3
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
@@ -127,6 +154,22 @@ class Settings:
             out["ingest_token"] = str(values["ingest_token"])
         if values.get("web_dir"):
             out["web_dir"] = Path(str(values["web_dir"]))
+        if values.get("api_token"):
+            out["api_token"] = str(values["api_token"])
+        if "allowed_origins" in values:
+            out["allowed_origins"] = _origins(values["allowed_origins"])
+        if "allow_open" in values:
+            out["allow_open"] = _flag("allow_open", values["allow_open"])
+        if "max_streams" in values:
+            out["max_streams"] = int(_positive("max_streams", values["max_streams"], "a whole number >= 1",
+                                               whole=True))
+        if "max_sim_load" in values:
+            out["max_sim_load"] = _positive("max_sim_load", values["max_sim_load"], "samples a second > 0")
+        if "ingest_idle_s" in values:
+            out["ingest_idle_s"] = _positive("ingest_idle_s", values["ingest_idle_s"], "seconds > 0")
+        if "analyses_max_gb" in values:
+            out["analyses_max_bytes"] = int(_positive("analyses_max_gb", values["analyses_max_gb"],
+                                                      "GiB > 0") * 1024**3)
         return cls(**out)  # type: ignore[arg-type]
 
 
@@ -149,6 +192,31 @@ def _upload_bytes(value: object) -> int:
     if not (math.isfinite(mb) and mb > 0):
         raise ParameterError("HYDROFDI_MAX_UPLOAD_MB", value, "a number of MiB > 0")
     return int(mb * 1024 * 1024)
+
+
+def _positive(name: str, value: object, allowed: str, whole: bool = False) -> float:
+    """``value`` as a finite number > 0 (whole if ``whole``), else ParameterError naming the variable."""
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(f"HYDROFDI_{name.upper()}", value, allowed) from None
+    if isinstance(value, bool) or not (math.isfinite(number) and number > 0) or (whole and number % 1):
+        raise ParameterError(f"HYDROFDI_{name.upper()}", value, allowed)
+    return number
+
+
+def _origins(value: object) -> tuple[str, ...]:
+    """A comma list (or TOML list) of origins, ``scheme://host[:port]`` each, or ``*``."""
+    items = value.split(",") if isinstance(value, str) else list(value)  # type: ignore[call-overload]
+    out = []
+    for item in (str(i).strip().rstrip("/").lower() for i in items):
+        if not item:
+            continue
+        if item != "*" and not re.fullmatch(r"[a-z][a-z0-9+.-]*://[^/\s]+", item):
+            raise ParameterError("HYDROFDI_ALLOWED_ORIGINS", item,
+                                 "origins as scheme://host[:port], comma-separated (or *)")
+        out.append(item)
+    return tuple(out)
 
 
 def _flag(name: str, value: object) -> bool:

@@ -52,3 +52,29 @@ def test_bad_values(tmp_path: Path) -> None:
         Settings.from_env({"HYDROFDI_CONFIG": str(config)})
     with pytest.raises(SpecError, match="cannot read TOML"):
         Settings.from_env({"HYDROFDI_CONFIG": str(tmp_path / "missing.toml")})
+
+
+def test_hardening_settings(tmp_path: Path) -> None:
+    defaults = Settings.from_env({})
+    assert defaults.api_token is None and defaults.allowed_origins == () and not defaults.allow_open
+    assert defaults.max_streams == 200 and defaults.ingest_idle_s == 300.0 and defaults.max_sim_load == 50_000
+    assert defaults.analyses_max_bytes == 10 * 1024**3
+    settings = Settings.from_env({"HYDROFDI_API_TOKEN": "k", "HYDROFDI_ALLOWED_ORIGINS": "https://A.example/, "
+                                  "http://b.example:8080", "HYDROFDI_ALLOW_OPEN": "1", "HYDROFDI_MAX_STREAMS": "5",
+                                  "HYDROFDI_INGEST_IDLE_S": "2.5", "HYDROFDI_MAX_SIM_LOAD": "1e4",
+                                  "HYDROFDI_ANALYSES_MAX_GB": "0.5"})
+    assert settings.api_token == "k" and settings.allow_open
+    assert settings.allowed_origins == ("https://a.example", "http://b.example:8080")
+    assert (settings.max_streams, settings.ingest_idle_s, settings.max_sim_load) == (5, 2.5, 1e4)
+    assert settings.analyses_max_bytes == 512 * 1024**2
+    config = tmp_path / "h.toml"
+    config.write_text('allowed_origins = ["*"]\nmax_streams = 7\n')
+    assert Settings.from_env({"HYDROFDI_CONFIG": str(config)}).allowed_origins == ("*",)
+    for name, bad in (("HYDROFDI_MAX_STREAMS", "0"), ("HYDROFDI_MAX_STREAMS", "2.5"),
+                      ("HYDROFDI_INGEST_IDLE_S", "-1"), ("HYDROFDI_MAX_SIM_LOAD", "inf"),
+                      ("HYDROFDI_ANALYSES_MAX_GB", "lots"), ("HYDROFDI_ALLOWED_ORIGINS", "evil.example"),
+                      ("HYDROFDI_ALLOW_OPEN", "sure")):
+        with pytest.raises(ParameterError, match=name):
+            Settings.from_env({name: bad})
+    with pytest.raises(SpecError, match="<= 100"):
+        parse_stream("sim:demo@1000")

@@ -2,7 +2,8 @@
 
 Routes per resource: ``catalogue`` (health, detectors, scenarios,
 vocabulary), ``streams``, ``analyses``, ``ws``; errors become HTTP answers
-in ``errors`` only.
+in ``errors`` only; the API token and the Origin check are ``access``, in
+front of every route.
 
 :func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
 streams start with the app (lifespan) and stop with it. Every asset is served
@@ -24,6 +25,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from hydrofdi.api import analyses, catalogue, errors, streams, ws
+from hydrofdi.api.access import AccessGuard
 from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
 from hydrofdi.config import Settings
@@ -59,6 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="hydrofdi", summary="Fault detection for electro-hydraulic actuators",
                   version="0.1.0", docs_url=None, redoc_url=None, lifespan=lifespan)
     app.state.settings = settings
+    app.add_middleware(AccessGuard, settings=settings)
     errors.install(app)
     app.include_router(catalogue.router)
     app.include_router(streams.router)

@@ -10,7 +10,6 @@ viewer (code 1008). A stalled viewer never slows the stream or the others.
 from __future__ import annotations
 
 import asyncio
-import hmac
 from collections import deque
 from collections.abc import Awaitable
 
@@ -131,12 +130,9 @@ async def stream_socket(websocket: WebSocket, stream_id: str) -> None:
 
 
 @router.websocket("/ws/ingest/{stream_id}")
-async def ingest_socket(websocket: WebSocket, stream_id: str, token: str | None = None) -> None:
-    """Writer: samples or batches in, one ``ack`` per message out (docs/protocol.md)."""
-    expected = websocket.app.state.settings.ingest_token
-    if expected and not hmac.compare_digest((token or "").encode(), expected.encode()):
-        await websocket.close(1008, "this server needs ?token=... (HYDROFDI_INGEST_TOKEN)")
-        return
+async def ingest_socket(websocket: WebSocket, stream_id: str) -> None:
+    """Writer: samples or batches in, one ``ack`` per message out (docs/protocol.md). The
+    token is checked in front of the route (``hydrofdi.api.access``)."""
     manager: StreamManager = websocket.app.state.streams
     await websocket.accept()
     stream = None

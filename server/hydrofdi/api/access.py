@@ -1,0 +1,168 @@
+"""Who may write and which pages may connect: the API token and the Origin check.
+
+:class:`AccessGuard` is a pure ASGI middleware in front of every route:
+
+- **Writes** (any HTTP method but GET, HEAD and OPTIONS: starting and
+  stopping streams, switching detectors, uploads, deleting analyses) need
+  ``Authorization: Bearer <HYDROFDI_API_TOKEN>`` when a token is set (401
+  otherwise). The ingest socket needs the token as ``?token=`` or the same
+  header; ``HYDROFDI_INGEST_TOKEN``, when set, is accepted there as well.
+  Reads (GET, the viewer sockets) need nothing.
+- **Origin**: a request that carries an ``Origin`` header comes from a web
+  page. A write or a WebSocket from a page is let through only when that
+  origin is the server's own (the ``Host`` the request was sent to) or one
+  of ``HYDROFDI_ALLOWED_ORIGINS`` (403 otherwise). This is what stops a
+  foreign page's "simple" CORS upload or its WebSockets, token or not. A
+  request without an ``Origin`` comes from a non-browser client (a rig, curl,
+  a script) and is let through (it still needs the token).
+
+A refused WebSocket is answered at the handshake with an HTTP status and a
+``{"detail"}`` body (the denial-response extension; without it, 403).
+
+It also leaves, in the scope of every WebSocket, the server's own ``send``
+under :data:`RAW_SEND`, from which ``hydrofdi.api.ws`` can reach the
+connection's transport and abort it (a stalled client's socket whose close
+cannot be delivered).
+
+:func:`exposure_problem` is the start-up check: a server listening beyond the
+loopback without a token refuses to start unless ``HYDROFDI_ALLOW_OPEN=1``.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+from urllib.parse import parse_qs
+
+import orjson
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from hydrofdi.config import Settings
+
+RAW_SEND = "hydrofdi.raw_send"
+READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+INGEST_PREFIX = "/ws/ingest/"
+
+
+def _headers(scope: Scope) -> dict[str, str]:
+    return {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", ())}
+
+
+def _equal(given: str, expected: str) -> bool:
+    return hmac.compare_digest(given.encode(), expected.encode())
+
+
+class AccessGuard:
+    """See the module docstring; ``settings`` give the tokens and the allowed origins."""
+
+    def __init__(self, app: ASGIApp, settings: Settings) -> None:
+        self.app = app
+        self.settings = settings
+        self.allowed = frozenset(settings.allowed_origins)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http":
+            refusal = self._http_refusal(scope)
+            if refusal is not None:
+                await _respond(send, *refusal, {"type": "http.response.start"}, "http.response.body")
+                return
+        elif scope["type"] == "websocket":
+            scope[RAW_SEND] = send
+            refusal = self._ws_refusal(scope)
+            if refusal is not None:
+                await _deny(scope, receive, send, *refusal)
+                return
+        await self.app(scope, receive, send)
+
+    # ---------------------------------------------------------------- the rules
+    def origin_problem(self, scope: Scope, headers: dict[str, str]) -> str | None:
+        """Why the page this request comes from may not make it (None when it may)."""
+        origin = headers.get("origin")
+        if origin is None:
+            return None  # not a browser page
+        origin = origin.strip().rstrip("/").lower()
+        host = headers.get("host", "").strip().lower()
+        own = origin.partition("://")[2] == host and bool(host)
+        if own or origin in self.allowed or "*" in self.allowed:
+            return None
+        return (f"a page from {origin} may not use this server (its own origin is {host or 'unknown'}); "
+                "add the page's origin to HYDROFDI_ALLOWED_ORIGINS to allow it")
+
+    def _http_refusal(self, scope: Scope) -> tuple[int, str] | None:
+        if scope.get("method", "GET").upper() in READ_METHODS:
+            return None
+        headers = _headers(scope)
+        problem = self.origin_problem(scope, headers)
+        if problem:
+            return 403, f"cross-origin write refused: {problem}"
+        token = self.settings.api_token
+        if token and not _equal(_bearer(headers), token):
+            return 401, ("this server needs Authorization: Bearer <token> for every write "
+                         "(POST, PUT, DELETE, uploads): the HYDROFDI_API_TOKEN it was started with")
+        return None
+
+    def _ws_refusal(self, scope: Scope) -> tuple[int, str] | None:
+        headers = _headers(scope)
+        problem = self.origin_problem(scope, headers)
+        if problem:
+            return 403, f"WebSocket refused: {problem}"
+        if not scope.get("path", "").startswith(INGEST_PREFIX):
+            return None
+        tokens = [t for t in (self.settings.api_token, self.settings.ingest_token) if t]
+        if not tokens:
+            return None
+        query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
+        given = [*query.get("token", [])[:1], _bearer(headers)]
+        if any(_equal(g, t) for g in given if g for t in tokens):
+            return None
+        names = " or ".join(n for n, t in (("HYDROFDI_API_TOKEN", self.settings.api_token),
+                                          ("HYDROFDI_INGEST_TOKEN", self.settings.ingest_token)) if t)
+        return 401, f"this server needs ?token=... (or Authorization: Bearer ...) for ingest: {names}"
+
+
+def _bearer(headers: dict[str, str]) -> str:
+    scheme, _, value = headers.get("authorization", "").partition(" ")
+    return value.strip() if scheme.lower() == "bearer" else ""
+
+
+async def _respond(send: Send, status: int, detail: str, start: dict, body_type: str) -> None:
+    body = orjson.dumps({"detail": detail})
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+    if status == 401:
+        headers.append((b"www-authenticate", b"Bearer"))
+    await send({**start, "status": status, "headers": headers})
+    await send({"type": body_type, "body": body})
+
+
+async def _deny(scope: Scope, receive: Receive, send: Send, status: int, detail: str) -> None:
+    """Refuse a WebSocket at the handshake: ``status`` with a ``{"detail"}`` body when the server
+    can send one (else a plain 403)."""
+    message = await receive()
+    if message["type"] != "websocket.connect":
+        return
+    if "websocket.http.response" in scope.get("extensions", {}):
+        await _respond(send, status, detail, {"type": "websocket.http.response.start"},
+                       "websocket.http.response.body")
+    else:
+        await send({"type": "websocket.close", "code": 1008, "reason": detail[:120]})
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an address or name to listen on) is the loopback only."""
+    name = host.strip().strip("[]").lower()
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False  # another name, or "" (every interface)
+
+
+def exposure_problem(host: str, settings: Settings) -> str | None:
+    """Why the server must not start listening on ``host`` (None when it may)."""
+    if is_loopback(host) or settings.api_token or settings.allow_open:
+        return None
+    return (f"refusing to listen on {host or 'every interface'} without an API token: anyone who can "
+            "reach this address could start and stop streams, switch detectors and upload. Set "
+            "HYDROFDI_API_TOKEN (docker compose: in .env, see .env.example), listen on 127.0.0.1, or set "
+            "HYDROFDI_ALLOW_OPEN=1 to run open on purpose")

@@ -1,0 +1,133 @@
+"""Issue 12, defect 6: the API token, the Origin check and the refusal to start open."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+
+import httpx
+import pytest
+from server_process import Server, free_port, start_server, stop_server
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+from hydrofdi.api.access import exposure_problem, is_loopback
+from hydrofdi.config import Settings
+
+TOKEN = "t0ken-for-tests"
+ALLOWED = "https://dash.example.com"
+MAGIC = b"\x89MCAP0\r\n"
+
+
+@pytest.fixture(scope="module")
+def guarded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    srv = start_server(tmp_path_factory.mktemp("guarded"), {
+        "HYDROFDI_STREAMS": "", "HYDROFDI_API_TOKEN": TOKEN, "HYDROFDI_INGEST_TOKEN": "rig-token",
+        "HYDROFDI_ALLOWED_ORIGINS": f"{ALLOWED}, http://other.example:8080"})
+    yield srv
+    stop_server(srv)
+    assert "Traceback" not in srv.log(), srv.log()
+
+
+def _bearer(token: str = TOKEN) -> dict[str, str]:
+    return {"Authorization": f"Bearer {token}"}
+
+
+def _upload(c: httpx.Client, headers: dict[str, str]) -> httpx.Response:
+    return c.post("/api/analyses", files={"file": ("x.mcap", MAGIC + b"rest", "application/octet-stream")},
+                  headers=headers)
+
+
+def test_every_write_needs_the_token(guarded: Server) -> None:
+    with httpx.Client(base_url=guarded.url, timeout=30) as c:
+        assert c.get("/api/streams").status_code == 200, "reads need nothing"
+        refused = [c.post("/api/streams", json={"scenario": "demo"}),
+                   c.post("/api/streams", json={"scenario": "demo"}, headers=_bearer("wrong")),
+                   c.delete("/api/streams/nope"),
+                   c.put("/api/streams/nope/detector", json={"detector": "cusum"}),
+                   c.delete("/api/analyses/nope"),
+                   _upload(c, {})]
+        for answer in refused:
+            assert answer.status_code == 401, answer.text
+            assert "HYDROFDI_API_TOKEN" in answer.json()["detail"]
+            assert answer.headers["www-authenticate"] == "Bearer"
+        assert c.delete("/api/streams/nope", headers=_bearer()).status_code == 404, "past the guard"
+        assert _upload(c, _bearer()).status_code == 202
+
+
+def test_cross_origin_writes_are_refused_even_with_the_token(guarded: Server) -> None:
+    host = guarded.url.removeprefix("http://")
+    with httpx.Client(base_url=guarded.url, timeout=30) as c:
+        foreign = _upload(c, {**_bearer(), "Origin": "https://evil.example"})
+        assert foreign.status_code == 403 and "HYDROFDI_ALLOWED_ORIGINS" in foreign.json()["detail"]
+        assert _upload(c, {**_bearer(), "Origin": "null"}).status_code == 403
+        assert _upload(c, {**_bearer(), "Origin": f"http://{host}"}).status_code == 202, "its own page"
+        assert _upload(c, {**_bearer(), "Origin": ALLOWED}).status_code == 202, "an allowed page"
+
+
+def test_a_foreign_page_cannot_upload_to_an_open_local_server(server: Server, client: httpx.Client) -> None:
+    """The default (no token): a CORS "simple" upload from another site's page is refused."""
+    files = {"file": ("x.mcap", MAGIC + b"rest", "application/octet-stream")}
+    foreign = client.post("/api/analyses", files=files, headers={"Origin": "http://evil.example"})
+    assert foreign.status_code == 403, foreign.text
+    own = client.post("/api/analyses", files=files, headers={"Origin": server.url})
+    assert own.status_code == 202, "the server's own page needs nothing"
+    assert client.post("/api/analyses", files=files).status_code == 202, "nor does a script"
+
+
+def test_websockets_check_origin_and_ingest_needs_a_token(guarded: Server, server: Server) -> None:
+    async def status(url: str, origin: str | None = None, headers: dict | None = None) -> int:
+        try:
+            async with connect(url, origin=origin, additional_headers=headers) as ws:
+                await ws.send(json.dumps({"t": 0.0, "u": 0.0, "x": 0.3}))
+                json.loads(await asyncio.wait_for(ws.recv(), 10))
+                return 101
+        except ConnectionClosed:  # accepted, then closed (no such stream)
+            return 101
+        except InvalidStatus as refused:
+            return refused.response.status_code
+
+    async def scenario() -> dict[str, int]:
+        own = server.url
+        return {
+            "viewer, no origin": await status(f"{server.ws_url}/ws/streams/short"),
+            "viewer, own origin": await status(f"{server.ws_url}/ws/streams/short", own),
+            "viewer, foreign": await status(f"{server.ws_url}/ws/streams/short", "https://evil.example"),
+            "ingest, foreign": await status(f"{server.ws_url}/ws/ingest/web", "https://evil.example"),
+            "guarded viewer, allowed": await status(f"{guarded.ws_url}/ws/streams/x", ALLOWED),
+            "guarded ingest, no token": await status(f"{guarded.ws_url}/ws/ingest/rig"),
+            "guarded ingest, wrong": await status(f"{guarded.ws_url}/ws/ingest/rig?token=wrong"),
+            "guarded ingest, api token": await status(f"{guarded.ws_url}/ws/ingest/rig?token={TOKEN}"),
+            "guarded ingest, ingest token": await status(f"{guarded.ws_url}/ws/ingest/rig?token=rig-token"),
+            "guarded ingest, bearer": await status(f"{guarded.ws_url}/ws/ingest/rig", None, _bearer()),
+            "guarded ingest, token, foreign": await status(f"{guarded.ws_url}/ws/ingest/rig?token={TOKEN}",
+                                                           "https://evil.example"),
+        }
+
+    got = asyncio.run(scenario())
+    assert got == {"viewer, no origin": 101, "viewer, own origin": 101, "viewer, foreign": 403,
+                   "ingest, foreign": 403, "guarded viewer, allowed": 101, "guarded ingest, no token": 401,
+                   "guarded ingest, wrong": 401, "guarded ingest, api token": 101,
+                   "guarded ingest, ingest token": 101, "guarded ingest, bearer": 101,
+                   "guarded ingest, token, foreign": 403}, got
+
+
+def test_open_non_loopback_start_is_refused(tmp_path) -> None:
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("") and not is_loopback("rig.local")
+    assert exposure_problem("127.0.0.1", Settings()) is None
+    assert "HYDROFDI_API_TOKEN" in exposure_problem("0.0.0.0", Settings())
+    assert exposure_problem("0.0.0.0", Settings(api_token="x")) is None
+    assert exposure_problem("0.0.0.0", Settings(allow_open=True)) is None
+    env = {**os.environ, "HYDROFDI_DATA_DIR": str(tmp_path), "HYDROFDI_STREAMS": ""}
+    env.pop("HYDROFDI_API_TOKEN", None)
+    env.pop("HYDROFDI_ALLOW_OPEN", None)
+    code = f"from hydrofdi.api.serve import run; run(host='0.0.0.0', port={free_port()})"
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done
+    assert "refusing to listen on 0.0.0.0" in done.stderr and "HYDROFDI_ALLOW_OPEN=1" in done.stderr
+    assert "Traceback" not in done.stderr
