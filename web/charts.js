@@ -5,6 +5,10 @@
 
 const Plotly = window.Plotly;
 
+// Modebar buttons that send the chart or its data off the machine (Plotly's
+// cloud and Chart Studio), and the ones this page does not use (PNG has its own button).
+const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStudio", "lasso2d", "select2d", "toImage"];
+
 export const COLORS = {
   measured: "#1f4e9c",
   observed: "#d9480f",
@@ -206,9 +210,14 @@ export class ChartSet {
   }
 
   _config(spec) {
+    // Nothing on a chart may talk to the internet (a rig PC is often offline,
+    // and no place to share data from): no cloud or Chart Studio buttons, no
+    // link, no logo, and no server URL to send to even if one reappeared.
     return {
-      displaylogo: false, responsive: true, scrollZoom: false,
-      modeBarButtonsToRemove: ["lasso2d", "select2d", "toImage"],
+      displaylogo: false, showSendToCloud: false, showEditInChartStudio: false, showLink: false,
+      plotlyServerURL: "", showTips: false, typesetMath: false,
+      responsive: true, scrollZoom: false,
+      modeBarButtonsToRemove: REMOVED_BUTTONS,
       toImageButtonOptions: { filename: `${this.filename}-${spec.id}` },
     };
   }
@@ -230,7 +239,8 @@ export class ChartSet {
       paper_bgcolor: "#ffffff",
       plot_bgcolor: "#ffffff",
       showlegend: true,
-      legend: { orientation: "h", x: 1, xanchor: "right", y: 1.02, yanchor: "bottom", bgcolor: "rgba(255,255,255,0.7)", font: { size: 12 } },
+      // Legend above the plot at the left: the modebar sits at the top right.
+      legend: { orientation: "h", x: 0, xanchor: "left", y: 1.02, yanchor: "bottom", bgcolor: "rgba(255,255,255,0.7)", font: { size: 12 } },
       hovermode: "x unified",
       xaxis: {
         title: { text: "time t (s)", standoff: 6 },

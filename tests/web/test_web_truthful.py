@@ -1,0 +1,97 @@
+"""The page must not mislead (issue 12): a gone server, lost events, cloud buttons,
+a banner out of sight, stale charts, raw numbers, and the API token.
+
+The link tests run their own server (they freeze and kill it); the rest use the
+session server of conftest.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import time
+
+import httpx
+import pytest
+import server_process
+from server_process import start_server, stop_server, write_short_scenario
+
+from web_support import ROOT, SCREENSHOTS, STREAM
+
+pytestmark = pytest.mark.browser
+
+CHARTS = ["velocity", "p_a", "p_b", "residual_sum", "statistic"]
+LINK_ERRORS = ["ERR_CONNECTION_REFUSED", "WebSocket connection to", "ERR_EMPTY_RESPONSE",
+               "ERR_CONNECTION_RESET", "signal timed out", "ERR_TIMED_OUT"]
+
+
+def open_live(page, url, stream=None):
+    page.goto(f"{url}/#live")
+    if stream:
+        page.wait_for_function("(id) => window.hydrofdi && window.hydrofdi.live.streamId === id", arg=stream,
+                               timeout=10000)
+    page.wait_for_function(
+        "() => { const g = document.getElementById('live-velocity');"
+        " return g && g.data && g.data[0].x.length > 10; }", timeout=20000)
+
+
+def banner_state(page) -> str:
+    return page.get_attribute("#banner", "data-state")
+
+
+def wait_banner(page, predicate: str, timeout_s: float) -> float:
+    """Wait until the banner's data-state satisfies ``predicate`` (JS on ``s``); seconds taken."""
+    t0 = time.monotonic()
+    page.wait_for_function(f"() => {{ const s = document.getElementById('banner').dataset.state; return {predicate}; }}",
+                           timeout=timeout_s * 1000)
+    return time.monotonic() - t0
+
+
+# ── charts: nothing talks to the internet; the modebar covers no legend ──────
+
+def _modebar_report(page, chart_ids):
+    return page.evaluate("""(ids) => ids.map(id => {
+        const gd = document.getElementById(id);
+        const bar = gd.querySelector('.modebar');
+        const buttons = bar ? [...bar.querySelectorAll('.modebar-btn')] : [];
+        const box = (el) => { const r = el.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; };
+        return {
+            id,
+            titles: buttons.map(b => b.getAttribute('data-title') || ''),
+            attrs: buttons.map(b => b.getAttribute('data-attr') || b.getAttribute('data-val') || ''),
+            links: [...(bar ? bar.querySelectorAll('a[href]') : [])].map(a => a.getAttribute('href')),
+            context: {cloud: gd._context.showSendToCloud, url: gd._context.plotlyServerURL,
+                      logo: gd._context.displaylogo},
+            bar: bar ? box(bar) : null,
+            legend: gd.querySelector('.legend') ? box(gd.querySelector('.legend')) : null,
+        };
+    })""", chart_ids)
+
+
+def check_modebars(page, chart_ids):
+    for chart_id in chart_ids:
+        page.hover(f"#{chart_id} .nsewdrag")  # the modebar shows on hover
+        page.wait_for_function("(id) => getComputedStyle(document.querySelector(`#${id} .modebar`)).opacity === '1'",
+                               arg=chart_id, timeout=3000)
+        report = _modebar_report(page, [chart_id])[0]
+        assert report["titles"], report  # the modebar is there (zoom, pan, reset)
+        words = " ".join(report["titles"] + report["attrs"]).lower()
+        for leaving in ("cloud", "share", "chart studio", "edit in", "plotly"):
+            assert leaving not in words, (chart_id, report["titles"])
+        assert all(not re.match(r"^(https?:)?//", h) for h in report["links"]), report["links"]
+        assert report["context"] == {"cloud": False, "url": "", "logo": False}, report
+        bar, legend = report["bar"], report["legend"]
+        assert legend is not None
+        overlap = min(bar[2], legend[2]) > max(bar[0], legend[0]) and min(bar[3], legend[3]) > max(bar[1], legend[1])
+        assert not overlap, (chart_id, bar, legend)
+
+
+def test_no_modebar_button_talks_to_the_internet_nor_covers_a_legend(watched_page, server):
+    page, _ = watched_page
+    open_live(page, server, STREAM)
+    page.wait_for_function("() => document.getElementById('live-statistic').data[0].x.length > 10", timeout=5000)
+    check_modebars(page, [f"live-{c}" for c in CHARTS])
+    page.mouse.move(5, 5)
+    page.screenshot(path=str(SCREENSHOTS / "live-modebar.png"))
