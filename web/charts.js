@@ -200,7 +200,7 @@ export class ChartSet {
       if (spec.id === "p_a") this.container.append(this.note);
       this.container.append(card);
       const buffers = spec.traces.map(() => [0, 1].map(() => ({ x: null, y: null })));
-      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, config: this._config(spec), inView: true };
+      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, config: this._config(spec), inView: true, drawnAt: 0 };
       if (this.observer) this.observer.observe(card);
       png.addEventListener("click", () => this.downloadPng(chart));
       this.charts.push(chart);
@@ -290,6 +290,9 @@ export class ChartSet {
    */
   draw(ring, xa, xb, markers = [], all = false) {
     if (!(xb > xa)) { xb = xa + 1; }
+    this.last = { ring, xa, xb, markers };
+    const now = performance.now();
+    let wait = Infinity;
     this.range = [xa, xb];
     const n = ring.length;
     let i0 = 0, i1 = n - 1;
