@@ -65,6 +65,19 @@ async def upload(request: Request) -> dict:
     return {"id": job_id}
 
 
+@router.get("")
+def list_analyses(request: Request) -> list[dict]:
+    """Every analysis kept, oldest first: ``{id, status, filename, size_bytes, created}``."""
+    return _jobs(request).list()
+
+
+@router.delete("/{job_id}", status_code=204, responses={404: {"description": "no such analysis"},
+                                                      409: {"description": "it is running"}})
+def delete_analysis(request: Request, job_id: str) -> None:
+    """Delete an analysis and its files; a queued one is cancelled, a running one refused (409)."""
+    _jobs(request).delete(job_id)
+
+
 @router.get("/{job_id}")
 def status(request: Request, job_id: str) -> dict:
     """``{status, progress, error, result}``; ``result`` is ``hydrofdi analyze --json``'s object."""

@@ -50,7 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.streams = StreamManager(settings)
-        app.state.jobs = JobStore(settings.data_dir / "analyses")
+        app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes)
         await app.state.streams.start(settings.streams)
         try:
             yield

@@ -15,6 +15,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from hydrofdi.errors import HydroFDIError, NotFoundError, ParameterError, RecordingError, SampleError, SpecError
+from hydrofdi.live.limits import LimitReached
 
 
 class UploadRefused(HydroFDIError):
@@ -42,6 +43,15 @@ class NotReadyError(HydroFDIError):
         super().__init__(f"{kind} {name} is {status}" + (f": {error}" if error else ""))
 
 
+class AnalysisBusy(HydroFDIError):
+    """Analysis ``name`` cannot be deleted while it runs."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        super().__init__(f"analysis {name} is running and cannot be deleted now; delete it once "
+                         "GET /api/analyses/{id} says done or failed")
+
+
 class MissingAsset(HydroFDIError):
     """A file the server serves is not installed; ``remedy`` says how to get it."""
 
@@ -54,6 +64,8 @@ STATUS: tuple[tuple[type[HydroFDIError], int], ...] = (
     (NotFoundError, 404),
     (MissingAsset, 404),
     (NotReadyError, 409),
+    (AnalysisBusy, 409),
+    (LimitReached, 429),
     (UploadTooLarge, 413),
     (UploadRefused, 400),
     (ParameterError, 422),

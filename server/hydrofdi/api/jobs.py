@@ -6,14 +6,26 @@ result, options), and once done ``results.mcap``, ``results.csv`` and
 worker thread, off the event loop, through :func:`hydrofdi.analysis.analyze.analyze_file`
 (what ``hydrofdi analyze`` runs). Jobs survive a restart; one that was queued
 or running when the server stopped is marked failed.
+
+Retention: the folders together take at most ``max_bytes``
+(``HYDROFDI_ANALYSES_MAX_GB``); after every analysis and at start, the oldest
+finished (done or failed) ones are deleted until they fit, never the newest
+one nor one that is queued or running. :meth:`JobStore.delete` removes one
+on request: a queued one is cancelled, a running one refused
+(:class:`~hydrofdi.api.errors.AnalysisBusy`, 409): an analysis in a thread
+cannot be stopped halfway.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import re
+import shutil
+import threading
+import time
 import uuid
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,10 +33,12 @@ import numpy as np
 import orjson
 
 from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
-from hydrofdi.errors import HydroFDIError
+from hydrofdi.api.errors import AnalysisBusy
+from hydrofdi.errors import HydroFDIError, NotFoundError
 
 log = logging.getLogger("hydrofdi.api")
 UPLOAD_NAME = "upload.mcap"
+FINISHED = ("done", "failed")
 
 
 @dataclass
@@ -39,16 +53,32 @@ class Job:
     progress: float = 0.0
     error: str | None = None
     result: dict | None = None
+    created: float = field(default_factory=time.time)  # Unix time of the upload, s
 
     def to_json(self) -> dict:
         """``{id, status, progress, error, result}`` as ``GET /api/analyses/{id}`` answers."""
         return {"id": self.id, "status": self.status, "progress": self.progress, "error": self.error,
                 "result": self.result}
 
+    def summary(self) -> dict:
+        """``{id, status, filename, size_bytes, created}`` as ``GET /api/analyses`` lists it."""
+        return {"id": self.id, "status": self.status, "filename": self.filename, "size_bytes": self.size_bytes(),
+                "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self.created))}
+
+    def size_bytes(self) -> int:
+        """Bytes of the files in its folder."""
+        total = 0
+        for path in self.folder.glob("*"):
+            try:
+                total += path.stat().st_size if path.is_file() else 0
+            except OSError:
+                continue
+        return total
+
     def save(self) -> None:
         tmp = self.folder / "job.json.tmp"
-        tmp.write_bytes(orjson.dumps({**self.to_json(), "filename": self.filename, "options": self.options},
-                                     option=orjson.OPT_SERIALIZE_NUMPY))
+        tmp.write_bytes(orjson.dumps({**self.to_json(), "filename": self.filename, "options": self.options,
+                                      "created": self.created}, option=orjson.OPT_SERIALIZE_NUMPY))
         os.replace(tmp, self.folder / "job.json")
 
     def set_progress(self, fraction: float) -> None:
@@ -56,14 +86,61 @@ class Job:
 
 
 class JobStore:
-    """Jobs by id, persisted in ``root``; see the module docstring."""
+    """Jobs by id, persisted in ``root``, at most ``max_bytes`` of them; see the module docstring."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, max_bytes: int | None = None) -> None:
         self.root = root
+        self.max_bytes = max_bytes
         root.mkdir(parents=True, exist_ok=True)
         self.jobs: dict[str, Job] = {}
+        self._futures: dict[str, Future] = {}
+        self._lock = threading.Lock()  # the jobs dict and deletions: the loop, request threads, the worker
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hydrofdi-analysis")
         self._load()
+        self.enforce_retention()
+
+    def list(self) -> list[dict]:
+        """Every analysis, oldest first (:meth:`Job.summary`)."""
+        with self._lock:
+            jobs = sorted(self.jobs.values(), key=lambda j: j.created)
+        return [job.summary() for job in jobs]
+
+    def delete(self, job_id: str) -> None:
+        """Delete analysis ``job_id`` and its files: NotFoundError if unknown, AnalysisBusy if running."""
+        with self._lock:
+            job = self.jobs.get(job_id)
+            if job is None:
+                raise NotFoundError("analysis", job_id, "see GET /api/analyses")
+            future = self._futures.get(job_id)
+            if job.status not in FINISHED and not (future is not None and future.cancel()):
+                raise AnalysisBusy(job_id)
+            self._drop(job)
+
+    def enforce_retention(self) -> list[str]:
+        """Delete the oldest finished analyses until all fit in ``max_bytes``; their ids."""
+        if self.max_bytes is None:
+            return []
+        with self._lock:
+            jobs = sorted(self.jobs.values(), key=lambda j: j.created)
+            sizes = {job.id: job.size_bytes() for job in jobs}
+            total, removed = sum(sizes.values()), []
+            for job in jobs[:-1]:  # never the newest
+                if total <= self.max_bytes:
+                    break
+                if job.status in FINISHED:
+                    total -= sizes[job.id]
+                    self._drop(job)
+                    removed.append(job.id)
+        if removed:
+            log.warning("deleted %d old analyses (%s): over HYDROFDI_ANALYSES_MAX_GB = %.3g GiB",
+                        len(removed), ", ".join(removed), self.max_bytes / 1024**3)
+        return removed
+
+    def _drop(self, job: Job) -> None:
+        """Forget ``job`` and delete its folder (the lock held)."""
+        self.jobs.pop(job.id, None)
+        self._futures.pop(job.id, None)
+        shutil.rmtree(job.folder, ignore_errors=True)
 
     def new_folder(self) -> tuple[str, Path]:
         """A fresh job id and its (created) folder, for the upload to land in."""
@@ -76,8 +153,9 @@ class JobStore:
         """Queue the analysis of ``<folder>/upload.mcap`` with ``options`` (preset, detector)."""
         job = Job(job_id, self.root / job_id, filename, options)
         job.save()
-        self.jobs[job_id] = job
-        self._worker.submit(self._run, job)
+        with self._lock:
+            self.jobs[job_id] = job
+            self._futures[job_id] = self._worker.submit(self._run, job)
         return job
 
     def close(self) -> None:
@@ -105,17 +183,26 @@ class JobStore:
             analysis.result["warnings"] = [w.replace(upload, job.filename) for w in analysis.result["warnings"]]
             job.result, job.status, job.progress = analysis.result, "done", 1.0
         job.save()
+        with self._lock:
+            self._futures.pop(job.id, None)
+        self.enforce_retention()
 
     def _load(self) -> None:
+        for folder in self.root.iterdir():  # an upload cut short by a crash: no job.json
+            if folder.is_dir() and re.fullmatch(r"[0-9a-f]{12}", folder.name) and not (folder / "job.json").exists():
+                shutil.rmtree(folder, ignore_errors=True)
         for path in sorted(self.root.glob("*/job.json")):
             try:
                 data = orjson.loads(path.read_bytes())
             except (OSError, orjson.JSONDecodeError) as error:
                 log.warning("ignoring %s: %s", path, error)
                 continue
+            created = data.get("created")
+            if not isinstance(created, (int, float)):
+                created = path.stat().st_mtime  # an analysis from before "created" was kept
             job = Job(path.parent.name, path.parent, data.get("filename", UPLOAD_NAME),
                       data.get("options", {}), data["status"], data.get("progress", 0.0),
-                      data.get("error"), data.get("result"))
+                      data.get("error"), data.get("result"), float(created))
             if job.status in ("queued", "running"):
                 job.status, job.error = "failed", "the server stopped before this analysis finished; upload again"
                 job.save()

@@ -12,6 +12,7 @@ from typing import Any
 from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
+from hydrofdi.config import MAX_SPEED
 from hydrofdi.errors import NotFoundError
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.stream import Stream
@@ -31,7 +32,8 @@ class NewStream(BaseModel):
     """Body of ``POST /api/streams``."""
 
     scenario: str = Field(description="a scenario name; see GET /api/scenarios")
-    speed: float = Field(1.0, gt=0, le=1000, description="× real time")
+    speed: float = Field(1.0, gt=0, le=MAX_SPEED, description="× real time; all simulated and replayed "
+                         "streams together play at most HYDROFDI_MAX_SIM_LOAD samples a second")
 
 
 def _manager(request: Request) -> StreamManager:
@@ -47,11 +49,13 @@ def _stream(request: Request, stream_id: str) -> Stream:
 
 @router.get("")
 async def streams(request: Request) -> list[dict]:
-    """Every live stream: ``{id, source, preset, sample_rate_hz, state, error}``."""
+    """Every live stream: ``{id, source, preset, sample_rate_hz, state, error, viewers}``."""
     return [s.info() for s in _manager(request).streams.values()]
 
 
-@router.post("", status_code=201, responses={422: {"description": "unknown scenario or bad speed"}})
+@router.post("", status_code=201, responses={422: {"description": "unknown scenario or bad speed"},
+                                             429: {"description": "HYDROFDI_MAX_STREAMS or HYDROFDI_MAX_SIM_LOAD "
+                                                                  "reached"}})
 async def start_stream(request: Request, body: NewStream) -> dict:
     """Start a looped simulated stream of a scenario."""
     stream = await _manager(request).add_simulation(body.scenario, body.speed)
@@ -71,8 +75,16 @@ async def stream_state(request: Request, stream_id: str) -> dict:
     return _stream(request, stream_id).state()
 
 
+@router.get("/{stream_id}/events", responses={404: {"description": "no such stream"}})
+async def stream_events(request: Request, stream_id: str) -> list[dict]:
+    """The stream's last 200 fault events, oldest first, each as the WebSocket ``event``
+    message carries it (with ``diagnosis``, ``null`` for now)."""
+    return _stream(request, stream_id).events()
+
+
 @router.put("/{stream_id}/detector", responses={404: {"description": "no such stream"},
                                                 422: {"description": "bad detector name or option"}})
 async def set_detector(request: Request, stream_id: str, body: DetectorChoice) -> dict:
-    """Switch the stream's detector; 422 with the reason for a bad name or option."""
+    """Switch the stream's detector; 422 with the reason for a bad name or option. The answer is
+    the state with the new detector: ``statistic`` and ``threshold`` are ``null`` until it has judged."""
     return await _stream(request, stream_id).set_detector(body.detector, body.options)

@@ -7,6 +7,11 @@ all streams run in one pool of worker threads, off the event loop.
 
 A source that fails is logged and its stream stopped, with the reason in its
 state; a stopped ingest stream is started afresh by its rig's next connection.
+
+The limits (:mod:`hydrofdi.live.limits`) are kept here: streams at once,
+the simulated load, and idle ingest streams, removed by a sweeper task.
+Live recordings that a crash left unfinished in ``DATA_DIR/live/`` are
+recovered (:func:`hydrofdi.io.recover.recover_folder`) before any stream starts.
 """
 
 from __future__ import annotations
@@ -15,8 +20,10 @@ import asyncio
 import logging
 from concurrent.futures import ThreadPoolExecutor
 
-from hydrofdi.config import Settings, StreamSpec
+from hydrofdi.config import MAX_SPEED, Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
+from hydrofdi.io.recover import recover_folder
+from hydrofdi.live.limits import check_load, check_room
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
 from hydrofdi.live.sources.ingest import check_same
@@ -25,6 +32,7 @@ from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
 MONITOR_THREADS = 8  # a stream stuck in a heavy batch holds one; the others go on
+MAX_SWEEP_S = 5.0  # idle ingest streams are looked for at least this often
 
 
 class StreamManager:
@@ -35,11 +43,16 @@ class StreamManager:
         self.streams: dict[str, Stream] = {}
         self.sources: dict[str, Source] = {}
         self._tasks: dict[str, asyncio.Task] = {}
+        self._played_hz: dict[str, float] = {}  # speed x sample rate of simulated and replayed streams
         self._context = SourceContext()
         self._executor = ThreadPoolExecutor(MONITOR_THREADS, thread_name_prefix="hydrofdi-monitor")
+        self._sweeper: asyncio.Task | None = None
 
     async def start(self, specs: tuple[StreamSpec, ...]) -> None:
-        """Start the configured streams; one that cannot start is logged and skipped."""
+        """Recover left-over recordings, start the configured streams (one that cannot start
+        is logged and skipped) and the sweeper of idle ingest streams."""
+        await self.recover_recordings()
+        self._sweeper = asyncio.create_task(self._sweep_idle(), name="idle ingest sweeper")
         for spec in specs:
             try:
                 await self.add_spec(spec)
@@ -50,18 +63,29 @@ class StreamManager:
         """Start the stream ``spec`` describes (``sim:demo@2``, ``replay:run.mcap``, ...)."""
         if spec.kind not in SOURCES:
             raise ParameterError("stream kind", spec.kind, f"one of {', '.join(SOURCES)}")
-        return await self.add(SOURCES[spec.kind](spec, self._context))
+        return await self.add(SOURCES[spec.kind](spec, self._context), speed=spec.speed)
 
     async def add_simulation(self, scenario_name: str, speed: float = 1.0) -> Stream:
         """Start a looped simulated stream of the named scenario (raises SpecError if unknown)."""
-        if not speed > 0:
-            raise ParameterError("speed", speed, "a number > 0 (1 = real time)")
+        if not 0 < speed <= MAX_SPEED:
+            raise ParameterError("speed", speed, f"a number > 0 and <= {MAX_SPEED:g} (1 = real time)")
         return await self.add_spec(StreamSpec("sim", scenario_name, speed))
 
-    async def add(self, source: Source) -> Stream:
-        """Open ``source``, make its stream and start feeding it."""
+    async def add(self, source: Source, speed: float | None = None) -> Stream:
+        """Open ``source``, make its stream and start feeding it. ``speed`` (× real time) is
+        given for a source that plays stored samples: it counts against the simulated load.
+
+        Raises LimitReached when the server runs ``max_streams`` already or the load would
+        exceed ``max_sim_load``.
+        """
+        check_room(len(self.streams), self.settings.max_streams)
         info = await source.open()
+        check_room(len(self.streams), self.settings.max_streams)  # others may have started meanwhile
+        played_hz = 0.0 if speed is None else speed * info.params.sample_rate_hz
+        if played_hz:
+            check_load(self.played_hz(), played_hz, self.settings.max_sim_load)
         stream = self._new_stream(info)
+        self._played_hz[stream.id] = played_hz
         self.sources[stream.id] = source
         task = asyncio.create_task(self._run(source, stream), name=f"stream {stream.id}")
         stream.on_stop = task.cancel
@@ -87,20 +111,70 @@ class StreamManager:
             return stream
         return await self.add(IngestSource(stream_id, preset_name, sample_rate_hz))
 
+    def check_room_for(self, stream_id: str) -> None:
+        """A stream ``stream_id`` exists or one more may start (LimitReached otherwise)."""
+        if stream_id not in self.streams:
+            check_room(len(self.streams), self.settings.max_streams)
+
+    def played_hz(self) -> float:
+        """Samples a second that the running simulated and replayed streams play together."""
+        return sum(hz for sid, hz in self._played_hz.items()
+                   if not self.streams[sid].stopped and not self._tasks[sid].done())
+
     async def remove(self, stream_id: str) -> None:
         """Stop stream ``stream_id`` (KeyError if unknown)."""
         stream = self.streams.pop(stream_id)
         self.sources.pop(stream_id, None)
+        self._played_hz.pop(stream_id, None)
         task = self._tasks.pop(stream_id)
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
         await stream.close()
 
     async def close(self) -> None:
-        """Stop every stream, then the monitor threads."""
+        """Stop the sweeper, every stream, then the monitor threads."""
+        if self._sweeper is not None:
+            self._sweeper.cancel()
+            await asyncio.gather(self._sweeper, return_exceptions=True)
         for stream_id in list(self.streams):
             await self.remove(stream_id)
         self._executor.shutdown(wait=False, cancel_futures=True)
+
+    async def recover_recordings(self) -> None:
+        """Recover the unfinished live recordings of ``DATA_DIR/live/`` (a crash left them), logged."""
+        folder = self.settings.data_dir / "live"
+        try:
+            reports = await asyncio.to_thread(recover_folder, folder)
+        except Exception as error:  # noqa: BLE001 - a recovery problem must not stop the server
+            log.error("recovering the live recordings in %s failed", folder, exc_info=error)
+            return
+        for report in reports:
+            log.warning("left-over live recording: %s", report.text().replace("\n", "; "))
+
+    async def remove_idle(self) -> list[str]:
+        """Remove every ingest stream without a sample for ``ingest_idle_s``; their ids."""
+        limit = self.settings.ingest_idle_s
+        idle = [sid for sid, stream in self.streams.items()
+                if isinstance(self.sources.get(sid), IngestSource) and stream.idle_s() > limit]
+        for stream_id in idle:
+            stream = self.streams.get(stream_id)
+            if stream is None:
+                continue
+            log.warning("ingest stream %s removed: no samples for %g s (HYDROFDI_INGEST_IDLE_S)",
+                        stream_id, limit)
+            stream.stop(f"removed: no samples for {limit:g} s (HYDROFDI_INGEST_IDLE_S); "
+                        "the rig's next message starts it afresh")
+            await self.remove(stream_id)
+        return idle
+
+    async def _sweep_idle(self) -> None:
+        period = min(MAX_SWEEP_S, self.settings.ingest_idle_s / 4)
+        while True:
+            await asyncio.sleep(period)
+            try:
+                await self.remove_idle()
+            except Exception as error:  # noqa: BLE001 - the sweeper must outlive a bad stream
+                log.error("removing idle ingest streams failed", exc_info=error)
 
     # ---------------------------------------------------------------- helpers
     def _new_stream(self, info: SourceInfo) -> Stream:
