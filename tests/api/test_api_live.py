@@ -12,6 +12,7 @@ import statistics
 import time
 
 import httpx
+import pytest
 from server_process import DURATION_S, FAULT_OFF_S, FAULT_ON_S, SPEED, Server
 from hydrofdi.api.ws import STALL_S
 from websockets.asyncio.client import connect
@@ -59,7 +60,7 @@ def _loop_seen(messages: list[dict]) -> bool:
 def test_stream_listed(client: httpx.Client) -> None:
     short = {s["id"]: s for s in client.get("/api/streams").json()}["short"]
     assert short | {"state": None} == {"id": "short", "source": "simulator:short", "preset": "thesis-sim",
-                                       "sample_rate_hz": 1000.0, "state": None, "error": None}
+                                       "sample_rate_hz": 1000.0, "state": None, "error": None, "viewers": 0}
     assert short["state"] in ("calibrating", "normal", "fault")
     assert client.get("/api/streams/nope/state").status_code == 404
 
@@ -87,10 +88,13 @@ def test_frames_and_fault_state(server: Server) -> None:
     assert detected and FAULT_ON_S <= detected[0] <= FAULT_ON_S + 2.0, detected
 
 
-def _stall(url: str) -> socket.socket:
+def _stall(url: str, receive_buffer: int | None = None) -> socket.socket:
     """A WebSocket client that completes the handshake and then never reads."""
     host, port = url.removeprefix("ws://").split("/")[0].split(":")
-    sock = socket.create_connection((host, int(port)))
+    sock = socket.socket()
+    if receive_buffer:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer)
+    sock.connect((host, int(port)))
     key = base64.b64encode(os.urandom(16)).decode()
     sock.sendall((f"GET /ws/streams/short HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
                   f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n")
@@ -117,16 +121,64 @@ def test_stalled_viewer_does_not_delay_others(server: Server) -> None:
         time.sleep(STALL_S)  # by now the server has given up on it
         stalled.settimeout(10)
         received = 0
-        while chunk := stalled.recv(1 << 20):  # what was buffered, then end of file
-            received += len(chunk)
-            assert received < 50e6, "the server still sends to the stalled client"
+        with contextlib.suppress(ConnectionResetError):  # an aborted connection ends in a reset
+            while chunk := stalled.recv(1 << 20):  # what was buffered, then end of file
+                received += len(chunk)
+                assert received < 50e6, "the server still sends to the stalled client"
     finally:
         stalled.close()
+
+
+def _server_side_sockets(server_port: int, client_port: int) -> list[str]:
+    """The server's TCP sockets to ``client_port`` (from /proc/net/tcp*), as state:tx_queue."""
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError), open(table) as f:
+            for line in f.readlines()[1:]:
+                fields = line.split()
+                local, remote, state, queues = fields[1], fields[2], fields[3], fields[4]
+                if int(local.rsplit(":", 1)[1], 16) == server_port and int(remote.rsplit(":", 1)[1], 16) == client_port:
+                    found.append(f"{state}:{int(queues.split(':')[0], 16)}")
+    return found
+
+
+def _viewers(client: httpx.Client) -> int:
+    return {s["id"]: s for s in client.get("/api/streams").json()}["short"]["viewers"]
+
+
+def test_a_viewer_that_never_reads_is_really_closed(server: Server, client: httpx.Client) -> None:
+    """Defect 9: its socket and the ~3 MB buffered for it were kept well past the 5 s stall close."""
+    if not os.path.exists("/proc/net/tcp"):
+        pytest.skip("needs Linux's /proc/net/tcp to see the server's side of the socket")
+    port = int(server.url.rsplit(":", 1)[1])
+    before = _viewers(client)
+    stalled = _stall(server.ws_url, receive_buffer=4096)
+    try:
+        client_port = stalled.getsockname()[1]
+        deadline = time.monotonic() + 3
+        while time.monotonic() < deadline and _viewers(client) == before:
+            time.sleep(0.05)
+        assert _viewers(client) == before + 1 and _server_side_sockets(port, client_port)
+        start = time.monotonic()
+        while _server_side_sockets(port, client_port) and time.monotonic() - start < STALL_S + 10:
+            time.sleep(0.2)
+        gone_after = time.monotonic() - start
+        assert not _server_side_sockets(port, client_port), "the server still holds the socket"
+        assert gone_after < STALL_S + 5, gone_after
+        assert _viewers(client) == before, "and forgot the viewer"
+    finally:
+        stalled.close()
+    assert "client too slow" in server.log()
 
 
 def test_detector_put(client: httpx.Client) -> None:
     ok = client.put("/api/streams/short/detector", json={"detector": "cusum", "options": {"shift": 0.5}})
     assert ok.status_code == 200 and ok.json()["detector"] == "cusum"
+    assert ok.json()["threshold"] is None, "not the old detector's threshold"
+    deadline = time.monotonic() + 10
+    while client.get("/api/streams/short/state").json()["threshold"] is None:
+        assert time.monotonic() < deadline, "the new detector's threshold once it judged"
+        time.sleep(0.1)
     bad_name = client.put("/api/streams/short/detector", json={"detector": "nope"})
     assert bad_name.status_code == 422 and "nope" in bad_name.json()["detail"]
     bad_value = client.put("/api/streams/short/detector", json={"detector": "cusum", "options": {"shift": -1}})
@@ -135,6 +187,28 @@ def test_detector_put(client: httpx.Client) -> None:
     assert unknown.status_code == 422 and "zeta" in unknown.json()["detail"]
     assert client.put("/api/streams/short/detector", json={"detector": "monitor"}).status_code == 200
     assert client.get("/api/streams/short/state").json()["detector"] == "monitor"
+
+
+def test_events_endpoint_and_hello(server: Server, client: httpx.Client) -> None:
+    """A page opened after a fault showed "No events yet": the events come with the hello and by REST."""
+    deadline = time.monotonic() + 3 * DURATION_S / SPEED + 10
+    while not [e for e in client.get("/api/streams/short/events").json() if e["type"] == "fault-detected"]:
+        assert time.monotonic() < deadline, "the short scenario's fault was detected"
+        time.sleep(0.5)
+    assert client.get("/api/streams/nope/events").status_code == 404
+
+    async def hello() -> dict:
+        async with connect(f"{server.ws_url}/ws/streams/short", max_size=None) as ws:
+            return json.loads(await ws.recv())
+
+    first = asyncio.run(hello())
+    events = client.get("/api/streams/short/events").json()
+    assert first["type"] == "hello" and first["events"]
+    assert events[: len(first["events"])] == first["events"] or first["events"][-1] in events
+    assert len(events) <= 200
+    for event in events:
+        assert {"type", "t_s", "sample", "diagnosis"} <= set(event) and event["diagnosis"] is None
+    assert [e["t_s"] for e in events] == sorted(e["t_s"] for e in events)
 
 
 def test_catalogues(client: httpx.Client) -> None:

@@ -20,6 +20,15 @@ call that finds it busy waits in a worker thread). Validation
 accepted ``t``, drop counts), so it runs at once on the event loop, beside
 a tick, under a short queue lock.
 
+The stream keeps its last :data:`EVENTS_KEPT` fault events (``events``,
+each with ``diagnosis``: ``None`` until the monitor diagnoses), for
+``GET /api/streams/{id}/events`` and a new viewer's hello. After a detector
+switch the state's ``statistic`` and ``threshold`` are ``None`` until the new
+detector has judged a tick (the old detector's numbers are not the new one's).
+A loop of a simulation or replay restarts the observer from the first sample
+after the seam, as after a jump in ``t`` (the monitor's initial estimate is
+for the stream's start only).
+
 A stream survives its monitor: an exception while processing is logged,
 the batch is discarded, the stream gets a fresh monitor (same detector,
 calibrating again), and ``error`` in its state says what happened. After
@@ -35,6 +44,7 @@ import logging
 import re
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
@@ -60,6 +70,7 @@ INLINE_MAX_JUMP_S = 1.0  # samples spanning a jump in t longer than this: to a w
 MAX_PENDING_S = 10.0  # stream time of accepted samples that may wait for a tick
 MIN_PENDING_SAMPLES = 10_000
 DEFAULT_DETECTOR = "monitor"
+EVENTS_KEPT = 200  # the last fault events a stream keeps for the events endpoint and the hello
 
 T = TypeVar("T")
 MonitorFactory = Callable[[str, "dict | None"], Monitor]  # (detector, options) -> a fresh Monitor
@@ -138,6 +149,9 @@ class Stream:
         self._last_cost_s = 0.0  # of the last tick's processing
         self._processed_t = -np.inf  # t of the last processed sample
         self._state = self.monitor.state()
+        self._new_detector = False  # switched, and not judged a tick yet: no statistic nor threshold
+        self._events: deque[dict] = deque(maxlen=EVENTS_KEPT)
+        self._last_sample = time.monotonic()  # wall clock of the last accepted sample (or of the start)
 
     # ---------------------------------------------------------------- describing
     def state(self) -> dict:
@@ -148,18 +162,29 @@ class Stream:
             finally:
                 self._lock.release()
         state = {**self._state, "error": self.error}
+        if self._new_detector:
+            state["statistic"] = state["threshold"] = None
         if self.stopped:
             state["state"] = "stopped"
         return state
 
     def info(self) -> dict:
-        """``{id, source, preset, sample_rate_hz, state, error}`` as ``GET /api/streams`` lists it."""
+        """``{id, source, preset, sample_rate_hz, state, error, viewers}`` as ``GET /api/streams`` lists it."""
         state = self.state()
         return {"id": self.id, "source": self.source, "preset": self.params.name,
-                "sample_rate_hz": self.params.sample_rate_hz, "state": state["state"], "error": self.error}
+                "sample_rate_hz": self.params.sample_rate_hz, "state": state["state"], "error": self.error,
+                "viewers": len(self.viewers)}
+
+    def events(self) -> list[dict]:
+        """The last :data:`EVENTS_KEPT` events, oldest first, as the WebSocket ``event`` messages carry them."""
+        return list(self._events)
+
+    def idle_s(self) -> float:
+        """Seconds since the last accepted sample (since the start when none came)."""
+        return time.monotonic() - self._last_sample
 
     def hello(self) -> str:
-        return _text({"type": "hello", "stream": self.info(), "state": self.state()})
+        return _text({"type": "hello", "stream": self.info(), "state": self.state(), "events": self.events()})
 
     def history_message(self) -> str:
         return _text({"type": "history", **self.history.frame(empty_frame())})
@@ -190,12 +215,16 @@ class Stream:
         self._publish(outcome)
 
     async def restart_observer(self) -> None:
-        """The rig jumped (a loop starts over): see ``Monitor.restart_observer``."""
-        await self._call(lambda: self.monitor.restart_observer())
+        """The rig jumped (a loop starts over): see ``Monitor.restart_observer``. The
+        observer starts again from the first sample after the seam, not from the
+        stream's initial estimate (that is the plant at rest, not where it is now)."""
+        await self._call(self._restart_observer)
 
     async def set_detector(self, name: str, options: dict | None = None) -> dict:
-        """Switch the detector (ParameterError for a bad name or option); returns the new state."""
-        await self._call(lambda: self.monitor.set_detector(name, options))
+        """Switch the detector (ParameterError for a bad name or option); returns the new state,
+        whose ``statistic`` and ``threshold`` are ``None`` until the new detector judged a tick.
+        Runs in a worker thread (building a detector may take a while), never beside a tick."""
+        await self._offload(self._set_detector, name, options)
         return self.state()
 
     def stop(self, reason: str) -> None:
@@ -217,6 +246,15 @@ class Stream:
             await self._offload(self._close_recorder)
 
     # ---------------------------------------------------------------- in the lock
+    def _restart_observer(self) -> None:
+        self.monitor.initial_estimate = None  # from now on: start from the first sample
+        self.monitor.restart_observer()
+
+    def _set_detector(self, name: str, options: dict | None) -> None:
+        self.monitor.set_detector(name, options)
+        self._new_detector = True
+        self._state = self.monitor.state()
+
     def _accept(self, batch: dict) -> Accepted:
         with self._queue:
             kept, counts = self.monitor.accept(batch)
@@ -224,6 +262,7 @@ class Stream:
             if n:
                 self._accepted.append((kept, counts))
                 self._pending += n
+                self._last_sample = time.monotonic()
         return Accepted(n, counts)
 
     def _light(self) -> bool:
@@ -260,10 +299,14 @@ class Stream:
         try:
             frame = self.monitor.process_accepted(kept, counts)
             message = frame.to_json() if len(frame) else None
+            for event in message["events"] if message is not None else ():
+                event.setdefault("diagnosis", None)
             body = orjson.dumps(message) if message is not None else b""
         except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
             return self._failed(error, kept["t"])
         self._failures = 0
+        if message is not None:
+            self._new_detector = False
         if message is not None and self.recorder is not None:
             self._record(self.recorder, kept)
         self._state = self.monitor.state()
@@ -319,6 +362,7 @@ class Stream:
         if outcome.frame is None:
             return
         self.history.add(outcome.frame, outcome.body)
+        self._events.extend(outcome.frame["events"])
         state = orjson.dumps(self.state())
         message = (b'{"type":"frame","state":' + state + b"," + outcome.body[1:]).decode()
         events = [_text({"type": "event", "event": e}) for e in outcome.frame["events"]]

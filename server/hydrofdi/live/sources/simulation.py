@@ -2,11 +2,20 @@
 
 The run is simulated in a thread the first time a scenario is asked for and
 shared by every stream of that scenario (``SourceContext.shared["sim"]``).
+
+The first pass is the scenario as written, the plant starting at rest. Every
+later pass is the same scenario simulated from the state in which the first
+one ended (computed once, during the first pass): the plant goes on from
+where it was instead of starting over at rest, so a loop's seam no longer
+shows the pressures collapsing to their rest values (about 0.2 MPa against
+5-7 MPa running, for the demo) and building up again. Only the position
+jumps at a seam (by the run's net travel), and the observer restarts there.
 """
 
 from __future__ import annotations
 
 import asyncio
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,10 +31,23 @@ if TYPE_CHECKING:
     from hydrofdi.live.stream import Stream
 
 
-def simulate_scenario(scenario: Scenario) -> dict[str, np.ndarray]:
-    """The recorded channels of one run of ``scenario`` (blocking; run it in a thread)."""
+def simulate_scenario(scenario: Scenario, initial_state: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The recorded channels of one run of ``scenario`` (blocking; run it in a thread);
+    ``initial_state`` is where the plant starts (at rest when ``None``)."""
+    return _simulate(scenario, initial_state).samples
+
+
+@dataclass(frozen=True)
+class _Run:
+    samples: dict[str, np.ndarray]
+    end_state: np.ndarray  # the plant's true state [v, p_a, p_b, x_sp, x] at the last sample
+
+
+def _simulate(scenario: Scenario, initial_state: np.ndarray | None = None) -> _Run:
     sc = scenario
-    return simulate(sc.params, sc.command, sc.faults, sc.duration_s, noise=sc.noise, seed=sc.seed).samples()
+    run = simulate(sc.params, sc.command, sc.faults, sc.duration_s, noise=sc.noise, seed=sc.seed,
+                   initial_state=initial_state)
+    return _Run(run.samples(), run.true_state[-1].copy())
 
 
 class SimulationSource:
@@ -34,8 +56,9 @@ class SimulationSource:
     def __init__(self, scenario_name: str, speed: float, context: SourceContext) -> None:
         self.scenario_name = scenario_name
         self.speed = speed
-        self._runs: dict[str, dict[str, np.ndarray]] = context.shared.setdefault("sim", {})
-        self._samples: dict[str, np.ndarray] | None = None
+        self._first: dict[str, _Run] = context.shared.setdefault("sim", {})
+        self._later: dict[str, _Run] = context.shared.setdefault("sim-later", {})
+        self._scenario: Scenario | None = None
 
     @classmethod
     def from_spec(cls, spec: StreamSpec, context: SourceContext) -> SimulationSource:
@@ -43,16 +66,31 @@ class SimulationSource:
 
     async def open(self) -> SourceInfo:
         scenario = load_scenario(self.scenario_name)  # SpecError names the scenarios there are
-        if scenario.name not in self._runs:
-            self._runs[scenario.name] = await asyncio.to_thread(simulate_scenario, scenario)
-        self._samples = self._runs[scenario.name]
+        if scenario.name not in self._first:
+            self._first[scenario.name] = await asyncio.to_thread(_simulate, scenario)
+        self._scenario = scenario
         start = plant_initial_estimate(scenario.params) if scenario.observer_start == "plant" else None
         return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start)
 
     async def run(self, stream: Stream) -> None:
-        assert self._samples is not None, "open() first"
+        assert self._scenario is not None, "open() first"
         player = Player(stream, self.speed)
-        period = loop_period_s(self._samples["t"], stream.params.sample_rate_hz)
-        while True:
-            await player.play(self._samples)
-            await player.loop_done(period)
+        first = self._first[self._scenario.name].samples
+        period = loop_period_s(first["t"], stream.params.sample_rate_hz)
+        later = asyncio.ensure_future(self._later_pass())
+        try:
+            await player.play(first)
+            while True:
+                await player.loop_done(period)
+                await player.play(await later)
+        finally:
+            later.cancel()
+
+    async def _later_pass(self) -> dict[str, np.ndarray]:
+        """The samples every pass after the first plays (simulated once per scenario)."""
+        assert self._scenario is not None
+        name = self._scenario.name
+        if name not in self._later:
+            start = self._first[name].end_state
+            self._later[name] = await asyncio.to_thread(_simulate, self._scenario, start)
+        return self._later[name].samples
