@@ -3,6 +3,8 @@
 // preallocated buffers. Decimation is for drawing only: it never touches the
 // samples the server judged.
 
+import { fmtInt, fmtT } from "./util.js";
+
 const Plotly = window.Plotly;
 
 // Modebar buttons that send the chart or its data off the machine (Plotly's
@@ -129,9 +131,6 @@ export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, 
   flush();
   return n;
 }
-
-function fmtT(t) { return Number.isFinite(t) ? t.toFixed(3) : "–"; }
-function fmtInt(n) { return Number.isFinite(n) ? Math.round(n).toLocaleString("en-US").replace(/,/g, "\u2009") : "–"; }
 
 /** Marker label used on charts and in lists. */
 export function detectionLabel(ev) {

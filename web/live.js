@@ -3,7 +3,7 @@
 
 import { Ring } from "./ring.js";
 import { ChartSet, detectionLabel } from "./charts.js";
-import { api, errorText, $, setConn, channelName } from "./util.js";
+import { api, errorText, $, setConn, channelName, fmtInt, fmtNum, fmtT } from "./util.js";
 
 const MAX_WINDOW_S = 60;
 const MIN_DRAW_INTERVAL_MS = 80; // ≈ 12 redraws per second at most
@@ -255,7 +255,7 @@ export class LiveView {
     let head, text;
     if (s === "fault") {
       head = "FAULT";
-      const since = Number.isFinite(st.since_t_s) ? `since t = ${st.since_t_s.toFixed(3)} s` : "";
+      const since = Number.isFinite(st.since_t_s) ? `since t = ${fmtT(st.since_t_s)} s` : "";
       // In the fault state the server's `channel` is the residual that opened this fault.
       const fired = st.channel ? `residual fired: ${channelName(st.channel)}` : "";
       text = [since, fired].filter(Boolean).join(" — ");
@@ -264,7 +264,7 @@ export class LiveView {
       text = "learning the healthy residuals; detection starts when calibration ends";
     } else if (s === "normal") {
       head = "NORMAL";
-      text = Number.isFinite(st.since_t_s) ? `no fault · last fault cleared at t = ${st.since_t_s.toFixed(3)} s` : "no fault";
+      text = Number.isFinite(st.since_t_s) ? `no fault · last fault cleared at t = ${fmtT(st.since_t_s)} s` : "no fault";
     } else if (s === "stopped") {
       head = "STOPPED";
       text = "the stream stopped; it gets no more samples";
@@ -274,11 +274,10 @@ export class LiveView {
     }
     if (st.error) text = [text, `⚠ ${st.error}`].filter(Boolean).join(" — ");
     this._setBannerText(s, head, text);
-    const fmt = (v) => (v === null || v === undefined || !Number.isFinite(v) ? "–" : Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : v.toPrecision(4));
     this._fact("#fact-detector", st.detector || "–");
-    this._fact("#fact-stat", `${fmt(st.statistic)} / ${fmt(st.threshold)}`);
-    this._fact("#fact-t", Number.isFinite(st.last_t_s) ? `${st.last_t_s.toFixed(2)} s` : "–");
-    this._fact("#fact-samples", Number.isFinite(st.samples) ? String(st.samples) : "–");
+    this._fact("#fact-stat", `${fmtNum(st.statistic)} / ${fmtNum(st.threshold)}`);
+    this._fact("#fact-t", Number.isFinite(st.last_t_s) ? `${fmtT(st.last_t_s)} s` : "–");
+    this._fact("#fact-samples", fmtInt(st.samples));
     if (st.detector && this.detectors[st.detector] && $("#detector-select").dataset.synced !== st.detector &&
         document.activeElement?.closest("#detector-form") == null) {
       $("#detector-select").value = st.detector;
@@ -346,7 +345,7 @@ export class LiveView {
       body.className = "ev-body";
       body.textContent = det
         ? `${detectionLabel(e).replace("fault detected · ", "")}${e.channel ? ` · ${channelName(e.channel)}` : ""}`
-        : `cleared · t = ${Number(e.t_s).toFixed(3)} s · sample ${e.sample}`;
+        : `cleared · t = ${fmtT(Number(e.t_s))} s · sample ${fmtInt(Number(e.sample))}`;
       li.append(tag, body);
       list.append(li);
     }

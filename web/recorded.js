@@ -3,7 +3,7 @@
 
 import { Ring } from "./ring.js";
 import { ChartSet } from "./charts.js";
-import { api, detailOf, errorText, $, channelName, fmtNum } from "./util.js";
+import { api, detailOf, errorText, $, channelName, fmtInt, fmtNum, fmtT } from "./util.js";
 
 const POLL_MS = 300;
 
@@ -177,9 +177,9 @@ export class RecordedView {
     };
     fact("verdict", detections.length ? `${detections.length} fault detection${detections.length > 1 ? "s" : ""}` : "no fault detected",
       detections.length ? "verdict-fault" : "verdict-ok");
-    if (detections.length) fact("first detection", `t = ${detections[0].t_s.toFixed(3)} s · sample ${detections[0].sample}`);
-    if (result.samples !== undefined) fact("samples", String(result.samples));
-    if (result.duration_s !== undefined) fact("duration", `${Number(result.duration_s).toFixed(3)} s`);
+    if (detections.length) fact("first detection", `t = ${fmtT(detections[0].t_s)} s · sample ${fmtInt(detections[0].sample)}`);
+    if (result.samples !== undefined) fact("samples", fmtInt(result.samples));
+    if (result.duration_s !== undefined) fact("duration", `${fmtT(Number(result.duration_s))} s`);
     if (result.sample_rate_hz !== undefined) fact("rate", `${result.sample_rate_hz} Hz`);
     if (result.preset) fact("preset", result.preset);
     if (result.detector && result.detector.name) fact("detector", result.detector.name);
@@ -201,7 +201,7 @@ export class RecordedView {
     }
     detections.forEach((d, i) => {
       const tr = document.createElement("tr");
-      const cells = [String(i + 1), d.t_s.toFixed(4), String(d.sample), channelName(d.channel),
+      const cells = [String(i + 1), fmtT(d.t_s), fmtInt(d.sample), channelName(d.channel),
         withUnit(fmtNum(d.residual), this.residualUnits[d.channel]), fmtNum(d.statistic), fmtNum(d.threshold)];
       cells.forEach((c, j) => {
         const td = document.createElement("td");

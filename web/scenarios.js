@@ -1,6 +1,6 @@
 // Scenario runner: start any thesis scenario as a live stream.
 
-import { api, errorText, $ } from "./util.js";
+import { api, errorText, $, fmtT } from "./util.js";
 
 export class ScenarioView {
   constructor({ onStarted }) {
@@ -15,12 +15,13 @@ export class ScenarioView {
       this._msg(`Cannot list scenarios: ${errorText(err)}`, true);
       return;
     }
+    // In the server's order (natural: 8.2 before 8.10a); never re-sorted here.
     const tbody = $("#scn-table tbody");
     tbody.replaceChildren();
     for (const s of this.scenarios) {
       const tr = document.createElement("tr");
       const cells = [s.figure ? `Fig. ${s.figure}` : "–", s.name, s.title || "", s.preset || "",
-        Number.isFinite(s.duration_s) ? `${s.duration_s} s` : ""];
+        Number.isFinite(s.duration_s) ? `${fmtT(s.duration_s)} s` : ""];
       for (const c of cells) {
         const td = document.createElement("td");
         td.textContent = c;

@@ -70,6 +70,14 @@ const CHANNEL_NAMES = {
 
 export function channelName(ch) { return CHANNEL_NAMES[ch] || String(ch); }
 
+/** A time or duration in s: always 3 decimals (ms), the stream's own resolution. */
+export function fmtT(t) { return Number.isFinite(t) ? t.toFixed(3) : "–"; }
+
+/** A count or sample index: digits grouped by a thin space ("25 102"), everywhere. */
+export function fmtInt(n) {
+  return Number.isFinite(n) ? Math.round(n).toLocaleString("en-US").replace(/,/g, "\u2009") : "–";
+}
+
 export function fmtNum(v, digits = 4) {
   if (v === null || v === undefined || !Number.isFinite(v)) return "–";
   const a = Math.abs(v);

@@ -32,8 +32,9 @@ def _scenarios(folder: Path) -> None:
                 faults=[{"kind": "supply-pressure", "value": 0.7, "onset_s": FAULT_ONSET_S,
                          "end_s": FAULT_END_S}])
     (folder / f"{STREAM}.json").write_text(json.dumps(demo))
-    fig = json.loads((ROOT / "recordings" / "scenarios" / "fig8.8a.json").read_text())
-    (folder / "fig8.8a.json").write_text(json.dumps(fig))
+    # Three thesis cases whose names sort differently as text (8.10a < 8.2) and naturally.
+    for name in ("fig8.2", "fig8.8a", "fig8.10a"):
+        (folder / f"{name}.json").write_text((ROOT / "recordings" / "scenarios" / f"{name}.json").read_text())
     # A rig that records no chamber pressures: the page must hide the pressure charts.
     nop = dict(demo, name="no-pressure", title="Rig without pressure transducers", faults=[],
                set={**demo.get("set", {}), "channels": ["u", "x", "v"]})

@@ -243,7 +243,7 @@ def test_upload_marks_the_detection_where_analyze_reports_it(watched_page, serve
     assert any(f"t = {expected:.3f} s" in n and f"sample {detections[0]['sample']}" in n.replace("\u2009", "")
                for n in notes), notes
     first_row = page.inner_text("#det-table tbody tr:first-child")
-    assert f"{expected:.4f}" in first_row
+    assert f"{expected:.3f}" in first_row
     assert page.get_attribute("#dl-mcap", "href").endswith("/results.mcap")
     assert page.get_attribute("#dl-csv", "href").endswith("/results.csv")
     href = page.get_attribute("#dl-csv", "href")

@@ -95,3 +95,43 @@ def test_no_modebar_button_talks_to_the_internet_nor_covers_a_legend(watched_pag
     check_modebars(page, [f"live-{c}" for c in CHARTS])
     page.mouse.move(5, 5)
     page.screenshot(path=str(SCREENSHOTS / "live-modebar.png"))
+
+
+# ── numbers: times with 3 decimals, counts grouped one way ───────────────────
+
+SECONDS_RE = re.compile(r"(-?\d+(?:\.\d+)?) s\b")  # every "<number> s": times and durations
+UNGROUPED_RE = re.compile(r"\d{4,}")
+GROUPED = r"\d{1,3}(\u2009\d{3})*"
+
+
+def check_numbers(text: str) -> None:
+    """Seconds with 3 decimals; sample numbers grouped by thin spaces ("25 102")."""
+    seconds = SECONDS_RE.findall(text)
+    assert all(re.fullmatch(r"-?\d+\.\d{3}", t) for t in seconds), seconds
+    for match in re.finditer(r"sample ([\d\u2009]+)", text):
+        assert re.fullmatch(GROUPED, match.group(1)), match.group(0)
+
+
+def test_live_numbers_are_formatted_one_way(watched_page, server):
+    page, _ = watched_page
+    open_live(page, server, STREAM)
+    page.evaluate("(e) => window.hydrofdi.live.addEvent(e)",
+                  {"type": "fault-cleared", "t_s": 402.20599999999996, "sample": 42306})
+    page.evaluate("(e) => window.hydrofdi.live.addEvent(e)",
+                  {"type": "fault-detected", "t_s": 399.1000000001, "sample": 39910, "channel": "v"})
+    text = page.inner_text("#banner") + "\n" + page.inner_text("#event-list")
+    check_numbers(text)
+    assert "402.206" in text and "sample 42\u2009306" in text, text
+    assert re.fullmatch(GROUPED, page.inner_text("#fact-samples")), page.inner_text("#fact-samples")
+    assert re.fullmatch(r"\d+\.\d{3} s", page.inner_text("#fact-t")), page.inner_text("#fact-t")
+
+
+def test_scenarios_in_the_servers_natural_order(watched_page, server):
+    page, _ = watched_page
+    page.goto(f"{server}/#scenarios")
+    page.wait_for_selector("button[data-scenario='fig8.10a']")
+    shown = page.evaluate("() => [...document.querySelectorAll('#scn-table tbody button')].map(b => b.dataset.scenario)")
+    assert shown == [s["name"] for s in httpx.get(f"{server}/api/scenarios").json()]
+    assert shown.index("fig8.2") < shown.index("fig8.8a") < shown.index("fig8.10a"), shown
+    durations = page.evaluate("() => [...document.querySelectorAll('#scn-table tbody tr')].map(r => r.cells[4].innerText)")
+    assert all(re.fullmatch(r"\d+\.\d{3} s", d) for d in durations), durations
