@@ -9,6 +9,16 @@ const MAX_WINDOW_S = 60;
 const MIN_DRAW_INTERVAL_MS = 80; // ≈ 12 redraws per second at most
 const MAX_EVENTS = 50;
 const RECONNECT_MS = [500, 1000, 2000, 4000, 5000];
+// The link: a stream sends ~25 frames a second. No frame for SILENT_MS and the
+// banner says DISCONNECTED (the server or the rig is gone, even when the
+// socket looks open); after STALE_SOCKET_MS the socket is given up and opened
+// again (a dead network path never closes by itself).
+const LINK_CHECK_MS = 500;
+const SILENT_MS = 3000;
+const STALE_SOCKET_MS = 15000;
+const RECONNECT_CHECK_MS = 4000; // a server that accepts but never answers must not hold up the retry
+
+function clock(ms) { return new Date(ms).toLocaleTimeString("en-GB", { hour12: false }); }
 
 export class LiveView {
   constructor() {
@@ -32,6 +42,11 @@ export class LiveView {
     this.reconnectTimer = null;
     this.detectors = {};
     this.bannerKey = "";
+    this.stateBanner = null; // [state, head, text] the stream's state asks for
+    this.linkLost = false; // the socket closed unexpectedly; reconnecting
+    this.lastFrameAt = null; // performance.now() of the last frame (or of the first hello)
+    this.lastSample = null; // {t_s, at: Date.now()} of the last sample received
+    this.lastSamples = null; // the state's sample count, to tell a restarted stream
     this.visible = true;
 
     this.charts = new ChartSet($("#live-charts"), {
@@ -41,6 +56,7 @@ export class LiveView {
     this._wire();
     this._loop = this._loop.bind(this);
     requestAnimationFrame(this._loop);
+    setInterval(() => this._checkLink(), LINK_CHECK_MS);
   }
 
   _wire() {
@@ -134,7 +150,9 @@ export class LiveView {
     this.setPaused(false);
     if (this.ring) this.ring.clear();
     this.state = null;
-    this._setBannerText("unknown", "CONNECTING", `Stream ${this.streamId}…`);
+    this.linkLost = false; this.lastFrameAt = null; this.lastSample = null; this.lastSamples = null;
+    this.stateBanner = ["unknown", "CONNECTING", `Stream ${this.streamId}…`];
+    this._renderBanner();
     try {
       const st = await api("GET", `/api/streams/${encodeURIComponent(this.streamId)}/state`);
       if (String(id) === this.streamId) this.applyState(st);
@@ -164,6 +182,8 @@ export class LiveView {
     ws.onclose = () => {
       if (this.ws !== ws) return; // closed on purpose
       this.ws = null;
+      this.linkLost = true;
+      this._renderBanner();
       this._scheduleReconnect();
     };
     ws.onerror = () => { /* onclose follows */ };
@@ -175,6 +195,7 @@ export class LiveView {
     const ws = this.ws;
     this.ws = null;
     if (ws) { try { ws.close(1000); } catch { /* ignore */ } }
+    this.linkLost = false;
     $("#reconnect-note").hidden = true;
     setConn("", "not connected");
   }
@@ -190,10 +211,11 @@ export class LiveView {
       if (!this.streamId) return;
       // A stream that no longer exists will not come back: refresh the list instead.
       try {
-        await api("GET", `/api/streams/${encodeURIComponent(this.streamId)}/state`);
+        await api("GET", `/api/streams/${encodeURIComponent(this.streamId)}/state`, undefined, RECONNECT_CHECK_MS);
       } catch (err) {
         if (err.status === 404) { this.disconnect(); await this.refreshStreams(); return; }
       }
+      if (!this.streamId || this.ws) return;
       this.connect();
     }, delay);
   }
@@ -212,6 +234,8 @@ export class LiveView {
         this.stream = msg.stream || this.stream;
         this._ensureRing(this.stream && this.stream.sample_rate_hz);
         this.ring.clear();
+        this.linkLost = false;
+        if (this.lastFrameAt === null) this.lastFrameAt = performance.now();
         if (msg.state) this.applyState(msg.state);
         this._streamInfo();
         break;
@@ -222,6 +246,7 @@ export class LiveView {
         break;
       case "frame":
         if (!this.ring) this._ensureRing(this.stream && this.stream.sample_rate_hz);
+        this.lastFrameAt = performance.now();
         this._ingest(msg);
         if (msg.state) this.applyState(msg.state);
         break;
@@ -241,7 +266,7 @@ export class LiveView {
   }
 
   _ingest(frame) {
-    this.ring.push(frame);
+    if (this.ring.push(frame)) this.lastSample = { t_s: this.ring.lastT(), at: Date.now() };
     this.charts.setPressureVisible(this.ring.present.p_a_measured || this.ring.present.p_b_measured);
     if (Array.isArray(frame.events)) for (const e of frame.events) this.addEvent(e);
     this.dirty = true;
@@ -273,7 +298,9 @@ export class LiveView {
       text = "";
     }
     if (st.error) text = [text, `⚠ ${st.error}`].filter(Boolean).join(" — ");
-    this._setBannerText(s, head, text);
+    this.stateBanner = [s, head, text];
+    if (Number.isFinite(st.samples)) this.lastSamples = st.samples;
+    this._renderBanner();
     this._fact("#fact-detector", st.detector || "–");
     this._fact("#fact-stat", `${fmtNum(st.statistic)} / ${fmtNum(st.threshold)}`);
     this._fact("#fact-t", Number.isFinite(st.last_t_s) ? `${fmtT(st.last_t_s)} s` : "–");
@@ -288,12 +315,53 @@ export class LiveView {
 
   _fact(sel, text) { const el = $(sel); if (el.textContent !== text) el.textContent = text; }
 
+  // ── the link: DISCONNECTED when no data flows ─────────────────────────
+  /** Why the page has no live data now ("lost", "silent"), or null while data flows. */
+  _linkDown() {
+    if (!this.streamId) return null;
+    if (this.linkLost) return "lost";
+    if (this.state && this.state.state === "stopped") return null; // a stopped stream sends nothing, and says so
+    if (this.ws && this.ws.readyState === WebSocket.OPEN && this.lastFrameAt !== null &&
+        performance.now() - this.lastFrameAt > SILENT_MS) return "silent";
+    return null;
+  }
+
+  _checkLink() {
+    const ws = this.ws;
+    if (this.streamId && ws && !this.linkLost && this.lastFrameAt !== null &&
+        performance.now() - this.lastFrameAt > STALE_SOCKET_MS) {
+      // Silent this long: the path may be dead without the socket knowing. Open a new one.
+      this.ws = null;
+      try { ws.close(4000, "silent"); } catch { /* ignore */ }
+      this.linkLost = true;
+      this._scheduleReconnect();
+    }
+    this._renderBanner();
+  }
+
+  /** The banner: the stream's state while data flows, else DISCONNECTED with the last sample. */
+  _renderBanner() {
+    const down = this._linkDown();
+    if (!down) {
+      if (this.stateBanner) this._setBannerText(...this.stateBanner);
+      if (this.ws && this.ws.readyState === WebSocket.OPEN) setConn("open", `live · stream ${this.streamId}`);
+      return;
+    }
+    if (down === "silent") setConn("retry", "no data");
+    const why = down === "lost" ? "connection to the server lost — reconnecting"
+      : `no data from the server since ${clock(this.lastSample ? this.lastSample.at : Date.now() - SILENT_MS)}`;
+    const last = this.lastSample
+      ? `last sample t = ${fmtT(this.lastSample.t_s)} s, received ${clock(this.lastSample.at)}`
+      : "no sample received yet";
+    this._setBannerText("disconnected", "DISCONNECTED", `${why} · ${last}`);
+  }
+
   _setBannerText(state, head, text) {
     const key = `${state}|${head}|${text}`;
     if (key === this.bannerKey) return;
     this.bannerKey = key;
     const banner = $("#banner");
-    banner.className = `banner state-${["normal", "calibrating", "fault"].includes(state) ? state : "unknown"}`;
+    banner.className = `banner state-${["normal", "calibrating", "fault", "disconnected"].includes(state) ? state : "unknown"}`;
     banner.dataset.state = state || "unknown";
     $("#banner-state").textContent = head;
     $("#banner-text").textContent = text;

@@ -30,8 +30,9 @@ export function detailOf(text, status) {
   return `HTTP ${status}`;
 }
 
-export async function api(method, path, body) {
+export async function api(method, path, body, timeoutMs) {
   const init = { method, headers: {} };
+  if (timeoutMs) init.signal = AbortSignal.timeout(timeoutMs);
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
     init.body = JSON.stringify(body);

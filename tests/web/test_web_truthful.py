@@ -49,6 +49,66 @@ def wait_banner(page, predicate: str, timeout_s: float) -> float:
     return time.monotonic() - t0
 
 
+# ── the link: DISCONNECTED when the server is gone ───────────────────────────
+
+@pytest.fixture
+def own_server(tmp_path, monkeypatch):
+    """A server of its own (this test freezes, kills and restarts it), and a way to restart it."""
+    write_short_scenario(tmp_path)
+    env = {"HYDROFDI_STREAMS": "sim:short@4", "HYDROFDI_RECORD": "0"}
+    state = {"server": start_server(tmp_path, env)}
+
+    def restart():
+        port = int(state["server"].url.rsplit(":", 1)[1])
+        monkeypatch.setattr(server_process, "free_port", lambda: port)  # the page reconnects to the same address
+        state["server"] = start_server(tmp_path, env)
+        return state["server"]
+
+    yield state["server"], restart
+    process = state["server"].process
+    if process.poll() is None:
+        os.kill(process.pid, signal.SIGCONT)
+        stop_server(state["server"])
+
+
+def test_banner_says_disconnected_when_the_server_goes_and_recovers(watched_page, own_server):
+    page, watch = watched_page
+    watch.allowed_console.extend(LINK_ERRORS)
+    running, restart = own_server
+    open_live(page, running.url, "short")
+    assert banner_state(page) in ("calibrating", "normal", "fault")
+
+    # Frozen: the socket stays open but nothing comes. Grey DISCONNECTED within 5 s,
+    # with the time of the last sample the page got.
+    os.kill(running.process.pid, signal.SIGSTOP)
+    try:
+        taken = wait_banner(page, "s === 'disconnected'", 5)
+        last_t = page.evaluate("() => window.hydrofdi.live.ring.lastT()")
+        text = page.inner_text("#banner")
+        page.screenshot(path=str(SCREENSHOTS / "live-disconnected.png"))
+    finally:
+        os.kill(running.process.pid, signal.SIGCONT)
+    assert taken < 5
+    assert "DISCONNECTED" in text and f"last sample t = {last_t:.3f} s" in text, text
+    assert "state-disconnected" in page.get_attribute("#banner", "class")
+    grey = page.evaluate("() => getComputedStyle(document.getElementById('banner')).backgroundColor")
+    r, g, b = (int(v) for v in re.findall(r"\d+", grey)[:3])
+    assert max(r, g, b) - min(r, g, b) < 16, grey  # grey, neither green nor red
+
+    # Data flows again: the stream's own state comes back.
+    assert wait_banner(page, "s !== 'disconnected'", 5) < 5
+
+    # Gone: the socket closes. DISCONNECTED again, within 5 s.
+    stop_server(running)
+    assert wait_banner(page, "s === 'disconnected'", 5) < 5
+    assert "connection to the server lost" in page.inner_text("#banner")
+
+    # Back on the same address: the page reconnects and shows the state again.
+    restart()
+    wait_banner(page, "s !== 'disconnected' && s !== 'unknown'", 20)
+    assert banner_state(page) in ("calibrating", "normal", "fault")
+
+
 # ── charts: nothing talks to the internet; the modebar covers no legend ──────
 
 def _modebar_report(page, chart_ids):
