@@ -7,6 +7,10 @@ import { fmtInt, fmtT } from "./util.js";
 
 const Plotly = window.Plotly;
 
+// Off-screen charts are redrawn this often at most (in view: every frame), so a
+// chart below the fold is never blank nor left on another stream's axis.
+const OFFSCREEN_REDRAW_MS = 1000;
+
 // Modebar buttons that send the chart or its data off the machine (Plotly's
 // cloud and Chart Studio), and the ones this page does not use (PNG has its own button).
 const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStudio", "lasso2d", "select2d", "toImage"];
@@ -152,12 +156,15 @@ export class ChartSet {
     this.showPressure = true;
     this.pxPerColumn = opts.pxPerColumn || 2; // one min/max pair per 2 px: sharp enough, half the SVG work
     this.note = null;
+    this.last = null; // the arguments of the last draw, for off-screen charts that wait their turn
+    this.catchUp = null;
     this._build();
   }
 
   _build() {
-    // Charts scrolled out of view are not redrawn (each Plotly.react costs a few ms);
-    // they are brought up to date as soon as they scroll back in.
+    // Charts scrolled out of view are redrawn at most once a second (each
+    // Plotly.react costs a few ms); they are brought up to date as soon as they
+    // scroll back in.
     this.onVisible = null;
     this.observer = "IntersectionObserver" in window ? new IntersectionObserver((entries) => {
       let shown = false;
@@ -302,7 +309,12 @@ export class ChartSet {
     const bands = this._bands(ring, i0, i1, xa, xb);
     const visibleMarkers = markers.filter((m) => m.t_s >= xa && m.t_s <= xb).slice(-40);
     for (const chart of this.charts) {
-      if (chart.card.hidden || (!chart.inView && !all)) continue;
+      if (chart.card.hidden) continue;
+      if (!chart.inView && !all && now - chart.drawnAt < OFFSCREEN_REDRAW_MS) {
+        wait = Math.min(wait, OFFSCREEN_REDRAW_MS - (now - chart.drawnAt));
+        continue;
+      }
+      chart.drawnAt = now;
       const spec = chart.spec;
       const width = chart.div.clientWidth || 800;
       const columns = Math.max(50, Math.round((width - 90) / this.pxPerColumn));
@@ -327,6 +339,31 @@ export class ChartSet {
       } finally {
         this._quiet = false;
       }
+    }
+    // An off-screen chart that waited gets the latest data when its turn comes,
+    // even if nothing else asks for a redraw (a paused view).
+    if (wait < Infinity && !this.catchUp) {
+      this.catchUp = setTimeout(() => {
+        this.catchUp = null;
+        // (Not while the view is hidden: showing it again redraws everything.)
+        if (this.last && this.container.offsetParent !== null) this.draw(this.last.ring, this.last.xa, this.last.xb, this.last.markers);
+      }, wait + 5);
+    }
+  }
+
+  /** Empty every chart (another stream): nothing of the previous one stays, not even its axis. */
+  reset() {
+    clearTimeout(this.catchUp);
+    this.catchUp = null;
+    this.last = null;
+    this._quiet = true;
+    try {
+      for (const c of this.charts) {
+        c.drawnAt = 0;
+        Plotly.react(c.div, this._emptyTraces(c.spec), this._layout(c.spec, null, [], []), c.config);
+      }
+    } finally {
+      this._quiet = false;
     }
   }
 

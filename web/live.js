@@ -18,6 +18,15 @@ const SILENT_MS = 3000;
 const STALE_SOCKET_MS = 15000;
 const RECONNECT_CHECK_MS = 4000; // a server that accepts but never answers must not hold up the retry
 
+/** The events of a `GET .../events` answer or a hello: a list, or `{events: [...]}`. */
+function eventList(x) {
+  if (Array.isArray(x)) return x;
+  if (x && Array.isArray(x.events)) return x.events;
+  return null;
+}
+
+function eventKey(e) { return `${e.type}|${e.sample}|${e.t_s}`; }
+
 function clock(ms) { return new Date(ms).toLocaleTimeString("en-GB", { hour12: false }); }
 
 export class LiveView {
@@ -47,6 +56,7 @@ export class LiveView {
     this.lastFrameAt = null; // performance.now() of the last frame (or of the first hello)
     this.lastSample = null; // {t_s, at: Date.now()} of the last sample received
     this.lastSamples = null; // the state's sample count, to tell a restarted stream
+    this.selectGen = 0;
     this.visible = true;
 
     this.charts = new ChartSet($("#live-charts"), {
@@ -144,20 +154,21 @@ export class LiveView {
     this.streamId = String(id);
     $("#stream-select").value = this.streamId;
     this.stream = this.streams.find((s) => String(s.id) === this.streamId) || null;
-    this.events = []; this.eventKeys.clear();
-    this._renderEvents();
+    const gen = ++this.selectGen;
+    this._clearEvents();
     this.dropped = 0; this._showDropped();
     this.setPaused(false);
     if (this.ring) this.ring.clear();
+    this.charts.reset(); // nothing of the previous stream stays, not even an axis
     this.state = null;
     this.linkLost = false; this.lastFrameAt = null; this.lastSample = null; this.lastSamples = null;
     this.stateBanner = ["unknown", "CONNECTING", `Stream ${this.streamId}…`];
     this._renderBanner();
     try {
       const st = await api("GET", `/api/streams/${encodeURIComponent(this.streamId)}/state`);
-      if (String(id) === this.streamId) this.applyState(st);
+      if (gen === this.selectGen) this.applyState(st);
     } catch (err) { /* the WebSocket hello carries the state too */ }
-    this.connect();
+    if (gen === this.selectGen) this.connect();
   }
 
   // ── WebSocket ─────────────────────────────────────────────────────────
@@ -236,6 +247,7 @@ export class LiveView {
         this.ring.clear();
         this.linkLost = false;
         if (this.lastFrameAt === null) this.lastFrameAt = performance.now();
+        this._helloEvents(msg);
         if (msg.state) this.applyState(msg.state);
         this._streamInfo();
         break;
@@ -379,17 +391,65 @@ export class LiveView {
   }
 
   // ── events ────────────────────────────────────────────────────────────
-  addEvent(e) {
+  _clearEvents() {
+    this.events = [];
+    this.eventKeys.clear();
+    this._renderEvents();
+    this.dirty = true;
+  }
+
+  /**
+   * A hello starts the list afresh: the server's events of this stream (in the
+   * hello, else from GET /api/streams/{id}/events) replace whatever was shown,
+   * so a restarted stream does not keep the old run's events. A server with
+   * neither keeps the list on a reconnect to the same run (the sample count
+   * went on) and clears it when the stream began again.
+   */
+  _helloEvents(msg) {
+    const given = eventList(msg.events);
+    if (given) {
+      this._clearEvents();
+      this.addEvents(given);
+      return;
+    }
+    const samples = msg.state && msg.state.samples;
+    if (!(Number.isFinite(samples) && Number.isFinite(this.lastSamples) && samples >= this.lastSamples)) this._clearEvents();
+    this._loadEvents(true);
+  }
+
+  /** Merge the stream's recent events from the server (absent on older servers: nothing happens). */
+  async _loadEvents(replace = false) {
+    const id = this.streamId, gen = this.selectGen;
+    let answer;
+    try {
+      answer = await api("GET", `/api/streams/${encodeURIComponent(id)}/events`);
+    } catch { return; } // no such endpoint, or the stream went: frames bring the new events
+    const list = eventList(answer);
+    if (!list || gen !== this.selectGen || id !== this.streamId) return;
+    if (replace) {
+      // Keep what frames brought since: the server's list holds them too, or they are newer.
+      const since = this.events;
+      this._clearEvents();
+      this.addEvents(list);
+      this.addEvents(since);
+    } else {
+      this.addEvents(list);
+    }
+  }
+
+  addEvents(list) { for (const e of list) this.addEvent(e, false); this._renderEvents(); }
+
+  addEvent(e, render = true) {
     if (!e || !e.type) return;
-    const key = `${e.type}|${e.sample}|${e.t_s}`;
+    const key = eventKey(e);
     if (this.eventKeys.has(key)) return;
     this.eventKeys.add(key);
     this.events.push(e);
-    while (this.events.length > MAX_EVENTS) {
-      const old = this.events.shift();
-      this.eventKeys.delete(`${old.type}|${old.sample}|${old.t_s}`);
+    if (this.events.length > 1 && this.events[this.events.length - 2].t_s > e.t_s) {
+      this.events.sort((a, b) => a.t_s - b.t_s || a.sample - b.sample);
     }
-    this._renderEvents();
+    while (this.events.length > MAX_EVENTS) this.eventKeys.delete(eventKey(this.events.shift()));
+    if (render) this._renderEvents();
     this.dirty = true;
   }
 
@@ -415,6 +475,12 @@ export class LiveView {
         ? `${detectionLabel(e).replace("fault detected · ", "")}${e.channel ? ` · ${channelName(e.channel)}` : ""}`
         : `cleared · t = ${fmtT(Number(e.t_s))} s · sample ${fmtInt(Number(e.sample))}`;
       li.append(tag, body);
+      if (typeof e.diagnosis === "string" && e.diagnosis) { // the server's words, when it diagnoses
+        const why = document.createElement("span");
+        why.className = "ev-why";
+        why.textContent = e.diagnosis;
+        li.append(why);
+      }
       list.append(li);
     }
     $("#event-count").textContent = this.events.length ? `(${this.events.length}${this.events.length >= MAX_EVENTS ? ", latest" : ""})` : "";

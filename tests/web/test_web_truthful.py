@@ -109,6 +109,98 @@ def test_banner_says_disconnected_when_the_server_goes_and_recovers(watched_page
     assert banner_state(page) in ("calibrating", "normal", "fault")
 
 
+# ── events: a late page lists them; a restart or another stream starts afresh ─
+
+@pytest.fixture
+def early_fault_server(tmp_path):
+    """One fault early (12-15 s), then 100 s healthy, at 5x: by t = 30 s the fault is
+    older than the 10 s history a new viewer gets."""
+    demo = json.loads((ROOT / "recordings" / "scenarios" / "demo.json").read_text())
+    demo.update(name="early", duration_s=120.0, faults=[
+        {"kind": "supply-pressure", "value": 0.7, "onset_s": 12.0, "end_s": 15.0}])
+    (tmp_path / "early.json").write_text(json.dumps(demo))
+    running = start_server(tmp_path, {"HYDROFDI_STREAMS": "sim:early@5", "HYDROFDI_RECORD": "0"})
+    yield running
+    stop_server(running)
+
+
+def test_a_page_opened_after_a_fault_lists_its_events(watched_page, early_fault_server):
+    page, _ = watched_page
+    url = early_fault_server.url
+    deadline = time.monotonic() + 30
+    while True:
+        state = httpx.get(f"{url}/api/streams/early/state").json()
+        if state["state"] == "normal" and state["since_t_s"] is not None and state["last_t_s"] > state["since_t_s"] + 12:
+            break
+        assert time.monotonic() < deadline, state
+        time.sleep(0.3)
+    served = httpx.get(f"{url}/api/streams/early/events")
+    assert served.status_code == 200, served.text
+    open_live(page, url, "early")
+    page.wait_for_selector("#event-list li .tag.det", timeout=3000)
+    assert "last fault cleared at t" in page.inner_text("#banner")
+    events = page.inner_text("#event-list")
+    assert "No events yet." not in events
+    assert "CLEAR" in events and f"t = {state['since_t_s']:.3f} s" in events, events
+
+
+def test_a_restarted_stream_does_not_keep_the_old_runs_events(watched_page, server):
+    page, _ = watched_page
+    open_live(page, server, STREAM)
+    live = "window.hydrofdi.live"
+    page.evaluate(f"() => {live}.disconnect()")  # only the messages below reach the page
+    old = {"type": "fault-detected", "t_s": 500.25, "sample": 500250, "channel": "v",
+           "residual": 0.01, "statistic": 9.0, "threshold": 5.0}
+    page.evaluate(f"(e) => {live}.addEvent(e)", old)
+    assert "500.250" in page.inner_text("#event-list")
+    stream = httpx.get(f"{server}/api/streams").json()[0]
+    state = httpx.get(f"{server}/api/streams/{STREAM}/state").json()
+    # The stream began again (a new hello, fewer samples): the old run's event goes,
+    # whether or not the hello carries the stream's events.
+    for hello in ({"type": "hello", "stream": stream, "state": {**state, "samples": 10}, "events": []},
+                  {"type": "hello", "stream": stream, "state": {**state, "samples": 5}}):
+        page.evaluate(f"(e) => {live}.addEvent(e)", old)
+        page.evaluate(f"(m) => {live}.onMessage(m)", hello)
+        page.wait_for_function("() => !document.getElementById('event-list').innerText.includes('500.250')",
+                               timeout=3000)
+    # A hello with the stream's own events shows exactly those.
+    new = {**old, "t_s": 12.5, "sample": 12500}
+    page.evaluate(f"(m) => {live}.onMessage(m)", {"type": "hello", "stream": stream, "state": state, "events": [new]})
+    text = page.inner_text("#event-list")
+    assert "12.500" in text and "500.250" not in text, text
+
+
+def test_another_stream_starts_with_its_own_events_and_fresh_charts(watched_page, server):
+    """Picking another stream clears the events and every chart, the off-screen ones too."""
+    page, _ = watched_page
+    page.set_viewport_size({"width": 1500, "height": 700})  # the statistic chart is below the fold
+    open_live(page, server, STREAM)
+    # Below the fold and never scrolled to, the statistic chart is drawn all the same.
+    page.wait_for_function("() => document.getElementById('live-statistic').data[0].x.length > 10", timeout=5000)
+    assert page.evaluate("() => document.getElementById('live-statistic').getBoundingClientRect().top") > 700
+    page.evaluate("(e) => window.hydrofdi.live.addEvent(e)",
+                  {"type": "fault-detected", "t_s": 500.25, "sample": 500250, "channel": "v"})
+    other = httpx.post(f"{server}/api/streams", json={"scenario": STREAM, "speed": 2}).json()["id"]
+    try:
+        page.click("#stream-refresh")
+        page.wait_for_function("(id) => [...document.querySelectorAll('#stream-select option')].some(o => o.value === id)",
+                               arg=other, timeout=5000)
+        page.select_option("#stream-select", other)
+        assert "500.250" not in page.inner_text("#event-list")
+        page.wait_for_function("() => window.hydrofdi.live.ring.length > 50", timeout=10000)
+        page.click("#pause-btn")
+        time.sleep(1.6)  # an off-screen chart catches up within a second
+        ranges = page.evaluate("(ids) => ids.map(id => document.getElementById(id).layout.xaxis.range)",
+                               [f"live-{c}" for c in CHARTS])
+        last = page.evaluate("() => window.hydrofdi.live.frozen.lastT()")
+        page.click("#pause-btn")
+        for chart, r in zip(CHARTS, ranges):
+            assert r == pytest.approx(ranges[0], abs=1e-9), (chart, ranges)
+        assert ranges[0][0] <= last <= ranges[0][1] + 1e-9, (ranges[0], last)
+    finally:
+        httpx.delete(f"{server}/api/streams/{other}")
+
+
 # ── charts: nothing talks to the internet; the modebar covers no legend ──────
 
 def _modebar_report(page, chart_ids):
