@@ -7,6 +7,12 @@ import { setFrameKeys } from "./ring.js";
 import { api, channelName, errorText, $ } from "./util.js";
 
 const VIEWS = ["live", "recorded", "scenarios"];
+
+// The sticky banner sits just under the sticky top bar, whose height changes when it wraps.
+const topbar = $(".topbar");
+const keepTopbarHeight = () => document.documentElement.style.setProperty("--topbar-h", `${topbar.offsetHeight}px`);
+keepTopbarHeight();
+if ("ResizeObserver" in window) new ResizeObserver(keepTopbarHeight).observe(topbar);
 const live = new LiveView();
 const recorded = new RecordedView();
 const scenarios = new ScenarioView({

@@ -249,6 +249,26 @@ def test_no_modebar_button_talks_to_the_internet_nor_covers_a_legend(watched_pag
     page.screenshot(path=str(SCREENSHOTS / "live-modebar.png"))
 
 
+# ── the banner stays in sight ────────────────────────────────────────────────
+
+def test_banner_stays_in_sight_when_scrolling(watched_page, server):
+    page, _ = watched_page
+    page.set_viewport_size({"width": 1500, "height": 700})
+    open_live(page, server, STREAM)
+    page.evaluate("() => window.scrollTo(0, document.body.scrollHeight)")
+    time.sleep(0.3)
+    assert page.evaluate("() => window.scrollY") > 300
+    seen = page.evaluate("""() => {
+        const b = document.getElementById('banner').getBoundingClientRect();
+        const top = document.querySelector('.topbar').getBoundingClientRect();
+        const hit = document.elementFromPoint(b.left + b.width / 2, b.top + b.height / 2);
+        return {top: b.top, bottom: b.bottom, bar: top.bottom, onTop: !!hit && !!hit.closest('#banner')};
+    }""")
+    assert seen["bar"] <= seen["top"] <= seen["bar"] + 12 and seen["bottom"] < 700, seen
+    assert seen["onTop"], seen  # nothing (a chart, its modebar) is drawn over it
+    page.screenshot(path=str(SCREENSHOTS / "live-scrolled.png"))
+
+
 # ── numbers: times with 3 decimals, counts grouped one way ───────────────────
 
 SECONDS_RE = re.compile(r"(-?\d+(?:\.\d+)?) s\b")  # every "<number> s": times and durations
