@@ -15,6 +15,12 @@ const OFFSCREEN_REDRAW_MS = 1000;
 // cloud and Chart Studio), and the ones this page does not use (PNG has its own button).
 const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStudio", "lasso2d", "select2d", "toImage"];
 
+// The thesis chart's subtitle: what the sum is on a live stream and in a file analysis.
+export const THESIS_SUB = {
+  live: "Σ (measured − observed velocity) between the dotted lines of eqs. 7.25/7.26 (cf. Figs. 8.7–8.18); live: one 2 s thesis run after another",
+  recorded: "Σ (measured − observed velocity) between the dotted lines of eqs. 7.25/7.26 (cf. Figs. 8.7–8.18); one thesis run over the whole recording",
+};
+
 export const COLORS = {
   measured: "#1f4e9c",
   observed: "#d9480f",
@@ -56,7 +62,7 @@ export const CHART_SPECS = [
   },
   {
     id: "residual_sum", title: "Cumulative residual sum and thresholds",
-    sub: "Σ (measured − observed velocity) between the dotted lines of eqs. 7.25/7.26 (cf. Figs. 8.7–8.18); live: one 2 s thesis run after another",
+    sub: THESIS_SUB.live,
     yTitle: "Σ residual (m/s)", annotate: true,
     traces: [
       { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6 },
@@ -144,7 +150,7 @@ export function detectionLabel(ev) {
 export class ChartSet {
   /**
    * @param container element to fill with chart cards
-   * @param opts {prefix, filename, onUserRange(range|null)}
+   * @param opts {prefix, filename, onUserRange(range|null), subtitles: {chart id: text}}
    */
   constructor(container, opts = {}) {
     this.container = container;
@@ -156,6 +162,7 @@ export class ChartSet {
     this.showPressure = true;
     this.pxPerColumn = opts.pxPerColumn || 2; // one min/max pair per 2 px: sharp enough, half the SVG work
     this.note = null;
+    this.subtitles = opts.subtitles || {};
     this.last = null; // the arguments of the last draw, for off-screen charts that wait their turn
     this.catchUp = null;
     this._build();
@@ -189,7 +196,7 @@ export class ChartSet {
       title.textContent = spec.title;
       const sub = document.createElement("span");
       sub.className = "chart-sub";
-      sub.textContent = spec.sub;
+      sub.textContent = this.subtitles[spec.id] ?? spec.sub;
       const png = document.createElement("button");
       png.type = "button";
       png.className = "btn tiny";

@@ -2,7 +2,7 @@
 // then chart the whole recording with every detection marked.
 
 import { Ring } from "./ring.js";
-import { ChartSet } from "./charts.js";
+import { ChartSet, THESIS_SUB } from "./charts.js";
 import { api, detailOf, errorText, $, channelName, fmtInt, fmtNum, fmtT } from "./util.js";
 
 const POLL_MS = 300;
@@ -19,9 +19,13 @@ export class RecordedView {
     this.pollTimer = null;
     this.xhr = null;
     this.analysisId = null;
+    this.file = null; // the file being uploaded or analysed
+    this.shownFile = null; // the file whose result is shown (kept when a later upload fails)
     this.charts = null; // built on first result (charts need a visible container to size)
     this.visible = false;
     this.residualUnits = {};
+    // The chart columns are the vocabulary's frame keys: no result is drawn before they are known.
+    this.vocabularyLoaded = new Promise((resolve) => { this._vocabularyResolve = resolve; });
     this._wire();
   }
 
@@ -52,6 +56,7 @@ export class RecordedView {
     const detectors = $("#rec-detector");
     for (const name of Object.keys(vocabulary.detectors || {})) detectors.append(new Option(name, name));
     this.residualUnits = vocabulary.residual_units || {};
+    this._vocabularyResolve();
   }
 
   show(visible) {
@@ -63,13 +68,18 @@ export class RecordedView {
     const el = $("#rec-error");
     el.textContent = text;
     el.className = `msg ${error ? "error" : "ok"}`;
+    // A failed upload or analysis leaves the previous result on the page, and says whose it is.
+    const kept = $("#rec-kept");
+    kept.hidden = !(error && text && this.shownFile);
+    kept.textContent = kept.hidden ? "" : `The result below is still the previous one: ${this.shownFile}.`;
   }
 
   upload(file) {
     clearTimeout(this.pollTimer);
     if (this.xhr) this.xhr.abort();
+    this.analysisId = null; // a poll still under way for the previous file is ignored
+    this.file = file.name;
     $("#rec-status").hidden = false;
-    $("#rec-result").hidden = true;
     $("#rec-file").textContent = `${file.name} · ${(file.size / 1048576).toFixed(2)} MiB`;
     this._progress("upload", 0);
     this._progress("analysis", 0);
@@ -124,6 +134,8 @@ export class RecordedView {
     this._status("Analysis done.", false);
     try {
       const traces = await api("GET", `/api/analyses/${encodeURIComponent(id)}/traces?max_points=4000`);
+      await this.vocabularyLoaded;
+      if (id !== this.analysisId) return;
       this.showResult(id, st.result || {}, traces);
     } catch (err) {
       this._status(`Cannot load the chart data: ${errorText(err)}`);
@@ -135,6 +147,7 @@ export class RecordedView {
     if (!this.charts) {
       this.charts = new ChartSet($("#rec-charts"), {
         prefix: "rec", filename: "hydrofdi-recording", onUserRange: (r) => { this.range = r || this.full; this.draw(); },
+        subtitles: { residual_sum: THESIS_SUB.recorded }, // a file analysis runs the thesis test once
       });
     }
     const base = `/api/analyses/${encodeURIComponent(id)}`;
@@ -156,6 +169,8 @@ export class RecordedView {
     this.range = this.full;
     const det = result.detector && result.detector.name;
     if (det) this.charts.setSubtitle("statistic", `detector: ${det}`);
+    this.shownFile = this.file;
+    $("#rec-shown").textContent = this.shownFile ? `Result for ${this.shownFile}` : "";
     requestAnimationFrame(() => { this.charts.resize(); this.draw(); });
   }
 

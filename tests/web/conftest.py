@@ -57,6 +57,23 @@ def server(tmp_path_factory):
     stop_server(running)
 
 
+@pytest.fixture(scope="session")
+def fault_recording(tmp_path_factory):
+    """A recording of Fig. 8.8a (a fault) and the detections `hydrofdi analyze` reports for it."""
+    from hydrofdi.analysis import analyze_file
+    from hydrofdi.io.recording_metadata import save
+    from hydrofdi.model.scenarios import load_scenario_file
+    from hydrofdi.model.simulate import simulate
+
+    sc = load_scenario_file(ROOT / "recordings" / "scenarios" / "fig8.8a.json")
+    result = simulate(sc.params, sc.command, list(sc.faults), sc.duration_s, noise=sc.noise, seed=sc.seed)
+    path = tmp_path_factory.mktemp("rec") / "fig8.8a.mcap"
+    save(result, path, {"scenario": sc.name, "observer_start": sc.observer_start})
+    detections = analyze_file(str(path)).result["detections"]
+    assert detections, "the fault recording should give a detection"
+    return path, detections
+
+
 @pytest.fixture(scope="module")
 def browser():
     """Headless Debian Chromium. Module scope: playwright's sync API keeps an event loop

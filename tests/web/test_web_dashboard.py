@@ -7,7 +7,7 @@ import time
 import httpx
 import pytest
 
-from web_support import ROOT, SCREENSHOTS, STREAM
+from web_support import SCREENSHOTS, STREAM
 
 pytestmark = pytest.mark.browser
 
@@ -205,22 +205,6 @@ def test_scenario_runner_starts_a_live_stream(watched_page, server):
     assert page.is_visible("text=records no chamber pressures")
     page.screenshot(path=str(SCREENSHOTS / "live-no-pressure.png"), full_page=True)
     httpx.delete(f"{server}/api/streams/{stream_id}")
-
-
-@pytest.fixture(scope="module")
-def fault_recording(tmp_path_factory):
-    from hydrofdi.analysis import analyze_file
-    from hydrofdi.model.scenarios import load_scenario_file
-    from hydrofdi.model.simulate import simulate
-    from hydrofdi.io.recording_metadata import save
-
-    sc = load_scenario_file(ROOT / "recordings" / "scenarios" / "fig8.8a.json")
-    result = simulate(sc.params, sc.command, list(sc.faults), sc.duration_s, noise=sc.noise, seed=sc.seed)
-    path = tmp_path_factory.mktemp("rec") / "fig8.8a.mcap"
-    save(result, path, {"scenario": sc.name, "observer_start": sc.observer_start})
-    detections = analyze_file(str(path)).result["detections"]
-    assert detections, "the fault recording should give a detection"
-    return path, detections
 
 
 def test_upload_marks_the_detection_where_analyze_reports_it(watched_page, server, fault_recording):

@@ -307,3 +307,39 @@ def test_scenarios_in_the_servers_natural_order(watched_page, server):
     assert shown.index("fig8.2") < shown.index("fig8.8a") < shown.index("fig8.10a"), shown
     durations = page.evaluate("() => [...document.querySelectorAll('#scn-table tbody tr')].map(r => r.cells[4].innerText)")
     assert all(re.fullmatch(r"\d+\.\d{3} s", d) for d in durations), durations
+
+
+# ── recorded: its own subtitle, and a bad upload keeps the previous result ───
+
+def test_recorded_view_keeps_its_result_after_a_bad_upload(watched_page, server, fault_recording, tmp_path):
+    page, watch = watched_page
+    watch.allowed_console.append("status of 400")
+    path, detections = fault_recording
+    page.goto(f"{server}/#recorded")
+    page.set_input_files("#file-input", str(path))
+    page.wait_for_function("() => document.getElementById('rec-residual_sum')?.data?.[0]?.x?.length > 10",
+                           timeout=30000)
+    sub = page.inner_text("#rec-charts [data-chart=residual_sum] .chart-sub")
+    assert "live" not in sub and "whole recording" in sub, sub
+    assert "live" not in page.inner_text("#rec-charts").lower()
+    check_numbers(page.inner_text("#rec-summary"))  # (the warnings are the server's words)
+    rows = page.evaluate("() => [...document.querySelectorAll('#det-table tbody tr')].map(r => [...r.cells].map(c => c.innerText))")
+    assert rows[0][1] == f"{detections[0]['t_s']:.3f}", rows[0]
+    for row in rows:
+        assert re.fullmatch(r"\d+\.\d{3}", row[1]) and re.fullmatch(GROUPED, row[2]), row
+    samples = page.evaluate("() => [...document.querySelectorAll('#rec-summary div')]"
+                            ".find(d => d.firstChild.textContent === 'samples').lastChild.textContent")
+    assert re.fullmatch(GROUPED, samples), samples
+    check_modebars(page, [f"rec-{c}" for c in ("velocity", "residual_sum", "statistic")])
+
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an MCAP file" * 20)
+    page.set_input_files("#file-input", str(junk))
+    page.wait_for_function("() => document.getElementById('rec-error').classList.contains('error')"
+                           " && document.getElementById('rec-error').textContent.length > 0", timeout=10000)
+    assert page.is_visible("#rec-result")
+    assert page.evaluate("() => document.getElementById('rec-residual_sum').data[0].x.length") > 10
+    kept = page.inner_text("#rec-kept")
+    assert path.name in kept and "previous" in kept, kept
+    assert path.name in page.inner_text("#rec-shown")
+    page.screenshot(path=str(SCREENSHOTS / "recorded-kept.png"), full_page=True)
