@@ -3,7 +3,7 @@
 
 import { Ring } from "./ring.js";
 import { ChartSet, detectionLabel } from "./charts.js";
-import { api, errorText, $, setConn, channelName, fmtInt, fmtNum, fmtT } from "./util.js";
+import { api, errorText, $, setConn, channelName, fmtInt, fmtNum, fmtT, socketUrl } from "./util.js";
 
 const MAX_WINDOW_S = 60;
 const MIN_DRAW_INTERVAL_MS = 80; // ≈ 12 redraws per second at most
@@ -174,9 +174,7 @@ export class LiveView {
   // ── WebSocket ─────────────────────────────────────────────────────────
   connect() {
     if (!this.streamId) return;
-    const proto = location.protocol === "https:" ? "wss:" : "ws:";
-    const url = `${proto}//${location.host}/ws/streams/${encodeURIComponent(this.streamId)}`;
-    const ws = new WebSocket(url);
+    const ws = new WebSocket(socketUrl(`/ws/streams/${encodeURIComponent(this.streamId)}`));
     this.ws = ws;
     ws.onopen = () => {
       if (this.ws !== ws) return;

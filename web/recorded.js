@@ -3,7 +3,7 @@
 
 import { Ring } from "./ring.js";
 import { ChartSet, THESIS_SUB } from "./charts.js";
-import { api, detailOf, errorText, $, channelName, fmtInt, fmtNum, fmtT } from "./util.js";
+import { api, authHeaders, detailOf, errorText, $, channelName, fmtInt, fmtNum, fmtT, withTokenHint } from "./util.js";
 
 const POLL_MS = 300;
 
@@ -92,6 +92,7 @@ export class RecordedView {
     const xhr = new XMLHttpRequest();
     this.xhr = xhr;
     xhr.open("POST", "/api/analyses");
+    for (const [name, value] of Object.entries(authHeaders())) xhr.setRequestHeader(name, value);
     xhr.upload.onprogress = (e) => { if (e.lengthComputable) this._progress("upload", e.loaded / e.total); };
     xhr.onload = () => {
       this.xhr = null;
@@ -104,7 +105,7 @@ export class RecordedView {
         this._status("Analysing…", false);
         this.poll();
       } else {
-        this._status(detailOf(xhr.responseText, xhr.status));
+        this._status(withTokenHint(xhr.status, detailOf(xhr.responseText, xhr.status)));
       }
     };
     xhr.onerror = () => { this.xhr = null; this._status("Upload failed: network error."); };

@@ -30,8 +30,57 @@ export function detailOf(text, status) {
   return `HTTP ${status}`;
 }
 
+// ── API token ───────────────────────────────────────────────────────────
+// A server started with HYDROFDI_API_TOKEN wants it on every write, upload
+// and WebSocket. The page takes it from its own address (`/?token=...`),
+// keeps it in sessionStorage (this tab only) and takes it out of the address
+// bar, so it does not end up in bookmarks or screenshots. No token: nothing
+// is added anywhere.
+const TOKEN_KEY = "hydrofdi.token";
+
+function readToken() {
+  let token = null;
+  try {
+    const url = new URL(location.href);
+    if (url.searchParams.has("token")) {
+      token = url.searchParams.get("token");
+      url.searchParams.delete("token");
+      history.replaceState(history.state, "", url.pathname + url.search + url.hash);
+      if (token) sessionStorage.setItem(TOKEN_KEY, token);
+      else sessionStorage.removeItem(TOKEN_KEY); // `?token=` with nothing forgets it
+    }
+    return token || sessionStorage.getItem(TOKEN_KEY) || null;
+  } catch {
+    return token || null; // storage refused (private mode): this page load only
+  }
+}
+
+const TOKEN = readToken();
+
+/** The API token this page was given, or null. */
+export function apiToken() { return TOKEN; }
+
+/** Headers that carry the token (empty without one). */
+export function authHeaders() { return TOKEN ? { Authorization: `Bearer ${TOKEN}` } : {}; }
+
+/** A WebSocket URL for `path` on this server, with `?token=` when there is one. */
+export function socketUrl(path) {
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const url = `${proto}//${location.host}${path}`;
+  return TOKEN ? `${url}${path.includes("?") ? "&" : "?"}token=${encodeURIComponent(TOKEN)}` : url;
+}
+
+/** The server's words for an error, plus how to give a token when it asked for one. */
+export function withTokenHint(status, detail) {
+  if (status !== 401 && status !== 403) return detail;
+  const hint = TOKEN ? "the token this page was given was refused; open it as /?token=... with the right one"
+    : "this server needs its API token: open the page as /?token=...";
+  return `${detail} (${hint})`;
+}
+
 export async function api(method, path, body, timeoutMs) {
-  const init = { method, headers: {} };
+  const write = method !== "GET" && method !== "HEAD"; // reads need no token
+  const init = { method, headers: write ? { ...authHeaders() } : {} };
   if (timeoutMs) init.signal = AbortSignal.timeout(timeoutMs);
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
@@ -44,7 +93,7 @@ export async function api(method, path, body, timeoutMs) {
     throw new ApiError(0, `network error: ${err.message}`, "");
   }
   const text = await res.text();
-  if (!res.ok) throw new ApiError(res.status, detailOf(text, res.status), text);
+  if (!res.ok) throw new ApiError(res.status, withTokenHint(res.status, detailOf(text, res.status)), text);
   return text ? JSON.parse(text) : null;
 }
 

@@ -343,3 +343,102 @@ def test_recorded_view_keeps_its_result_after_a_bad_upload(watched_page, server,
     assert path.name in kept and "previous" in kept, kept
     assert path.name in page.inner_text("#rec-shown")
     page.screenshot(path=str(SCREENSHOTS / "recorded-kept.png"), full_page=True)
+
+
+# ── the API token: taken from the page's address, sent on writes, uploads, sockets ─
+
+def _capture(page, pattern, status, body):
+    seen = []
+
+    def handle(route):
+        seen.append(route.request.headers)
+        route.fulfill(status=status, content_type="application/json", body=json.dumps(body))
+
+    page.route(pattern, handle)
+    return seen
+
+
+def _writes(page, server, tmp_path):
+    """Apply the detector and upload a file (both answered by the page's own routes); their headers."""
+    state = httpx.get(f"{server}/api/streams/{STREAM}/state").json()
+    puts = _capture(page, "**/api/streams/*/detector", 200, state)
+    posts = _capture(page, "**/api/analyses", 400, {"detail": "captured"})
+    page.click("#detector-form button[type='submit']")
+    page.wait_for_function("() => document.getElementById('detector-msg').textContent.startsWith('Applied')",
+                           timeout=5000)
+    page.click("#tab-recorded")
+    upload = tmp_path / "x.mcap"
+    upload.write_bytes(b"x" * 100)
+    page.set_input_files("#file-input", str(upload))
+    page.wait_for_function("() => document.getElementById('rec-error').textContent === 'captured'", timeout=5000)
+    return puts, posts
+
+
+def _sockets_seen(page, sockets):
+    """The WebSocket URLs the page opened (playwright reports them a little after the fact)."""
+    deadline = time.monotonic() + 5
+    while not sockets and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
+    return list(sockets)
+
+
+def test_a_token_in_the_address_goes_with_every_write_upload_and_socket(watched_page, server, tmp_path):
+    page, watch = watched_page
+    watch.allowed_console.append("status of 400")
+    sockets = []
+    page.on("websocket", lambda ws: sockets.append(ws.url))
+    page.goto(f"{server}/?token=s3cr%20t#live")
+    page.wait_for_function("() => window.hydrofdi && window.hydrofdi.live.ring && window.hydrofdi.live.ring.length > 0",
+                           timeout=20000)
+    assert "token" not in page.url  # out of the address bar (bookmarks, screenshots)
+    assert page.evaluate("() => sessionStorage.getItem('hydrofdi.token')") == "s3cr t"
+    seen = _sockets_seen(page, sockets)
+    assert seen and all("token=s3cr%20t" in u for u in seen), seen
+    puts, posts = _writes(page, server, tmp_path)
+    assert [h.get("authorization") for h in puts] == ["Bearer s3cr t"]
+    assert [h.get("authorization") for h in posts] == ["Bearer s3cr t"]
+    # Kept for this tab: a reload without ?token= still sends it.
+    sockets.clear()
+    page.reload()
+    page.wait_for_function("() => window.hydrofdi && window.hydrofdi.live.ring && window.hydrofdi.live.ring.length > 0",
+                           timeout=20000)
+    seen = _sockets_seen(page, sockets)
+    assert seen and all("token=s3cr%20t" in u for u in seen), seen
+
+
+def test_without_a_token_nothing_is_added(watched_page, server, tmp_path):
+    page, watch = watched_page
+    watch.allowed_console.append("status of 400")
+    sockets = []
+    page.on("websocket", lambda ws: sockets.append(ws.url))
+    open_live(page, server, STREAM)
+    seen = _sockets_seen(page, sockets)
+    assert seen and all("token" not in u for u in seen), seen
+    puts, posts = _writes(page, server, tmp_path)
+    assert [h.get("authorization") for h in puts + posts] == [None, None]
+
+
+@pytest.fixture
+def token_server(tmp_path):
+    """A server that wants the API token on writes (HYDROFDI_API_TOKEN)."""
+    write_short_scenario(tmp_path)
+    running = start_server(tmp_path, {"HYDROFDI_STREAMS": "sim:short@4", "HYDROFDI_RECORD": "0",
+                                      "HYDROFDI_API_TOKEN": "tok-1"})
+    yield running
+    stop_server(running)
+
+
+def test_a_server_with_a_token_takes_the_pages_writes_only_with_it(watched_page, token_server):
+    page, watch = watched_page
+    watch.allowed_console.append("status of 401")
+    url = token_server.url
+    open_live(page, url, "short")  # reads and the viewer socket need no token
+    page.click("#detector-form button[type='submit']")
+    page.wait_for_function("() => document.getElementById('detector-msg').classList.contains('error')", timeout=5000)
+    refused = page.inner_text("#detector-msg")
+    assert "/?token=" in refused, refused  # the page says how to give it
+    page.goto(f"{url}/?token=tok-1#live")
+    page.wait_for_function("() => window.hydrofdi && window.hydrofdi.live.streamId === 'short'", timeout=10000)
+    page.click("#detector-form button[type='submit']")
+    page.wait_for_function("() => document.getElementById('detector-msg').textContent.startsWith('Applied')",
+                           timeout=5000)
