@@ -122,11 +122,11 @@ class ExclusiveMonitor(Monitor):
             self.calls.append("set_detector")
         super().set_detector(name, options)
 
-    def restart_observer(self):
+    def restart_observer(self, from_first_sample=False):
         if self.busy.is_set():
             self.overlaps.append("restart_observer")
         self.calls.append("restart_observer")
-        super().restart_observer()
+        super().restart_observer(from_first_sample)
 
 
 def test_detector_switch_and_observer_restart_never_run_beside_a_threaded_tick() -> None:

@@ -143,3 +143,15 @@ def test_settled_samples_follow_command_jumps_not_smooth_commands():
     assert settled[:1000].all()
     assert (~settled[1000:1300]).all() and settled[1300:2000].all()  # a 5 mV step is a jump
     assert settled[3100:].all()  # a 3 Hz sine, once its usual change is known, is not
+
+
+def test_a_detector_switch_does_not_show_the_old_detectors_threshold(fault_recording):
+    """Hardening issue: a PUT answer showed the old threshold until the new detector judged."""
+    from hydrofdi.io import open_recording
+
+    samples = open_recording(str(fault_recording)).read_all()
+    monitor = Monitor(preset("thesis-sim"), "thesis-sprt")
+    monitor.process({k: v[:1000] for k, v in samples.items()})
+    assert monitor.state()["threshold"] is not None
+    monitor.set_detector("monitor")
+    assert monitor.state()["threshold"] is None and monitor.state()["statistic"] == 0.0

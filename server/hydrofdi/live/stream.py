@@ -247,8 +247,7 @@ class Stream:
 
     # ---------------------------------------------------------------- in the lock
     def _restart_observer(self) -> None:
-        self.monitor.initial_estimate = None  # from now on: start from the first sample
-        self.monitor.restart_observer()
+        self.monitor.restart_observer(from_first_sample=True)
 
     def _set_detector(self, name: str, options: dict | None) -> None:
         self.monitor.set_detector(name, options)

@@ -76,6 +76,10 @@ class FaultState:
             self.last_fired = fired[-1]
         return StateRun(states, events)
 
+    def forget_shown(self) -> None:
+        """Another detector took over: what the old one showed is not held any longer."""
+        self.last_statistic, self.last_threshold, self.last_fired = 0.0, math.nan, ""
+
     def held(self, n: int) -> Detection:
         """What was shown last, held over ``n`` samples nothing judged."""
         return Detection(np.full(n, self.last_statistic), np.full(n, self.last_threshold),

@@ -111,6 +111,7 @@ class Monitor:
         self.thesis_chart = ThesisChart(self.options if not spec.calibrated else thesis_options(self.params),
                                         self.restart_thesis_chart)
         self._stage = None
+        self.fault.forget_shown()
         if not spec.calibrated:
             self.fault.calibrated()
         elif self.calibrations:
@@ -141,9 +142,13 @@ class Monitor:
         for cal in self.calibrations.values():
             cal.source = "recording"
 
-    def restart_observer(self) -> None:
+    def restart_observer(self, from_first_sample: bool = False) -> None:
         """The rig jumped (a looped simulation or replay starting over): restart the
-        observer and pause detection for ``startup_s``; calibration is kept."""
+        observer and pause detection for ``startup_s``; calibration is kept. With
+        ``from_first_sample`` the observer starts from the next sample (as after a gap)
+        instead of ``initial_estimate``, now and at later restarts."""
+        if from_first_sample:
+            self.initial_estimate = None
         if self.generator is None:
             return
         self.generator = self._new_generator()
