@@ -54,5 +54,5 @@ def test_a_noise_free_recording_gets_a_noise_free_prior_and_says_so_once():
 
     result = analyze_file(FIG_8_7).result
     prior = [w for w in result["warnings"] if "simulated healthy run" in w]
-    assert len(prior) == 1 and "noise-free, as the recording is" in prior[0]
+    assert len(prior) == 1 and "noise-free like the recording" in prior[0]
     assert open_recording(FIG_8_7).read_all()["t"].size == result["samples"]

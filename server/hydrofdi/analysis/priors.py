@@ -96,5 +96,5 @@ def prior_samples(params: Params, head: dict[str, np.ndarray], channels: tuple[s
     if noisy.encoder_resolution_m > 0:
         described += f"{', ' if described else ''}encoder count {noisy.encoder_resolution_m:.3g} m"
     sentence = (f"with sensor noise at least the recording's own (measured, SI units: {described})"
-                if described else "noise-free, as the recording is")
+                if described else "noise-free like the recording")
     return reference_samples(noisy, channels, duration_s), sentence

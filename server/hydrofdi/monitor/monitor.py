@@ -313,7 +313,7 @@ class Monitor:
         self._build_stage()
         self.warnings.append(
             f"the recording is shorter than startup_s + calibration_s = {duration_s:g} s, "
-            f"so the detectors were calibrated on a simulated healthy run of {self.params.name} {noise}, "
+            f"so the detectors were calibrated on a simulated healthy run of {self.params.name}, {noise}, "
             "not on this rig (give a healthy recording with --calibration to calibrate properly)")
 
     def _build_stage(self) -> None:
