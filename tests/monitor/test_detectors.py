@@ -4,7 +4,9 @@ import pytest
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import preset
-from hydrofdi.monitor.detectors import DETECTOR_NAMES, DETECTORS, OPTION_RANGES, detector_options
+from hydrofdi.monitor.detectors import (
+    DETECTOR_NAMES, DETECTORS, OPTION_RANGES, detector_defaults, detector_options,
+)
 
 SIM = preset("thesis-sim")
 
@@ -12,6 +14,7 @@ SIM = preset("thesis-sim")
 def test_every_detector_has_defaults_within_its_ranges():
     assert DETECTOR_NAMES == ("monitor", "cusum", "variance-cusum", "sprt", "thesis-sprt")
     for name in DETECTORS:
+        assert detector_defaults(name, SIM) == detector_options(name, None, SIM)  # the defaults design
         for key, value in detector_options(name, None, SIM).items():
             low, high, _ = OPTION_RANGES[key]
             assert low <= value <= high, (name, key)

@@ -12,7 +12,7 @@ from fastapi import APIRouter
 from hydrofdi.model.faults import FAULT_KINDS, PLANT_FAULTS, SENSOR_FAULTS
 from hydrofdi.model.params import PRESETS, preset
 from hydrofdi.model.scenarios import list_scenarios
-from hydrofdi.monitor.detectors import DETECTOR_NAMES, detector_options
+from hydrofdi.monitor.detectors import DETECTOR_NAMES, detector_defaults
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.residuals import RESIDUAL_UNITS
 
@@ -22,7 +22,7 @@ DEFAULTS_PRESET = "thesis-sim"  # the detector defaults shown are this preset's 
 
 def _detectors() -> dict[str, dict]:
     params = preset(DEFAULTS_PRESET)
-    return {name: detector_options(name, None, params) for name in DETECTOR_NAMES}
+    return {name: detector_defaults(name, params) for name in DETECTOR_NAMES}
 
 
 @router.get("/health")

@@ -157,6 +157,11 @@ def detector_spec(name: str) -> DetectorSpec:
     return DETECTORS[name]
 
 
+def detector_defaults(name: str, params: Params) -> dict:
+    """The default options of detector ``name`` (valid by construction: no design is run)."""
+    return detector_spec(name).defaults(params)
+
+
 def detector_options(name: str, options: dict | None, params: Params) -> dict:
     """Validated options of detector ``name``, defaults filled in."""
     spec = detector_spec(name)
