@@ -17,5 +17,6 @@ def test_reproduce_writes_offline_charts_and_the_table(tmp_path):
     assert rows["fig8.7"][5] == "-"  # no fault: the monitor stays silent
     html = (tmp_path / "fig8.8a.html").read_text()
     assert 'src="plotly.min.js"' in html and "cdn.plot.ly" not in html
+    assert '"showSendToCloud": false' in html and '"displaylogo": false' in html  # no cloud button
     assert (tmp_path / "plotly.min.js").stat().st_size > 1_000_000
     assert (tmp_path / "table.md").read_text().startswith("fig | scenario | thesis")

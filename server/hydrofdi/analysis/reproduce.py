@@ -35,6 +35,11 @@ from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.monitor.residuals import ResidualGenerator
 
 
+# Charts open offline on a rig PC: no modebar button that talks to the internet.
+OFFLINE_CHART = {"displaylogo": False, "showSendToCloud": False, "showEditInChartStudio": False,
+                 "showLink": False, "plotlyServerURL": "", "showTips": False}
+
+
 def _first(alarm: np.ndarray) -> int | None:
     hits = np.flatnonzero(alarm)
     return int(hits[0]) if len(hits) else None
@@ -108,7 +113,7 @@ def chart(run: dict, path: Path) -> None:
     fig.update_yaxes(title_text="Σ residual (mm/s)", row=4, col=1)
     fig.update_xaxes(title_text="t (s)", row=4, col=1)
     fig.update_layout(title=f"Fig. {sc.figure}: {html.escape(sc.title)}", height=1100, template="plotly_white")
-    fig.write_html(str(path), include_plotlyjs="directory", full_html=True)
+    fig.write_html(str(path), include_plotlyjs="directory", full_html=True, config=OFFLINE_CHART)
 
 
 def reproduce(out_dir: str, only: list[str] | None = None) -> int:
