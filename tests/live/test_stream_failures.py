@@ -8,7 +8,6 @@ import threading
 import time
 
 import numpy as np
-import orjson
 import pytest
 
 from hydrofdi.errors import ParameterError
@@ -16,6 +15,7 @@ from hydrofdi.live import stream as stream_module
 from hydrofdi.live.stream import MAX_FAILURES_IN_A_ROW, Stream, check_stream_id, stream_id_base
 from hydrofdi.model.params import preset
 from hydrofdi.monitor.monitor import Monitor
+from live_support import ListViewer, batch
 
 PARAMS = preset("thesis-rig")
 
@@ -44,22 +44,6 @@ class SlowMonitor(Monitor):
         return super().process_accepted(kept, counts)
 
 
-class ListViewer:
-    def __init__(self) -> None:
-        self.messages: list[dict] = []
-
-    def offer(self, text: str, droppable: bool = True) -> None:
-        self.messages.append(orjson.loads(text))
-
-    def end(self) -> None:
-        pass
-
-
-def _batch(t0: float, n: int, dt: float = 0.005) -> dict:
-    t = t0 + dt * np.arange(n)
-    return {"t": t.tolist(), "u": [0.1] * n, "x": (0.3 + 1e-4 * np.arange(n)).tolist()}
-
-
 def test_monitor_failure_restarts_the_stream_visibly(caplog: pytest.LogCaptureFixture) -> None:
     built: list[tuple[str, dict | None]] = []
 
@@ -72,11 +56,11 @@ def test_monitor_failure_restarts_the_stream_visibly(caplog: pytest.LogCaptureFi
 
     async def run() -> None:
         await stream.set_detector("cusum", {"shift": 0.5})
-        await stream.accept(_batch(0.0, 20))
+        await stream.accept(batch(0.0, 20))
         await stream.tick()
-        await stream.accept(_batch(1.0, 20))  # the monitor raises on these
+        await stream.accept(batch(1.0, 20))  # the monitor raises on these
         await stream.tick()
-        await stream.accept(_batch(3.0, 20))
+        await stream.accept(batch(3.0, 20))
         await stream.tick()
 
     with caplog.at_level(logging.ERROR, "hydrofdi.live"):
@@ -102,9 +86,9 @@ def test_repeated_failures_stop_the_stream() -> None:
 
     async def run() -> list:
         for k in range(MAX_FAILURES_IN_A_ROW):
-            await stream.accept(_batch(float(k), 10))
+            await stream.accept(batch(float(k), 10))
             await stream.tick()
-        return [await stream.accept(_batch(10.0, 10))]
+        return [await stream.accept(batch(10.0, 10))]
 
     (refused,) = asyncio.run(run())
     assert stream.stopped and stopped == [True]
@@ -120,10 +104,10 @@ def test_accepted_samples_are_bounded() -> None:
         nonlocal n
         outcomes = []
         for k in range(8):  # 2000 samples each; the bound is 10 000 samples
-            outcomes.append(await stream.accept(_batch(k * 10.0, 2000)))
+            outcomes.append(await stream.accept(batch(k * 10.0, 2000)))
         n = stream._pending
         await stream.tick()
-        outcomes.append(await stream.accept(_batch(100.0, 10)))
+        outcomes.append(await stream.accept(batch(100.0, 10)))
         return outcomes
 
     outcomes = asyncio.run(run())
@@ -146,7 +130,7 @@ def test_processing_leaves_the_event_loop_free() -> None:
             lags.append(time.monotonic() - before - 0.01)
         state = stream.state()  # busy: the last state, at once
         state_s = time.monotonic() - start
-        accepted = await stream.accept(_batch(100001.0, 10))  # beside the tick, at once
+        accepted = await stream.accept(batch(100001.0, 10))  # beside the tick, at once
         await tick
         assert state["samples"] == 0, "the last state taken, while the monitor is busy"
         return max(lags), state_s, time.monotonic() - start, accepted.accepted
@@ -160,7 +144,7 @@ def test_processing_leaves_the_event_loop_free() -> None:
 def test_usual_ticks_stay_on_the_loop_and_heavy_ones_do_not(monkeypatch: pytest.MonkeyPatch) -> None:
     """Which ticks go to a worker thread: many samples, a jump in t, or a slow last tick."""
     monkeypatch.setattr(stream_module, "INLINE_MAX_COST_S", 0.05)  # a loaded test machine is slow
-    Monitor(PARAMS).process(_batch(0.0, 10))  # compiled kernels loaded before timing
+    Monitor(PARAMS).process(batch(0.0, 10))  # compiled kernels loaded before timing
     threads: list[str] = []
 
     class Watching(Monitor):
@@ -175,11 +159,11 @@ def test_usual_ticks_stay_on_the_loop_and_heavy_ones_do_not(monkeypatch: pytest.
 
     async def run() -> None:
         for t0, n in ((0.0, 10), (0.05, 10), (0.1, 3000), (17.0, 10)):  # 3000 samples; a 1.9 s jump
-            await stream.accept(_batch(t0, n))
+            await stream.accept(batch(t0, n))
             await stream.tick()
         stream.monitor.delay_s = 0.1
         for t0 in (18.0, 18.05, 18.1):  # the first quick, then each after a slow one
-            await stream.accept(_batch(t0, 10))
+            await stream.accept(batch(t0, 10))
             await stream.tick()
 
     asyncio.run(run())

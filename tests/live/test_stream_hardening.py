@@ -12,7 +12,6 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import orjson
 import pytest
 
 from hydrofdi.config import Settings, StreamSpec
@@ -25,25 +24,10 @@ from hydrofdi.live.sources import SimulationSource, SourceContext
 from hydrofdi.live.stream import EVENTS_KEPT, INLINE_MAX_SAMPLES, Stream
 from hydrofdi.model.params import preset
 from hydrofdi.monitor.monitor import Monitor
+from live_support import ListViewer, batch
 
 REPO = Path(__file__).resolve().parents[2]
 PARAMS = preset("thesis-rig")
-
-
-class ListViewer:
-    def __init__(self) -> None:
-        self.messages: list[dict] = []
-
-    def offer(self, text: str, droppable: bool = True) -> None:
-        self.messages.append(orjson.loads(text))
-
-    def end(self) -> None:
-        pass
-
-
-def _batch(t0: float, n: int, dt: float = 0.005) -> dict:
-    t = t0 + dt * np.arange(n)
-    return {"t": t.tolist(), "u": [0.1] * n, "x": (0.3 + 1e-4 * np.arange(n)).tolist()}
 
 
 class EventfulMonitor(Monitor):
@@ -62,7 +46,7 @@ def test_events_are_kept_bounded_and_sent_in_the_hello() -> None:
         viewer = ListViewer()
         stream.viewers.add(viewer)
         for k in range(EVENTS_KEPT + 50):
-            await stream.accept(_batch(k * 0.05, 10))
+            await stream.accept(batch(k * 0.05, 10))
             await stream.tick()
         return stream, viewer
 
@@ -83,11 +67,11 @@ def test_a_detector_switch_answers_with_the_new_detectors_numbers() -> None:
     async def run() -> tuple[dict, dict, dict]:
         stream = Stream("sw", "test", lambda d, o: Monitor(PARAMS, d, o, calibration_s=1.0))
         for k in range(40):  # 2.5 s at 200 Hz after the first: calibrated, thresholds known
-            await stream.accept(_batch(k * 0.1, 20))
+            await stream.accept(batch(k * 0.1, 20))
             await stream.tick()
         before = stream.state()
         answer = await stream.set_detector("cusum", {"shift": 0.5})
-        await stream.accept(_batch(4.0, 20))
+        await stream.accept(batch(4.0, 20))
         await stream.tick()
         return before, answer, stream.state()
 
@@ -139,7 +123,7 @@ def test_detector_switch_and_observer_restart_never_run_beside_a_threaded_tick()
     async def run() -> None:
         with ThreadPoolExecutor(4) as pool:
             stream = Stream("x", "test", make, executor=pool)
-            await stream.accept(_batch(0.0, INLINE_MAX_SAMPLES + 500))  # heavy: to a worker thread
+            await stream.accept(batch(0.0, INLINE_MAX_SAMPLES + 500))  # heavy: to a worker thread
             tick = asyncio.ensure_future(stream.tick())
             while not monitors[0].busy.is_set():
                 await asyncio.sleep(0.005)
@@ -212,7 +196,7 @@ def test_idle_ingest_streams_are_removed_and_limits_hold(tmp_path: Path, monkeyp
             with pytest.raises(ParameterError, match="<= 100"):
                 await manager.add_simulation("seam", 150.0)
             for _ in range(8):
-                await busy.accept(_batch(time.monotonic(), 1))
+                await busy.accept(batch(time.monotonic(), 1))
                 await asyncio.sleep(0.1)
             assert quiet.stopped and "HYDROFDI_INGEST_IDLE_S" in quiet.error
             assert set(manager.streams) == {"busy", sim.id}, "the quiet one went, the busy one and the sim stay"
