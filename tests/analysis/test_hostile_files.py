@@ -71,3 +71,15 @@ def test_text_output_says_when_a_fault_cleared(tmp_path):
     lines = proc.stdout.splitlines()
     fault = next(i for i, line in enumerate(lines) if line.startswith("FAULT at t = 1"))
     assert any(line.strip().startswith("cleared at t = ") for line in lines[fault + 1:])
+
+
+def test_negative_times_analyse_and_write_results(tmp_path, raw_writer):
+    """The server job failed where the CLI did not: results.mcap could not hold t < 0."""
+    messages = [("/rig/sample", 10**9 + i * 10**6, {"t": -0.1 + i * 1e-3, "u": 0.1, "x": 0.3})
+                for i in range(300)]
+    path = raw_writer(tmp_path / "negative.mcap", messages,
+                      metadata={"preset": "thesis-sim", "sample_rate_hz": "1000"})
+    out = tmp_path / "results.mcap"
+    proc = cli("analyze", str(path), "--json", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["samples"] == 300 and out.stat().st_size > 0

@@ -53,6 +53,14 @@ def _topics(traces: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
     }
 
 
+def _start_time_ns(traces: dict[str, np.ndarray]) -> int:
+    """A log-time base that keeps every log time >= 0, so a recording whose t starts
+    below 0 writes its results too (MCAP log times are unsigned)."""
+    t = traces.get("t")
+    first = float(t[0]) if t is not None and len(t) else 0.0
+    return int(np.ceil(-first * 1e9)) if first < 0 else 0
+
+
 def write_results_mcap(analysis, path: str | Path) -> None:
     """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``) as /fdi topics."""
     result, traces = analysis.result, analysis.traces
@@ -60,7 +68,7 @@ def write_results_mcap(analysis, path: str | Path) -> None:
             "generator": "hydrofdi analyze", "source": str(result.get("file", "")),
             "detector": result["detector"]["name"]}
     topics = _topics(traces) if traces else {}
-    with RecordingWriter(path, meta) as writer:
+    with RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces)) as writer:
         ids = {topic: writer.add_topic(topic, f"hydrofdi.fdi.{topic.rsplit('/', 1)[-1]}",
                                        _schema(topic, list(cols))) for topic, cols in topics.items()}
         n = len(traces.get("t", ()))
