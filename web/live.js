@@ -404,6 +404,7 @@ export class LiveView {
    * went on) and clears it when the stream began again.
    */
   _helloEvents(msg) {
+    this.helloGen = (this.helloGen || 0) + 1; // a list fetched for an older hello must not win
     const given = eventList(msg.events);
     if (given) {
       this._clearEvents();
@@ -417,13 +418,13 @@ export class LiveView {
 
   /** Merge the stream's recent events from the server (absent on older servers: nothing happens). */
   async _loadEvents(replace = false) {
-    const id = this.streamId, gen = this.selectGen;
+    const id = this.streamId, gen = this.selectGen, hello = this.helloGen;
     let answer;
     try {
       answer = await api("GET", `/api/streams/${encodeURIComponent(id)}/events`);
     } catch { return; } // no such endpoint, or the stream went: frames bring the new events
     const list = eventList(answer);
-    if (!list || gen !== this.selectGen || id !== this.streamId) return;
+    if (!list || gen !== this.selectGen || id !== this.streamId || hello !== this.helloGen) return;
     if (replace) {
       // Keep what frames brought since: the server's list holds them too, or they are newer.
       const since = this.events;
