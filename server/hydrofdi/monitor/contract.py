@@ -118,13 +118,11 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
     bad &= keep
     counts["nan"] = int(bad.sum())
     keep &= ~bad
-    if limits is not None:
-        beyond = np.zeros(n, bool)
-        for name in present:
-            if name in arrays and name in limits.bound:
-                with np.errstate(invalid="ignore"):
-                    beyond |= np.abs(arrays[name]) > limits.bound[name]
-        beyond &= keep
+    limited = [name for name in present if name in arrays and name in limits.bound] if limits else []
+    if limited:
+        bounds = np.array([limits.bound[name] for name in limited])
+        beyond = (np.abs(np.vstack([arrays[name] for name in limited])) > bounds[:, None]).any(axis=0)
+        beyond &= keep  # NaN compares False, silently
         counts["out_of_range"] = int(beyond.sum())
         keep &= ~beyond
     if keep.any():
