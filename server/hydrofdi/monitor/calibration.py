@@ -119,14 +119,13 @@ def fit_channels(data: dict[str, np.ndarray], names: list[str], sample_rate_hz: 
     return ChannelFit(calibrations, healthy, gate, fraction)
 
 
-def as_prior(calibrations: dict[str, ChannelCalibration],
+def as_prior(fitted: dict[str, ChannelCalibration],
              healthy: Healthy) -> tuple[dict[str, ChannelCalibration], Healthy]:
     """A calibration on a reference run, made a prior: no learned offsets (zero baselines),
     and healthy residuals with the reference run's own offsets taken out."""
-    fitted = calibrations
     calibrations = {name: ChannelCalibration(c.name, c.baseline.zero(), c.calibration, "prior",
                                              c.warnings) for name, c in fitted.items()}
-    healthy = dict(healthy)
+    detrended = dict(healthy)
     for name, cal in fitted.items():
-        healthy[name] = healthy[name] - cal.baseline.predict(healthy["velocity"])
-    return calibrations, healthy
+        detrended[name] = healthy[name] - cal.baseline.predict(healthy["velocity"])
+    return calibrations, detrended
