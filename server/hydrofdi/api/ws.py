@@ -36,7 +36,7 @@ from hydrofdi.api.access import RAW_SEND
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.limits import LimitReached
 from hydrofdi.live.manager import StreamManager
-from hydrofdi.model.params import PRESETS
+from hydrofdi.live.sources.ingest import decode_payload, hello_problem
 from hydrofdi.monitor.contract import DROP_REASONS
 
 STALL_S = 5.0  # a send stuck (or a queue full) this long closes the client (history: ~3 MB at 1 kHz)
@@ -231,7 +231,7 @@ async def ingest_socket(websocket: WebSocket, stream_id: str) -> None:
                 continue
             try:
                 if data.get("type") == "hello":
-                    problem = _hello_problem(data)
+                    problem = hello_problem(data)
                     if problem:
                         await _send(websocket, _error(problem))
                         continue
@@ -261,24 +261,8 @@ async def ingest_socket(websocket: WebSocket, stream_id: str) -> None:
 
 
 def _decode(message: dict) -> dict | str:
-    """The JSON object of a message, or why it is not one."""
-    try:
-        data = orjson.loads(message.get("text") or message.get("bytes") or b"")
-    except orjson.JSONDecodeError as error:
-        return f"not JSON: {error}"
-    if not isinstance(data, dict):
-        return "send a JSON object: a sample, a batch or a hello"
-    return data
-
-
-def _hello_problem(hello: dict) -> str | None:
-    """Why a hello is malformed (answered, the socket kept open), or None."""
-    name, rate = hello.get("preset"), hello.get("sample_rate_hz")
-    if name is not None and not isinstance(name, str):
-        return f"preset={name!r} is not allowed: a preset name, one of {', '.join(PRESETS)}"
-    if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float))):
-        return f"sample_rate_hz={rate!r} is not allowed: a number of Hz"
-    return None
+    """The JSON object of a message, or why it is not one (the rule MQTT shares)."""
+    return decode_payload(message.get("text") or message.get("bytes") or b"")
 
 
 def _error(detail: str) -> str:

@@ -16,6 +16,8 @@ from __future__ import annotations
 import asyncio
 from typing import TYPE_CHECKING
 
+import orjson
+
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.sources.base import SourceInfo
 from hydrofdi.live.sources.pacing import TICK_S
@@ -26,6 +28,30 @@ if TYPE_CHECKING:
 
 LABEL = "ingest"
 DEFAULT_PRESET = "thesis-sim"
+
+
+def decode_payload(data: str | bytes) -> dict | str:
+    """The JSON object of one message (a sample, a batch or a hello), or why it is not one.
+
+    The WebSocket ingest and MQTT read their payloads with this one rule.
+    """
+    try:
+        value = orjson.loads(data or b"")
+    except orjson.JSONDecodeError as error:
+        return f"not JSON: {error}"
+    if not isinstance(value, dict):
+        return "send a JSON object: a sample, a batch or a hello"
+    return value
+
+
+def hello_problem(hello: dict) -> str | None:
+    """Why a hello is malformed (the sender is told, the connection kept), or None."""
+    name, rate = hello.get("preset"), hello.get("sample_rate_hz")
+    if name is not None and not isinstance(name, str):
+        return f"preset={name!r} is not allowed: a preset name, one of {', '.join(PRESETS)}"
+    if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float))):
+        return f"sample_rate_hz={rate!r} is not allowed: a number of Hz"
+    return None
 
 
 def check_preset(value: object) -> str:
