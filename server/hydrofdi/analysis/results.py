@@ -1,6 +1,7 @@
 """Analysis results as files: MCAP ``/fdi/...`` topics (Foxglove) and CSV.
 
-MCAP topics (JSON, one JSON Schema each, log time = recording start + t):
+MCAP topics (JSON, one JSON Schema each from :mod:`hydrofdi.monitor.topics`,
+log time = recording start + t):
 
 ``/fdi/observer``     ``{t, v, p_a, p_b, x_sp}`` observed state (s, m/s, Pa, Pa, m)
 ``/fdi/residual``     ``{t, v, p_a, p_b, p_s, xv}`` residuals, measured − observed
@@ -23,21 +24,11 @@ import numpy as np
 
 from hydrofdi.io import RecordingWriter
 from hydrofdi.monitor.frame import FRAME_KEYS
-from hydrofdi.monitor.residuals import RESIDUAL_UNITS
+from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
 
 _SLICE = 8192
-_UNITS = {**RESIDUAL_UNITS, "t": "s", "x_sp": "m", "sum": FRAME_KEYS["residual_sum"],
-          "lower": FRAME_KEYS["line_lower"], "upper": FRAME_KEYS["line_upper"],
-          "statistic": FRAME_KEYS["statistic"], "threshold": FRAME_KEYS["threshold"], "alarm": "1 = alarm"}
 # CSV columns: the frame's per-sample keys a file analysis keeps, then its residuals and state.
 _CSV_KEYS = [k for k in FRAME_KEYS if k not in ("alarm", "thesis_restart", "channel", "decision")]
-
-
-def _schema(title: str, names: list[str]) -> dict:
-    return {"title": title, "type": "object",
-            "description": "; ".join(f"{n}: {_UNITS.get(n, '')}" for n in names),
-            "properties": {n: {"type": ["number", "null"], "description": _UNITS.get(n, "")}
-                           for n in names}}
 
 
 def _topics(traces: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
@@ -69,17 +60,13 @@ def write_results_mcap(analysis, path: str | Path) -> None:
             "detector": result["detector"]["name"]}
     topics = _topics(traces) if traces else {}
     with RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces)) as writer:
-        ids = {topic: writer.add_topic(topic, f"hydrofdi.fdi.{topic.rsplit('/', 1)[-1]}",
-                                       _schema(topic, list(cols))) for topic, cols in topics.items()}
+        ids = {topic: writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(cols)))
+               for topic, cols in topics.items()}
         n = len(traces.get("t", ()))
         for lo in range(0, n, _SLICE):
             for topic, cols in topics.items():
                 writer.write_rows(ids[topic], {k: v[lo:lo + _SLICE] for k, v in cols.items()})
-        names = ["t", "sample", "channel", "residual", "statistic", "threshold"]
-        detection = writer.add_topic("/fdi/detection", "hydrofdi.fdi.detection", {
-            "title": "/fdi/detection", "type": "object",
-            "description": "one message per detected fault episode",
-            "properties": {k: {"type": "string" if k == "channel" else "number"} for k in names}})
+        detection = writer.add_topic(DETECTION_TOPIC, schema_name(DETECTION_TOPIC), DETECTION_SCHEMA)
         for d in result["detections"]:
             writer.write_message(detection, d["t_s"], {"t": d["t_s"], "sample": d["sample"],
                                                        "channel": d["channel"], "residual": d["residual"],
