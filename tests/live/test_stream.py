@@ -45,7 +45,7 @@ class ListRecorder:
         self.batches: list[dict[str, np.ndarray]] = []
         self.closed = False
 
-    def write(self, samples):
+    def write(self, samples, frame=None):
         self.batches.append({k: v.copy() for k, v in samples.items()})
 
     def close(self):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 from hydrofdi.config import MAX_SPEED, Settings, StreamSpec
@@ -47,6 +48,7 @@ class StreamManager:
         self._context = SourceContext()
         self._executor = ThreadPoolExecutor(MONITOR_THREADS, thread_name_prefix="hydrofdi-monitor")
         self._sweeper: asyncio.Task | None = None
+        self.on_new_stream: list[Callable[[Stream], None]] = []  # integrations: attach their listeners
 
     async def start(self, specs: tuple[StreamSpec, ...]) -> None:
         """Recover left-over recordings, start the configured streams (one that cannot start
@@ -195,6 +197,8 @@ class StreamManager:
             recorder = Recorder.in_folder(self.settings.data_dir / "live", stream_id, info.params, info.label)
         stream = Stream(stream_id, info.label, make_monitor, recorder, executor=self._executor)
         self.streams[stream_id] = stream
+        for hook in self.on_new_stream:
+            hook(stream)
         return stream
 
     async def _run(self, source: Source, stream: Stream) -> None:

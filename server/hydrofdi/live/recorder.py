@@ -1,9 +1,17 @@
-"""Recording a live stream: its accepted samples to MCAP, in small chunks.
+"""Recording a live stream: its accepted samples and their results to MCAP, in small chunks.
 
 ``HYDROFDI_RECORD=1`` gives every stream one file in ``DATA_DIR/live/``,
 named ``<stream id>-<start time>.mcap``. Chunks of :data:`RECORD_CHUNK_BYTES`
 keep what a crash can lose to about a second at 1 kHz. The file is opened at
 the first samples (their fields are the file's fields).
+
+Beside ``/rig/sample`` it holds the monitor's results of the same samples:
+``/fdi/observer``, ``/fdi/residual``, ``/fdi/thesis_sprt``, ``/fdi/detector``
+and ``/fdi/detection`` (schemas: :mod:`hydrofdi.monitor.topics`, as in
+``results.mcap``). ``log_time`` is wall-clock ns since the Unix epoch (rig-data.md):
+the first sample's log time is when it was recorded, later ones follow by
+their ``t`` (which stays the stream's own time), so Foxglove places the file
+at the hour it was recorded.
 """
 
 from __future__ import annotations
@@ -15,18 +23,28 @@ import numpy as np
 
 from hydrofdi.io import RecordingWriter
 from hydrofdi.model.params import Params
+from hydrofdi.monitor.topics import (
+    DETECTION_SCHEMA,
+    DETECTION_TOPIC,
+    FRAME_TOPICS,
+    detection_message,
+    frame_columns,
+    schema_name,
+    topic_schema,
+)
 
 RECORD_CHUNK_BYTES = 64 * 1024  # a crash loses at most one chunk, about 1 s at 1 kHz
 
 
 class Recorder:
-    """Writes a stream's accepted samples to ``path`` (metadata: preset, rate, source label)."""
+    """Writes a stream's accepted samples and results to ``path`` (metadata: preset, rate, source label)."""
 
     def __init__(self, path: str, params: Params, source: str) -> None:
         self.path = path
         self._meta = {"preset": params.name, "sample_rate_hz": str(params.sample_rate_hz),
                       "source": source}
         self._writer: RecordingWriter | None = None
+        self._topics: dict[str, int] = {}  # result topic -> channel id
 
     @classmethod
     def in_folder(cls, folder: Path, stream_id: str, params: Params, source: str) -> Recorder:
@@ -35,11 +53,26 @@ class Recorder:
         stamp = time.strftime("%Y%m%dT%H%M%S")
         return cls(str(folder / f"{stream_id}-{stamp}.mcap"), params, source)
 
-    def write(self, samples: dict[str, np.ndarray]) -> None:
+    def write(self, samples: dict[str, np.ndarray], frame: dict | None = None) -> None:
+        """Write accepted ``samples`` and, when given, the ``frame`` the monitor made of them
+        (``Frame.to_json``): its result topics and a detection per ``fault-detected`` event."""
         if self._writer is None:
+            start_ns = time.time_ns() - round(float(samples["t"][0]) * 1e9)
             self._writer = RecordingWriter(self.path, self._meta, chunk_size=RECORD_CHUNK_BYTES,
-                                           fields=list(samples))
+                                           fields=list(samples), start_time_ns=max(start_ns, 0))
+            self._topics = {topic: self._writer.add_topic(topic, schema_name(topic),
+                                                          topic_schema(topic, ["t", *fields]))
+                            for topic, fields in FRAME_TOPICS.items()}
+            self._topics[DETECTION_TOPIC] = self._writer.add_topic(
+                DETECTION_TOPIC, schema_name(DETECTION_TOPIC), DETECTION_SCHEMA)
         self._writer.write_batch(samples)
+        if frame is None or not frame["t"]:
+            return
+        for topic, columns in frame_columns(frame):
+            self._writer.write_rows(self._topics[topic], columns)
+        for event in frame["events"]:
+            if event["type"] == "fault-detected":
+                self._writer.write_message(self._topics[DETECTION_TOPIC], event["t_s"], detection_message(event))
 
     def close(self) -> None:
         if self._writer is not None:

@@ -113,6 +113,7 @@ class _Tick:
     frame: dict | None = None
     body: bytes = b""
     error: str | None = None
+    samples: dict[str, np.ndarray] | None = None  # the accepted samples the frame was made of
 
 
 class Stream:
@@ -137,6 +138,10 @@ class Stream:
         self.error: str | None = None  # the last failure, for the state and the page
         self.stopped = False
         self.on_stop: Callable[[], None] | None = None  # set by the manager: ends the source
+        # Integrations (MQTT, Foxglove, metrics): called on the event loop with every published
+        # frame (a dict as the viewers get it, events included) and the accepted samples it was
+        # made of; with (None, None) once the stream closed.
+        self.listeners: list[Callable[[Stream, dict | None, dict | None], None]] = []
         self._make_monitor = make_monitor
         self._executor = executor
         self._lock = threading.Lock()  # one processing call at a time
@@ -242,6 +247,7 @@ class Stream:
         for viewer in list(self.viewers):
             viewer.end()
         self.viewers.clear()
+        self._tell_listeners(None, None)
         if self.recorder is not None:
             await self._offload(self._close_recorder)
 
@@ -307,9 +313,9 @@ class Stream:
         if message is not None:
             self._new_detector = False
         if message is not None and self.recorder is not None:
-            self._record(self.recorder, kept)
+            self._record(self.recorder, kept, message)
         self._state = self.monitor.state()
-        return _Tick(message, body)
+        return _Tick(message, body, samples=kept)
 
     def _failed(self, error: Exception, t: np.ndarray) -> _Tick:
         where = f"{len(t)} samples, t = {t[0]:.6g} to {t[-1]:.6g} s"
@@ -335,9 +341,9 @@ class Stream:
         self._state = self.monitor.state()
         return _Tick(error=self.error)
 
-    def _record(self, recorder: Recorder, kept: dict[str, np.ndarray]) -> None:
+    def _record(self, recorder: Recorder, kept: dict[str, np.ndarray], frame: dict) -> None:
         try:
-            recorder.write(kept)
+            recorder.write(kept, frame)
         except (HydroFDIError, OSError, ValueError) as error:
             log.error("stream %s: recording to %s stopped: %s", self.id, recorder.path, error)
             self.recorder = None
@@ -369,6 +375,14 @@ class Stream:
             viewer.offer(message)
             for event in events:
                 viewer.offer(event, droppable=False)
+        self._tell_listeners(outcome.frame, outcome.samples)
+
+    def _tell_listeners(self, frame: dict | None, samples: dict | None) -> None:
+        for listener in list(self.listeners):
+            try:
+                listener(self, frame, samples)
+            except Exception as error:  # noqa: BLE001 - an integration must not break the stream
+                log.error("stream %s: a frame listener failed", self.id, exc_info=error)
 
     async def _call(self, fn: Callable[..., T], *args: Any) -> T:
         """``fn(*args)`` holding the lock: at once when free, else in a worker thread."""
