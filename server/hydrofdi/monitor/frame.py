@@ -20,7 +20,9 @@ FRAME_KEYS: dict[str, str] = {
     "p_a_measured": "Pa", "p_a_observed": "Pa",
     "p_b_measured": "Pa", "p_b_observed": "Pa",
     "residual": "m/s",  # measured − observed velocity: the thesis's residual
-    "residual_sum": "m/s (summed)", "line_lower": "m/s (summed)", "line_upper": "m/s (summed)",
+    # The thesis test's input as monitor/thesis_chart.py's THESIS_RESIDUAL reads it: |residual| in cm/s.
+    "residual_sum": "cm/s (summed |residual|)", "line_lower": "cm/s (summed |residual|)",
+    "line_upper": "cm/s (summed |residual|)",
     "thesis_restart": "true where the thesis test began a new run",
     "statistic": "detector units", "threshold": "detector units",
     "alarm": "true where the detector alarmed",
