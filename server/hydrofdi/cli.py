@@ -139,7 +139,7 @@ def _recover(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from hydrofdi.analysis.reproduce import reproduce
 
-    return reproduce(args.out_dir, only=args.only)
+    return reproduce(args.out_dir, only=args.only, as_json=args.json)
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -219,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="run every thesis scenario, write Fig. 8.x charts")
     rep.add_argument("--out-dir", default="reproduction")
     rep.add_argument("--only", action="append", help="scenario name (repeatable)")
+    rep.add_argument("--json", action="store_true",
+                     help="print {reading, rows} as JSON instead of the table (also written to table.json)")
     rep.set_defaults(func=_reproduce)
 
     srv = sub.add_parser("serve", help="start the web server (built-in simulated rig by default)")
