@@ -190,12 +190,16 @@ class StreamManager:
                 stream_id = f"{base}-{n}"
 
         def make_monitor(detector: str, options: dict | None) -> Monitor:
-            return Monitor(info.params, detector, options, initial_estimate=info.initial_estimate)
+            monitor = Monitor(info.params, detector, options, initial_estimate=info.initial_estimate)
+            if info.healthy is not None:  # a thesis scenario: its healthy twin (sources/simulation.py)
+                monitor.calibrate_from(info.healthy)
+            return monitor
 
         recorder = None
         if self.settings.record:
             recorder = Recorder.in_folder(self.settings.data_dir / "live", stream_id, info.params, info.label)
         stream = Stream(stream_id, info.label, make_monitor, recorder, executor=self._executor)
+        stream.calibration_note = info.calibration_note
         self.streams[stream_id] = stream
         for hook in self.on_new_stream:
             hook(stream)

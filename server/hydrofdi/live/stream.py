@@ -54,9 +54,10 @@ import numpy as np
 import orjson
 
 from hydrofdi.errors import HydroFDIError, ParameterError
-from hydrofdi.live.frames import History, empty_frame
+from hydrofdi.live.frames import History, empty_frame, encode
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.monitor.contract import DROP_REASONS, FIELDS
+from hydrofdi.monitor.frame import Frame
 from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
@@ -108,12 +109,18 @@ class Accepted:
 
 @dataclass(frozen=True)
 class _Tick:
-    """A tick's outcome, built in the worker and published on the event loop."""
+    """A tick's outcome, built in the worker and published on the event loop: the monitor's
+    frame and its JSON ``body`` (:func:`hydrofdi.live.frames.encode`)."""
 
-    frame: dict | None = None
+    frame: Frame | None = None
     body: bytes = b""
     error: str | None = None
     samples: dict[str, np.ndarray] | None = None  # the accepted samples the frame was made of
+
+    def message(self) -> dict:
+        """The frame as ``Frame.to_json`` makes it (the body read back): only for the few
+        who need a dict (recorder, listeners); the viewers get the body."""
+        return orjson.loads(self.body)
 
 
 class Stream:
@@ -136,6 +143,7 @@ class Stream:
         self.history = History(history_s, max_samples=int(2 * history_s * self.params.sample_rate_hz))
         self.viewers: set[Viewer] = set()
         self.error: str | None = None  # the last failure, for the state and the page
+        self.calibration_note = ""  # what the banner says about the calibration (set by the manager)
         self.stopped = False
         self.on_stop: Callable[[], None] | None = None  # set by the manager: ends the source
         # Integrations (MQTT, Foxglove, metrics): called on the event loop with every published
@@ -166,7 +174,7 @@ class Stream:
                 self._state = self.monitor.state()
             finally:
                 self._lock.release()
-        state = {**self._state, "error": self.error}
+        state = {**self._state, "error": self.error, "calibration_note": self.calibration_note}
         if self._new_detector:
             state["statistic"] = state["threshold"] = None
         if self.stopped:
@@ -277,14 +285,9 @@ class Stream:
         if not parts or self._last_cost_s > INLINE_MAX_COST_S or self._pending > INLINE_MAX_SAMPLES:
             return not parts
         rate = self.params.sample_rate_hz
-        previous = self._processed_t
-        for kept, _ in parts:
-            t = kept["t"]
-            steps = np.diff(t) if previous == -np.inf else np.diff(t, prepend=previous)
-            if len(steps) and steps.max() > max(INLINE_MAX_JUMP_S, 4.0 / rate):
-                return False
-            previous = t[-1]
-        return True
+        t = np.concatenate([kept["t"] for kept, _ in parts]) if len(parts) > 1 else parts[0][0]["t"]
+        steps = np.diff(t) if self._processed_t == -np.inf else np.diff(t, prepend=self._processed_t)
+        return not (len(steps) and steps.max() > max(INLINE_MAX_JUMP_S, 4.0 / rate))
 
     def _process(self) -> _Tick:
         start = time.perf_counter()
@@ -302,20 +305,21 @@ class Stream:
         kept = {k: np.concatenate([p[k] for p, _ in parts]) for k in parts[0][0]}
         counts = {reason: sum(c.get(reason, 0) for _, c in parts) for reason in DROP_REASONS}
         try:
-            frame = self.monitor.process_accepted(kept, counts)
-            message = frame.to_json() if len(frame) else None
-            for event in message["events"] if message is not None else ():
+            frame: Frame | None = self.monitor.process_accepted(kept, counts)
+            if not len(frame):
+                frame = None
+            for event in frame.events if frame is not None else ():
                 event.setdefault("diagnosis", None)
-            body = orjson.dumps(message) if message is not None else b""
+            tick = _Tick(frame, encode(frame), samples=kept) if frame is not None else _Tick()
         except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
             return self._failed(error, kept["t"])
         self._failures = 0
-        if message is not None:
+        if frame is not None:
             self._new_detector = False
-        if message is not None and self.recorder is not None:
-            self._record(self.recorder, kept, message)
+        if frame is not None and self.recorder is not None:
+            self._record(self.recorder, kept, tick.message())
         self._state = self.monitor.state()
-        return _Tick(message, body, samples=kept)
+        return tick
 
     def _failed(self, error: Exception, t: np.ndarray) -> _Tick:
         where = f"{len(t)} samples, t = {t[0]:.6g} to {t[-1]:.6g} s"
@@ -366,16 +370,18 @@ class Stream:
             return
         if outcome.frame is None:
             return
-        self.history.add(outcome.frame, outcome.body)
-        self._events.extend(outcome.frame["events"])
+        frame_events = outcome.frame.events
+        self.history.add({"t": outcome.frame.t_s}, outcome.body)
+        self._events.extend(frame_events)
         state = orjson.dumps(self.state())
         message = (b'{"type":"frame","state":' + state + b"," + outcome.body[1:]).decode()
-        events = [_text({"type": "event", "event": e}) for e in outcome.frame["events"]]
+        events = [_text({"type": "event", "event": e}) for e in frame_events]
         for viewer in list(self.viewers):
             viewer.offer(message)
             for event in events:
                 viewer.offer(event, droppable=False)
-        self._tell_listeners(outcome.frame, outcome.samples)
+        if self.listeners:
+            self._tell_listeners(outcome.message(), outcome.samples)
 
     def _tell_listeners(self, frame: dict | None, samples: dict | None) -> None:
         for listener in list(self.listeners):

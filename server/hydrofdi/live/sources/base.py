@@ -38,7 +38,10 @@ class SourceInfo:
     adds ``-2``, ``-3``, ... when taken); ``label``: what ``GET /api/streams``
     calls the source (``simulator:demo``, ``replay:run.mcap``, ``ingest``);
     ``params``: the rig's model; ``initial_estimate``: the observer's start
-    ``z(0) = [v (m/s), p_a (Pa), p_b (Pa), x_sp (m)]``, ``None`` for the first sample.
+    ``z(0) = [v (m/s), p_a (Pa), p_b (Pa), x_sp (m)]``, ``None`` for the first sample;
+    ``healthy``: samples of a healthy run to calibrate on (``Monitor.calibrate_from``),
+    ``None`` to learn from the stream's start; ``calibration_note``: what the banner
+    should say about that calibration ("" for nothing).
     """
 
     id_base: str
@@ -46,6 +49,8 @@ class SourceInfo:
     params: Params
     initial_estimate: np.ndarray | None = None
     exact_id: bool = False
+    healthy: dict[str, np.ndarray] | None = None
+    calibration_note: str = ""
 
 
 class Source(Protocol):

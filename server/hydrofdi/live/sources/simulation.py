@@ -10,11 +10,22 @@ where it was instead of starting over at rest, so a loop's seam no longer
 shows the pressures collapsing to their rest values (about 0.2 MPa against
 5-7 MPa running, for the demo) and building up again. Only the position
 jumps at a seam (by the run's net travel), and the observer restarts there.
+
+A thesis scenario (one with a ``figure``, fig8.x) is judged as the thesis
+judged its runs: every pass is the same run from rest (the thesis's runs all
+start so), and the stream is calibrated on the scenario's *healthy twin*, the
+same command, start, noise and seed without its faults (the run itself when
+it has none), instead of on its own first seconds, which for a 2 s scenario
+looping its fault from 0.15 s would learn the fault as healthy. The twin is
+one loop long, shorter than the stream's own calibration window, and the
+banner says so (``SourceInfo.calibration_note``).
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
+import inspect
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -24,7 +35,12 @@ from hydrofdi.live.sources.base import SourceContext, SourceInfo
 from hydrofdi.live.sources.pacing import Player, loop_period_s
 from hydrofdi.model.scenarios import Scenario, load_scenario
 from hydrofdi.model.simulate import simulate
+from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.observe.observer import plant_initial_estimate
+
+_DEFAULTS = inspect.signature(Monitor).parameters
+STARTUP_S = _DEFAULTS["startup_s"].default  # a stream's start-up skip and calibration window, s
+CALIBRATION_S = _DEFAULTS["calibration_s"].default
 
 if TYPE_CHECKING:
     from hydrofdi.config import StreamSpec
@@ -50,6 +66,19 @@ def _simulate(scenario: Scenario, initial_state: np.ndarray | None = None) -> _R
     return _Run(run.samples(), run.true_state[-1].copy())
 
 
+def healthy_twin(scenario: Scenario) -> Scenario:
+    """The scenario without its faults: same command, start, noise and seed."""
+    return dataclasses.replace(scenario, faults=())
+
+
+def twin_note(scenario: Scenario, calibration_span_s: float) -> str:
+    """The banner's line about a stream calibrated on ``scenario``'s healthy twin."""
+    what = "the run itself, which has no fault" if not scenario.faults else "the same run without its fault"
+    return (f"calibrated on the healthy twin of {scenario.name} ({what}): {scenario.duration_s:g} s, "
+            f"as long as one loop of this source and shorter than the {calibration_span_s:g} s a stream "
+            "learns from otherwise")
+
+
 class SimulationSource:
     """Scenario ``scenario_name`` looped at ``speed`` × real time (``sim:NAME[@SPEED]``)."""
 
@@ -58,6 +87,7 @@ class SimulationSource:
         self.speed = speed
         self._first: dict[str, _Run] = context.shared.setdefault("sim", {})
         self._later: dict[str, _Run] = context.shared.setdefault("sim-later", {})
+        self._twins: dict[str, _Run] = context.shared.setdefault("sim-twin", {})
         self._scenario: Scenario | None = None
 
     @classmethod
@@ -70,13 +100,26 @@ class SimulationSource:
             self._first[scenario.name] = await asyncio.to_thread(_simulate, scenario)
         self._scenario = scenario
         start = plant_initial_estimate(scenario.params) if scenario.observer_start == "plant" else None
-        return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start)
+        if not scenario.figure:
+            return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start)
+        if scenario.name not in self._twins:
+            twin = healthy_twin(scenario)
+            self._twins[scenario.name] = self._first[scenario.name] if twin == scenario \
+                else await asyncio.to_thread(_simulate, twin)
+        note = twin_note(scenario, STARTUP_S + CALIBRATION_S)
+        return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start,
+                          healthy=self._twins[scenario.name].samples, calibration_note=note)
 
     async def run(self, stream: Stream) -> None:
         assert self._scenario is not None, "open() first"
         player = Player(stream, self.speed)
         first = self._first[self._scenario.name].samples
         period = loop_period_s(first["t"], stream.params.sample_rate_hz)
+        if self._scenario.figure:  # a thesis run: every pass from rest, as the thesis's runs
+            await player.play(first)
+            while True:
+                await player.loop_done(period)
+                await player.play(first)
         later = asyncio.ensure_future(self._later_pass())
         try:
             await player.play(first)
