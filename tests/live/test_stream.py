@@ -128,3 +128,28 @@ def test_detector_switch_and_observer_restart() -> None:
 
     state = asyncio.run(run())
     assert state["detector"] == "cusum" and stream.monitor.options["shift"] == 0.5
+
+
+def test_frame_body_is_the_json_of_frame_to_json():
+    """The viewers' frame body (written from the numpy columns) is, byte for byte, the JSON of
+    ``Frame.to_json``: NaN as null while calibrating, a missing pressure as null, events kept."""
+    from hydrofdi.live.frames import encode
+    from hydrofdi.live.sources.simulation import simulate_scenario
+    from hydrofdi.model.scenarios import load_scenario
+
+    scenario = load_scenario("demo")
+    run = simulate_scenario(scenario)
+    monitor = Monitor(scenario.params)
+    without_pressures = Monitor(scenario.params)
+    bodies, nulls, events = 0, 0, 0
+    for start in range(0, len(run["t"]), 997):  # calibrating, then detecting; odd sizes
+        part = {k: v[start:start + 997] for k, v in run.items()}
+        for m, batch in ((monitor, part), (without_pressures, {k: part[k] for k in ("t", "u", "x")})):
+            frame = m.process(batch)
+            message = frame.to_json()
+            assert encode(frame) == orjson.dumps(message)
+            bodies += 1
+            nulls += message["threshold"].count(None)  # NaN while calibrating
+            events += len(message["events"])
+    assert bodies > 20 and nulls > 0 and events > 0  # the NaN and the event paths were taken
+    assert message["p_a_measured"] is None

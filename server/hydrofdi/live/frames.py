@@ -5,18 +5,44 @@ and one list per key of :data:`hydrofdi.monitor.frame.FRAME_KEYS`, as
 :meth:`hydrofdi.monitor.frame.Frame.to_json` makes them; a ``*_measured`` key
 is ``None`` as a whole when the rig does not record it. ``events`` is a list
 and ``dropped`` a count per reason.
+
+:func:`encode` writes a frame's JSON straight from its numpy columns, the
+bytes that ``orjson.dumps(frame.to_json())`` gives (NaN and infinity as
+``null``) without building a Python list per key: a third of the time for
+a usual 40-sample tick, 2500 ticks a second with 100 streams (issue 13).
 """
 
 from __future__ import annotations
 
 from collections import deque
 
+import numpy as np
 import orjson
 
-from hydrofdi.monitor.frame import FRAME_KEYS
+from hydrofdi.monitor.frame import FRAME_KEYS, Frame
 
 # Keys that are not per-sample arrays.
 _META = ("events", "dropped")
+# Column types orjson writes from the array as Frame.to_json's lists would read (float64 shortest repr).
+_NATIVE = (np.dtype(np.float64), np.dtype(bool), np.dtype(np.int64))
+
+
+def encode(frame: Frame) -> bytes:
+    """``orjson.dumps(frame.to_json())``, byte for byte, from the numpy columns (see the module docstring)."""
+    out: dict = {}
+    for key, column in frame.columns().items():
+        if isinstance(column, np.ndarray) and column.dtype not in _NATIVE:
+            column = column.tolist()
+        out[key] = column
+    out["events"], out["dropped"] = frame.events, frame.dropped
+    return orjson.dumps(out, option=orjson.OPT_SERIALIZE_NUMPY, default=_as_list)
+
+
+def _as_list(value: object) -> list:
+    """What orjson cannot write from memory as it is (an array that is a strided view): a list."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"a frame holds a {type(value).__name__}, which has no JSON form")
 
 
 def empty_frame() -> dict:
@@ -57,13 +83,14 @@ class History:
         self._samples = 0
 
     def add(self, frame: dict, body: bytes) -> None:
-        """Keep ``frame`` (already serialized as ``body``); forget what fell out of the window."""
+        """Keep ``frame`` (already serialized as ``body``; only its ``t``, a list or an array,
+        is read); forget what fell out of the window."""
         t = frame["t"]
-        if not t:
+        if not len(t):
             return
-        self._chunks.append((t[-1], len(t), body))
+        newest = float(t[-1])
+        self._chunks.append((newest, len(t), body))
         self._samples += len(t)
-        newest = t[-1]
         while self._chunks and (self._chunks[0][0] < newest - self.window_s
                                 or self._samples - self._chunks[0][1] >= self.max_samples):
             self._samples -= self._chunks.popleft()[1]
