@@ -151,7 +151,10 @@ def abort(websocket: WebSocket) -> bool:
 
 
 async def _send(websocket: WebSocket, text: str, timeout_s: float = STALL_S) -> None:
-    await asyncio.wait_for(websocket.send_text(text), timeout_s)
+    """Send ``text``; TimeoutError when stuck ``timeout_s``. ``asyncio.timeout``, not ``wait_for``:
+    no task per message (Python 3.11's ``wait_for`` makes one, and a loop turn to run it)."""
+    async with asyncio.timeout(timeout_s):
+        await websocket.send_text(text)
 
 
 async def _close(websocket: WebSocket, code: int, reason: str) -> bool:
