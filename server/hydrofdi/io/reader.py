@@ -31,7 +31,10 @@ Policies (rig-data.md):
 from __future__ import annotations
 
 import os
+import threading
+from collections import deque
 from collections.abc import Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -39,9 +42,13 @@ from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import plan as planning
 from hydrofdi.io.channels import FAULT_TOPIC, Aligner
 from hydrofdi.io.decode import PayloadError, column, decode_objects, decode_one
+from hydrofdi.io.fastjson import flat_columns
 from hydrofdi.io.scan import Block, NotMcap, NotRegularFile, Scan, open_regular, prepare, scan, walk
 
 from hydrofdi.io.writer import METADATA_NAME
+
+#: Threads that load, decompress and decode chunks ahead of the consumer (one per core, at most 4).
+READ_THREADS = min(4, os.cpu_count() or 1)
 _DROP_TEXT = {"missing_field": "lacking a field", "nan": "with a NaN, null, inf or non-number",
               "non_increasing_t": "with a t not after the previous sample"}
 _SKIP_TEXT = {"unreadable": "message(s) whose bytes are not JSON (not UTF-8, empty, cut or "
@@ -159,27 +166,87 @@ class Recording:
             if channel is not None and channel.topic in by_topic:
                 sinks.setdefault(channel.id, by_topic[channel.topic])
 
-        with self._open() as f:
-            for block in sc.blocks:
-                buf, located = self._load(f, block)
-                try:
-                    skipped = walk(buf, sinks, on_record, located, sc.channels)
-                except ValueError as error:
-                    raise self._corrupt(block, error) from None
-                if skipped:
-                    self._note_skipped(skipped, block)
+        flat = _flat_fields(plan) if self._fast else None
+        primary_ids = {c.id for c in sc.channels.values() if c.topic == plan.primary}
+        for block, (buf, located, columns) in self._loaded(sc.blocks, flat, primary_ids):
+            if columns is not None:  # the compiled path: every message a plain sample
+                log, values = columns
+                self._read += len(log)
+                aligner.add(plan.primary, log, values, np.zeros(len(log), bool))
                 self.bytes_read = block.end
-                for topic, (payloads, times) in by_topic.items():
-                    if payloads:
-                        log, values, missing = self._decode(plan, topic, payloads, times, block)
-                        payloads.clear()
-                        times.clear()
-                        if topic == plan.primary:
-                            self._read += len(log)
-                        aligner.add(topic, log, values, missing)
                 yield aligner.emit()
-                del buf
+                continue
+            try:
+                skipped = walk(buf, sinks, on_record, located, sc.channels)
+            except ValueError as error:
+                raise self._corrupt(block, error) from None
+            if skipped:
+                self._note_skipped(skipped, block)
+            self.bytes_read = block.end
+            for topic, (payloads, times) in by_topic.items():
+                if payloads:
+                    log, values, missing = self._decode(plan, topic, payloads, times, block)
+                    payloads.clear()
+                    times.clear()
+                    if topic == plan.primary:
+                        self._read += len(log)
+                    aligner.add(topic, log, values, missing)
+            yield aligner.emit()
+            del buf
         yield aligner.emit(final=True)
+
+    def _loaded(self, blocks: list[Block], flat: list[tuple[str, str]] | None, primary_ids: set[int]):
+        """(block, (records, located, columns)) in file order, loaded and decoded ahead
+        by a few threads (decompression and the compiled decoder release the GIL).
+
+        ``columns`` is (log_time_ns, {field: values}) when the block holds only plain
+        samples of the primary topic (``fastjson.py``), else None: walk it."""
+        if not blocks:
+            return
+        workers = min(READ_THREADS, len(blocks))
+        if workers < 2:
+            with self._open() as f:
+                for block in blocks:
+                    yield block, self._decoded(f, block, flat, primary_ids)
+            return
+        local = threading.local()
+
+        def task(block: Block):
+            f = getattr(local, "f", None)
+            if f is None:
+                f = local.f = self._open()
+                handles.append(f)
+            return self._decoded(f, block, flat, primary_ids)
+
+        handles: list = []
+        with ThreadPoolExecutor(workers, thread_name_prefix="hydrofdi-read") as pool:
+            try:
+                ahead = deque(pool.submit(task, b) for b in blocks[:2 * workers])
+                following = iter(blocks[2 * workers:])
+                for block in blocks:
+                    result = ahead.popleft().result()
+                    nxt = next(following, None)
+                    if nxt is not None:
+                        ahead.append(pool.submit(task, nxt))
+                    yield block, result
+            finally:
+                for future in ahead:
+                    future.cancel()
+                pool.shutdown(wait=True)
+                for f in handles:
+                    f.close()
+
+    def _decoded(self, f, block: Block, flat: list[tuple[str, str]] | None, primary_ids: set[int]):
+        buf, located = self._load(f, block)
+        if flat is None or located is None:
+            return buf, located, None
+        chans, starts, ends, logs = located
+        if not primary_ids.issuperset(np.unique(chans).tolist()):
+            return buf, located, None
+        values = flat_columns(buf, starts, ends, [key for _, key in flat])
+        if values is None:
+            return buf, located, None
+        return buf, located, (logs.astype(np.int64), {name: v for (name, _), v in zip(flat, values)})
 
     def _decode(self, plan: planning.Plan, topic: str, payloads: list, times: list, block: Block):
         bad: list[int] = []
@@ -337,6 +404,13 @@ def _scan_file(path: str) -> Scan:
 
 def _os_text(error: Exception) -> str:
     return (error.strerror if isinstance(error, OSError) else None) or str(error)
+
+
+def _flat_fields(plan: planning.Plan) -> list[tuple[str, str]] | None:
+    """(field, key) pairs for the compiled path: all fields of one topic, each a top-level key."""
+    if len(plan.topics) != 1 or any(len(path) != 1 for _, path in plan.fields_of(plan.primary)):
+        return None
+    return [(name, path[0]) for name, path in plan.fields_of(plan.primary)]
 
 
 def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
