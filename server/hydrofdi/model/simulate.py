@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import odeint
 
 from hydrofdi.model import plant
 from hydrofdi.model.commands import Command
@@ -100,6 +99,8 @@ class _Segments:
         ramping = any(0.0 < f.strength(t_mid) < 1.0 for f in self.faults if not f.is_sensor_fault)
         vector = None if ramping else plant_vector(self.base, self.params, self.faults, t_mid)
         u = self.command.value(t_mid) if self.command.piecewise_constant else None
+        from scipy.integrate import odeint  # here: the analysis imports this module, not scipy's
+
         return odeint(self._rhs, y0, times, args=(u, vector, mode != 0), tfirst=True,
                       rtol=_RTOL, atol=_ATOL, mxstep=50000, tcrit=[times[-1]])
 
