@@ -8,6 +8,7 @@ services:
     image: hydrofdi
     ports:
       - "8000:8000"
+      - "8765:8765"  # Foxglove live: Open connection -> Foxglove WebSocket -> ws://localhost:8765
     volumes:
       - hydrofdi-data:/data
     environment:
@@ -18,6 +19,20 @@ services:
       HYDROFDI_API_TOKEN: "${HYDROFDI_API_TOKEN:?set HYDROFDI_API_TOKEN in .env (see .env.example)}"
       HYDROFDI_INGEST_TOKEN: "${HYDROFDI_INGEST_TOKEN:-}"
       HYDROFDI_ALLOWED_ORIGINS: "${HYDROFDI_ALLOWED_ORIGINS:-}"
+      HYDROFDI_MQTT_URL: "${HYDROFDI_MQTT_URL:-mqtt://mosquitto:1883}"
+      HYDROFDI_FOXGLOVE_HOST: "0.0.0.0"
+    depends_on:
+      - mosquitto
+    restart: unless-stopped
+
+  # The rigs' broker: they publish to hydrofdi/rigs/<id>/samples, hydrofdi publishes
+  # hydrofdi/rigs/<id>/state (retained) and .../events. Anonymous, and so reachable
+  # from this machine only; give it users (mosquitto.conf) before opening the port wider.
+  mosquitto:
+    image: eclipse-mosquitto:2
+    command: mosquitto -c /mosquitto-no-auth.conf
+    ports:
+      - "127.0.0.1:1883:1883"
     restart: unless-stopped
 
 volumes:

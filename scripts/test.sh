@@ -13,6 +13,16 @@ if [ ! -x /usr/bin/chromium ]; then
     fi
 fi
 
+# Mosquitto for the MQTT tests (Debian's package; each test starts its own broker on a free port).
+if ! command -v mosquitto >/dev/null && [ ! -x /usr/sbin/mosquitto ]; then
+    if [ "$(id -u)" = "0" ]; then
+        apt-get update -qq && apt-get install -y -qq mosquitto >/dev/null
+    else
+        sudo apt-get update -qq && sudo apt-get install -y -qq mosquitto >/dev/null
+    fi
+fi
+export PATH="$PATH:/usr/sbin"
+
 python3 -m venv .venv
 . .venv/bin/activate
 python -m pip install -q --upgrade pip >/dev/null

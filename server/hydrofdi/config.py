@@ -36,6 +36,19 @@ variable                        meaning (default)
 ``HYDROFDI_ANALYSES_MAX_GB``    disk kept for analyses, GiB (``10``); over it the
                                 oldest finished analyses are deleted
 ``HYDROFDI_WEB_DIR``            the browser page served at ``/`` (the repo's ``web/``)
+``HYDROFDI_MQTT_URL``           an MQTT broker to take rig samples from and publish
+                                states and events to: ``mqtt://host[:1883]``,
+                                ``mqtts://host[:8883]`` for TLS, ``user:pass@`` allowed
+                                (unset: no MQTT)
+``HYDROFDI_MQTT_USERNAME``      the broker's user and password, when not in the URL
+``HYDROFDI_MQTT_PASSWORD``
+``HYDROFDI_MQTT_TOPICS``        topic filters to subscribe to, comma list
+                                (``hydrofdi/rigs/+/samples``); the stream id is the
+                                topic level after ``rigs/``
+``HYDROFDI_FOXGLOVE_PORT``      port of the Foxglove WebSocket server (``8765``; ``0``
+                                turns it off; a port in use is logged and skipped)
+``HYDROFDI_FOXGLOVE_HOST``      address it listens on (``127.0.0.1``; ``0.0.0.0`` in the
+                                container); it only sends, like the viewer sockets
 ``HYDROFDI_CONFIG``             a TOML file with the same settings in lower case
                                 without the prefix (``data_dir = "/data"``,
                                 ``streams = ["sim:demo"]``, ``record = true``, ...);
@@ -61,7 +74,10 @@ from hydrofdi.errors import ParameterError, SpecError
 STREAM_KINDS = ("sim", "replay", "replay-once")
 MAX_SPEED = 100.0  # x real time, for simulated and replayed streams (the total is HYDROFDI_MAX_SIM_LOAD)
 _KEYS = ("data_dir", "max_upload_mb", "streams", "record", "ingest_token", "web_dir", "api_token",
-         "allowed_origins", "allow_open", "max_streams", "max_sim_load", "ingest_idle_s", "analyses_max_gb")
+         "allowed_origins", "allow_open", "max_streams", "max_sim_load", "ingest_idle_s", "analyses_max_gb",
+         "mqtt_url", "mqtt_username", "mqtt_password", "mqtt_topics", "foxglove_port", "foxglove_host")
+DEFAULT_MQTT_TOPICS = ("hydrofdi/rigs/+/samples",)
+DEFAULT_FOXGLOVE_PORT = 8765
 
 
 @dataclass(frozen=True)
@@ -125,6 +141,12 @@ class Settings:
     max_sim_load: float = 50_000.0  # samples/s, speed x rate summed over simulated and replayed streams
     ingest_idle_s: float = 300.0
     analyses_max_bytes: int = 10 * 1024**3
+    mqtt_url: str | None = None
+    mqtt_username: str | None = None
+    mqtt_password: str | None = None
+    mqtt_topics: tuple[str, ...] = DEFAULT_MQTT_TOPICS
+    foxglove_port: int = DEFAULT_FOXGLOVE_PORT  # 0: no Foxglove server
+    foxglove_host: str = "127.0.0.1"
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
@@ -170,6 +192,13 @@ class Settings:
         if "analyses_max_gb" in values:
             out["analyses_max_bytes"] = int(_positive("analyses_max_gb", values["analyses_max_gb"],
                                                       "GiB > 0") * 1024**3)
+        for key in ("mqtt_url", "mqtt_username", "mqtt_password", "foxglove_host"):
+            if values.get(key):
+                out[key] = str(values[key])
+        if "mqtt_topics" in values:
+            out["mqtt_topics"] = _topics(values["mqtt_topics"])
+        if "foxglove_port" in values:
+            out["foxglove_port"] = _port("foxglove_port", values["foxglove_port"])
         return cls(**out)  # type: ignore[arg-type]
 
 
@@ -203,6 +232,28 @@ def _positive(name: str, value: object, allowed: str, whole: bool = False) -> fl
     if isinstance(value, bool) or not (math.isfinite(number) and number > 0) or (whole and number % 1):
         raise ParameterError(f"HYDROFDI_{name.upper()}", value, allowed)
     return number
+
+
+def _topics(value: object) -> tuple[str, ...]:
+    """A comma list (or TOML list) of MQTT topic filters; empty gives the default."""
+    items = value.split(",") if isinstance(value, str) else list(value)  # type: ignore[call-overload]
+    topics = tuple(str(i).strip() for i in items if str(i).strip())
+    for topic in topics:
+        if "#" in topic[:-1] or any("+" in level and level != "+" for level in topic.split("/")):
+            raise ParameterError("HYDROFDI_MQTT_TOPICS", topic, "MQTT topic filters, comma-separated, "
+                                 "+ for one whole level and # only at the end, e.g. hydrofdi/rigs/+/samples")
+    return topics or DEFAULT_MQTT_TOPICS
+
+
+def _port(name: str, value: object) -> int:
+    """``value`` as a TCP port 0..65535 (0: off), else ParameterError naming the variable."""
+    try:
+        port = int(str(value).strip())
+    except ValueError:
+        raise ParameterError(f"HYDROFDI_{name.upper()}", value, "a port number 1-65535, or 0 for off") from None
+    if isinstance(value, bool) or not 0 <= port <= 65535:
+        raise ParameterError(f"HYDROFDI_{name.upper()}", value, "a port number 1-65535, or 0 for off")
+    return port
 
 
 def _origins(value: object) -> tuple[str, ...]:

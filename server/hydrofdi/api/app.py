@@ -3,7 +3,8 @@
 Routes per resource: ``catalogue`` (health, detectors, scenarios,
 vocabulary), ``streams``, ``analyses``, ``ws``; errors become HTTP answers
 in ``errors`` only; the API token and the Origin check are ``access``, in
-front of every route.
+front of every route. With ``HYDROFDI_MQTT_URL`` the MQTT bridge
+(:mod:`hydrofdi.live.sources.mqtt`) starts and stops with the streams.
 
 :func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
 streams start with the app (lifespan) and stop with it. Every asset is served
@@ -30,6 +31,7 @@ from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
 from hydrofdi.config import Settings
 from hydrofdi.live.manager import StreamManager
+from hydrofdi.live.sources.mqtt import Broker, MqttBridge
 
 log = logging.getLogger("hydrofdi.api")
 SWAGGER = Path(__file__).resolve().parent / "static" / "swagger"  # swagger-ui-dist 5.35.0
@@ -46,15 +48,22 @@ def plotly_js() -> Path | None:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The hydrofdi server; ``settings`` default to :meth:`Settings.from_env`."""
     settings = settings or Settings.from_env()
+    broker = (Broker.from_url(settings.mqtt_url, settings.mqtt_username, settings.mqtt_password)
+              if settings.mqtt_url else None)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.streams = StreamManager(settings)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes)
         await app.state.streams.start(settings.streams)
+        app.state.mqtt = MqttBridge(app.state.streams, broker, settings.mqtt_topics) if broker else None
+        if app.state.mqtt is not None:
+            await app.state.mqtt.start()
         try:
             yield
         finally:
+            if app.state.mqtt is not None:
+                await app.state.mqtt.close()
             await app.state.streams.close()
             app.state.jobs.close()
 
