@@ -15,11 +15,22 @@ const OFFSCREEN_REDRAW_MS = 1000;
 // cloud and Chart Studio), and the ones this page does not use (PNG has its own button).
 const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStudio", "lasso2d", "select2d", "toImage"];
 
-// The thesis chart's subtitle: what the sum is on a live stream and in a file analysis.
+// The thesis chart's subtitle: what the sum is on a live stream and in a file analysis. The
+// residual is read as monitor/thesis_chart.py's THESIS_RESIDUAL reads it (|v residual| in cm/s;
+// docs/decisions.md "The thesis reading"); ✕ marks where the test decided "fault".
 export const THESIS_SUB = {
-  live: "Σ (measured − observed velocity) between the dotted lines of eqs. 7.25/7.26 (cf. Figs. 8.7–8.18); live: one 2 s thesis run after another",
-  recorded: "Σ (measured − observed velocity) between the dotted lines of eqs. 7.25/7.26 (cf. Figs. 8.7–8.18); one thesis run over the whole recording",
+  live: "Σ |measured − observed velocity| (cm/s) against L0 (eq. 7.25) and L1 (eq. 7.26), cf. Figs. 8.7–8.18; live: Wald's repeated test, started afresh after each decision; ✕ = fault decided",
+  recorded: "Σ |measured − observed velocity| (cm/s) against L0 (eq. 7.25) and L1 (eq. 7.26), cf. Figs. 8.7–8.18; one thesis run over the whole recording; ✕ = the sum reaches the upper line",
 };
+
+// The thesis chart's lines: told apart by colour and dash. With θ1 < θ0 (both thesis
+// parameter sets, §8.2 and §8.4) L0 (a_m) is the upper line and L1 (r_m) the lower one.
+export const THESIS_LINES = {
+  upper: { name: "L0, eq. 7.25", color: "#a3201a", dash: "dash" },
+  lower: { name: "L1, eq. 7.26", color: "#2c6e49", dash: "dot" },
+};
+// At most this many thesis decisions are marked in view (the newest).
+const MAX_DECISION_MARKS = 300;
 
 export const COLORS = {
   measured: "#1f4e9c",
@@ -63,11 +74,11 @@ export const CHART_SPECS = [
   {
     id: "residual_sum", title: "Cumulative residual sum and thresholds",
     sub: THESIS_SUB.live,
-    yTitle: "Σ residual (m/s)", annotate: true,
+    yTitle: "Σ |residual| (cm/s)", annotate: true, fitY: true, decisions: true,
     traces: [
       { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6 },
-      { key: "line_upper", name: "upper threshold", color: COLORS.upper, dash: "dot", width: 2, breakOnRestart: true },
-      { key: "line_lower", name: "lower threshold", color: COLORS.lower, dash: "dot", width: 2, breakOnRestart: true },
+      { key: "line_upper", ...THESIS_LINES.upper, width: 2 },
+      { key: "line_lower", ...THESIS_LINES.lower, width: 2 },
     ],
   },
   {
@@ -140,6 +151,21 @@ export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, 
   }
   flush();
   return n;
+}
+
+/** A y-range holding every finite point of the line traces drawn (sum and both lines), padded 8 %. */
+export function fitRange(data) {
+  let lo = Infinity, hi = -Infinity;
+  for (const tr of data) {
+    for (let j = 0; j < tr.y.length; j++) {
+      const v = tr.y[j];
+      if (v < lo) lo = v;
+      if (v > hi) hi = v;
+    }
+  }
+  if (!(hi >= lo)) return null;
+  const pad = 0.08 * Math.max(hi - lo, 1e-9);
+  return [lo - pad, hi + pad];
 }
 
 /** Marker label used on charts and in lists. */
@@ -339,10 +365,14 @@ export class ChartSet {
           connectgaps: false,
         };
       });
+      if (spec.decisions) data.push(this._decisionTrace(ring, i0, i1, xa, xb));
       const { shapes, annotations } = this._markers(spec, visibleMarkers, bands);
+      const layout = this._layout(spec, [xa, xb], shapes, annotations);
+      const yRange = spec.fitY ? fitRange(data) : null;
+      if (yRange) { layout.yaxis.range = yRange; layout.yaxis.autorange = false; }
       this._quiet = true;
       try {
-        Plotly.react(chart.div, data, this._layout(spec, [xa, xb], shapes, annotations), chart.config);
+        Plotly.react(chart.div, data, layout, chart.config);
       } finally {
         this._quiet = false;
       }
@@ -356,6 +386,32 @@ export class ChartSet {
         if (this.last && this.container.offsetParent !== null) this.draw(this.last.ring, this.last.xa, this.last.xb, this.last.markers);
       }, wait + 5);
     }
+  }
+
+  /**
+   * The thesis test's "fault" decisions in view: each sample where the sum reaches the
+   * upper line coming from below (a new run of the repeated test, or an up-crossing of
+   * the single run of a file), the newest MAX_DECISION_MARKS of them.
+   */
+  _decisionTrace(ring, i0, i1, xa, xb) {
+    const xs = [], ys = [];
+    const S = ring.cols.residual_sum, U = ring.cols.line_upper, T = ring.cols.t, cap = ring.capacity, h = ring.head;
+    const R = ring.present.thesis_restart ? ring.cols.thesis_restart : null;
+    if (ring.length && ring.present.residual_sum && ring.present.line_upper) {
+      for (let i = Math.max(i0, 0); i <= i1; i++) {
+        const p = (h + i) % cap;
+        if (!(S[p] >= U[p]) || T[p] < xa || T[p] > xb) continue;
+        const q = (h + i - 1 + cap) % cap;
+        if (i === 0 || (R && R[p] === 1) || !(S[q] >= U[q])) { xs.push(T[p]); ys.push(S[p]); }
+      }
+    }
+    const keep = xs.length - MAX_DECISION_MARKS;
+    return {
+      type: "scatter", mode: "markers", name: "thesis test: fault (sum reached the upper line)",
+      x: keep > 0 ? xs.slice(keep) : xs, y: keep > 0 ? ys.slice(keep) : ys,
+      marker: { symbol: "x", size: 8, color: COLORS.detect, line: { width: 1.5, color: COLORS.detect } },
+      hovertemplate: "fault decided · t = %{x:.3f} s<extra>thesis test</extra>",
+    };
   }
 
   /** Empty every chart (another stream): nothing of the previous one stays, not even its axis. */

@@ -45,8 +45,9 @@ def test_live_charts_advance_and_threshold_lines_are_dotted(watched_page, server
     assert len(advanced) >= 3, (before, after)
     traces = page.evaluate("""() => document.getElementById('live-residual_sum').data
         .map(t => ({name: t.name, dash: t.line && t.line.dash, n: t.x.length}))""")
-    dotted = [t for t in traces if t["dash"] == "dot"]
-    assert len(dotted) == 2 and all(t["n"] > 0 for t in dotted), traces
+    lines = {t["name"]: t for t in traces if t["name"].startswith(("L0", "L1"))}
+    assert lines["L0, eq. 7.25"]["dash"] == "dash" and lines["L1, eq. 7.26"]["dash"] == "dot", traces
+    assert all(t["n"] > 0 for t in lines.values()), traces
     names = page.evaluate("() => document.getElementById('live-velocity').data.map(t => t.name)")
     assert names == ["measured", "observed"]
     titles = page.evaluate("""() => ['live-velocity', 'live-p_a', 'live-residual_sum'].map(id =>
@@ -93,31 +94,6 @@ def test_menus_and_columns_come_from_the_vocabulary(watched_page, server):
     assert recorded == ["", *vocabulary["detectors"]]
     keys = page.evaluate("() => window.hydrofdi.live.ring.keys")
     assert keys == [k for k in vocabulary["frame_keys"] if k != "channel"]
-
-
-def test_thesis_lines_break_where_the_server_restarted_the_test(watched_page, server):
-    """Each 2 s thesis run is its own ramp: a gap in the dotted lines at every thesis_restart."""
-    page, _ = watched_page
-    open_live(page, server)
-    time.sleep(1.0)
-    page.click("#pause-btn")
-    time.sleep(0.4)
-    found = page.evaluate("""() => {
-        const ring = window.hydrofdi.live.frozen, gd = document.getElementById('live-residual_sum');
-        const [xa, xb] = gd.layout.xaxis.range;
-        const restarts = [];
-        for (let i = 1; i < ring.length; i++) {
-            const t = ring.at('t', i);
-            if (ring.at('thesis_restart', i) === 1 && t > xa && t <= xb) restarts.push(t);
-        }
-        const line = gd.data[1];
-        const gaps = [];
-        for (let j = 0; j < line.y.length; j++) if (Number.isNaN(line.y[j])) gaps.push(line.x[j]);
-        return {restarts, gaps};
-    }""")
-    page.click("#pause-btn")
-    assert len(found["restarts"]) >= 2, found
-    assert found["gaps"] == found["restarts"], found
 
 
 def test_a_stream_error_is_shown_in_the_banner(watched_page, server):
