@@ -31,6 +31,7 @@ import orjson
 
 from hydrofdi.errors import ParameterError, RecordingError, SampleError
 from hydrofdi.io import records as rec
+from hydrofdi.io.rows import message_records
 from hydrofdi.io.channels import (
     FAULT_JSON_SCHEMA,
     FAULT_SCHEMA,
@@ -45,8 +46,6 @@ from hydrofdi.io.channels import (
 METADATA_NAME = "hydrofdi.rig"
 _LOG_LIMIT_NS = 2**63  # log times are uint64 ns; int64 arithmetic here keeps them below 2**63
 _ROWS_PER_SLICE = 50_000  # bounds the Python objects alive while serializing
-_HEAD33 = np.dtype([("close", "u1"), ("op", "u1"), ("len", "<u8"), ("ch", "<u2"),
-                    ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8"), ("open", "u1")])
 
 
 class RecordingWriter:
@@ -245,13 +244,34 @@ class RecordingWriter:
         if self._size >= self.chunk_size:
             self._finish_chunk()
 
-    def _add_rows(self, channel_id: int, fields: list[str], cols: list[np.ndarray]) -> None:
-        """Serialize rows in one orjson call and build their records vectorised."""
+    def _add_rows(self, channel_id: int, fields: list[str], cols: list[np.ndarray],
+                  log_ns: np.ndarray | None = None) -> None:
+        """Encode rows in one pass (``rows.py``) and add them chunk by chunk.
+
+        ``log_ns``: each row's log time; by default ``start_time_ns + round(t * 1e9)``."""
         n = len(cols[0])
-        js = orjson.dumps([dict(zip(fields, row)) for row in np.column_stack(cols).tolist()])
-        pieces = js[2:-2].split(b"},{")  # flat objects of numbers: "},{" only between them
-        assert len(pieces) == n
-        t = cols[fields.index("t")]
+        if not n:
+            return
+        log = self._row_log_times(channel_id, cols[fields.index("t")]) if log_ns is None else log_ns
+        seq = (self._counts[channel_id] + np.arange(n)) & 0xFFFFFFFF
+        records, size = message_records(fields, cols, channel_id, seq, log)
+        ends = np.cumsum(size)
+        lo = 0
+        while lo < n:  # one group per chunk: fill up to chunk_size, then finish it
+            base = int(ends[lo - 1]) if lo else 0
+            hi = int(np.searchsorted(ends, base + self.chunk_size - self._size, side="left")) + 1
+            hi = min(hi, n)
+            starts = (self._size + ends[lo:hi] - size[lo:hi] - base).tolist()
+            self._note(channel_id, log[lo:hi].tolist(), starts)
+            self._parts.append(records[base:int(ends[hi - 1])])
+            self._size += int(ends[hi - 1] - base)
+            if self._size >= self.chunk_size:
+                self._finish_chunk()
+            lo = hi
+
+    def _row_log_times(self, channel_id: int, t: np.ndarray) -> np.ndarray:
+        """``start_time_ns + round(t * 1e9)`` per row; a NaN t takes the previous log time."""
+        n = len(t)
         ok = np.isfinite(t)
         with np.errstate(over="ignore", invalid="ignore"):
             at = self.start_time_ns + np.where(ok, t, 0.0) * 1e9
@@ -266,32 +286,7 @@ class RecordingWriter:
         if (log < 0).any():
             first = int(np.flatnonzero(log < 0)[0])
             self._log_ns(float(t[first]), self._counts[channel_id] + first)  # raises
-        plen = np.fromiter(map(len, pieces), np.int64, count=n) + 2
-        heads = np.zeros(n, _HEAD33)
-        heads["close"], heads["op"], heads["open"] = ord("}"), rec.MESSAGE, ord("{")
-        heads["len"], heads["ch"] = plen + 22, channel_id
-        heads["seq"] = (self._counts[channel_id] + np.arange(n)) & 0xFFFFFFFF
-        heads["log"] = heads["pub"] = log
-        hb = memoryview(heads.tobytes())
-        size = plen + 31
-        ends = np.cumsum(size)
-        lo = 0
-        while lo < n:  # one group per chunk: fill up to chunk_size, then finish it
-            base = ends[lo - 1] if lo else 0
-            hi = int(np.searchsorted(ends, base + self.chunk_size - self._size, side="left")) + 1
-            hi = min(hi, n)
-            parts: list[bytes | memoryview] = [None] * (2 * (hi - lo))  # type: ignore[list-item]
-            parts[0::2] = [hb[33 * lo + 1:33 * lo + 33]] + [hb[33 * i:33 * i + 33]
-                                                          for i in range(lo + 1, hi)]
-            parts[1::2] = pieces[lo:hi]
-            parts.append(b"}")
-            starts = (self._size + ends[lo:hi] - size[lo:hi] - base).tolist()
-            self._note(channel_id, log[lo:hi].tolist(), starts)
-            self._parts += parts
-            self._size += int(ends[hi - 1] - base)
-            if self._size >= self.chunk_size:
-                self._finish_chunk()
-            lo = hi
+        return log
 
     def _finish_chunk(self) -> None:
         if not self._index:
