@@ -99,38 +99,30 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
     """
     counts = dict.fromkeys(DROP_REASONS, 0)
     present = channels or tuple(k for k in FIELDS if k in arrays)
-    keep = np.ones(n, bool)
-    missing = np.zeros(n, bool)
-    for name in ("t", "u"):
-        if name not in arrays:
-            missing[:] = True
-    if not ({"x", "v"} & set(present)):
-        missing[:] = True
-    for name in present:
-        if name not in arrays:
-            missing[:] = True
-    counts["missing_field"] = int(missing.sum())
-    keep &= ~missing
-    bad = np.zeros(n, bool)
-    for name in present:
-        if name in arrays:
-            bad |= ~np.isfinite(arrays[name])
-    bad &= keep
-    counts["nan"] = int(bad.sum())
-    keep &= ~bad
-    limited = [name for name in present if name in arrays and name in limits.bound] if limits else []
-    if limited:
-        bounds = np.array([limits.bound[name] for name in limited])
-        beyond = (np.abs(np.vstack([arrays[name] for name in limited])) > bounds[:, None]).any(axis=0)
+    carried = [name for name in present if name in arrays]
+    if ("t" not in arrays or "u" not in arrays or not ({"x", "v"} & set(present))
+            or len(carried) < len(present)):  # a required or a stream's field is absent: every sample
+        counts["missing_field"] = n
+        return {name: arrays[name][:0].copy() for name in carried}, counts
+    # One 2-D block (a row per field, a copy): each check is one vectorised call, not one per field.
+    block = np.vstack([arrays[name] for name in carried])
+    keep = np.isfinite(block).all(axis=0)
+    counts["nan"] = n - int(keep.sum())
+    rows = [i for i, name in enumerate(carried) if name in limits.bound] if limits else []
+    if rows:
+        bounds = np.array([limits.bound[carried[i]] for i in rows])
+        beyond = (np.abs(block[rows]) > bounds[:, None]).any(axis=0)
         beyond &= keep  # NaN compares False, silently
         counts["out_of_range"] = int(beyond.sum())
         keep &= ~beyond
     if keep.any():
-        t = arrays["t"]
+        t = block[carried.index("t")] if "t" in carried else arrays["t"]
         idx = np.flatnonzero(keep)
         running_max = np.maximum.accumulate(np.concatenate(([last_t_s], t[idx])))[:-1]
         late = t[idx] <= running_max
         counts["non_increasing_t"] = int(late.sum())
         keep[idx[late]] = False
-    kept = {name: arrays[name][keep] for name in present if name in arrays}
+    if not keep.all():
+        block = block[:, keep]
+    kept = dict(zip(carried, block))
     return kept, counts
