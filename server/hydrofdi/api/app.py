@@ -4,7 +4,8 @@ Routes per resource: ``catalogue`` (health, detectors, scenarios,
 vocabulary), ``streams``, ``analyses``, ``ws``; errors become HTTP answers
 in ``errors`` only; the API token and the Origin check are ``access``, in
 front of every route. With ``HYDROFDI_MQTT_URL`` the MQTT bridge
-(:mod:`hydrofdi.live.sources.mqtt`) starts and stops with the streams.
+(:mod:`hydrofdi.live.sources.mqtt`) starts and stops with the streams, and so
+does Foxglove live (:mod:`hydrofdi.live.foxglove`) unless ``HYDROFDI_FOXGLOVE_PORT=0``.
 
 :func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
 streams start with the app (lifespan) and stop with it. Every asset is served
@@ -30,6 +31,7 @@ from hydrofdi.api.access import AccessGuard
 from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
 from hydrofdi.config import Settings
+from hydrofdi.live.foxglove import FoxgloveLive
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.sources.mqtt import Broker, MqttBridge
 
@@ -59,9 +61,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.mqtt = MqttBridge(app.state.streams, broker, settings.mqtt_topics) if broker else None
         if app.state.mqtt is not None:
             await app.state.mqtt.start()
+        app.state.foxglove = None
+        if settings.foxglove_port:
+            foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)
+            app.state.foxglove = foxglove if foxglove.start() else None
         try:
             yield
         finally:
+            if app.state.foxglove is not None:
+                app.state.foxglove.close()
             if app.state.mqtt is not None:
                 await app.state.mqtt.close()
             await app.state.streams.close()
