@@ -30,7 +30,7 @@ export const THESIS_LINES = {
   lower: { name: "L1, eq. 7.26", color: "#2c6e49", dash: "dot" },
 };
 // At most this many thesis decisions are marked in view (the newest).
-const MAX_DECISION_MARKS = 300;
+const MAX_DECISION_MARKS = 600;
 
 export const COLORS = {
   measured: "#1f4e9c",
@@ -153,18 +153,25 @@ export function decimate(ring, key, i0, i1, xa, xb, columns, scale, outX, outY, 
   return n;
 }
 
-/** A y-range holding every finite point of the line traces drawn (sum and both lines), padded 8 %. */
-export function fitRange(data) {
+function extent(y) {
   let lo = Infinity, hi = -Infinity;
-  for (const tr of data) {
-    for (let j = 0; j < tr.y.length; j++) {
-      const v = tr.y[j];
-      if (v < lo) lo = v;
-      if (v > hi) hi = v;
-    }
-  }
-  if (!(hi >= lo)) return null;
-  const pad = 0.08 * Math.max(hi - lo, 1e-9);
+  for (let j = 0; j < y.length; j++) { const v = y[j]; if (v < lo) lo = v; if (v > hi) hi = v; }
+  return [lo, hi];
+}
+
+/**
+ * The thesis chart's y-range from the drawn [sum, upper line, lower line]: both lines whole,
+ * the sum from its lowest point up to at most twice the lines' span above the upper line
+ * (a restart transient tens of times taller would squash the lines into a hair; above
+ * that the sum leaves the picture through the top, as it leaves the thesis's figures).
+ */
+export function thesisRange(sum, upper, lower) {
+  const [ulo, uhi] = extent(upper.y), [llo, lhi] = extent(lower.y), [slo, shi] = extent(sum.y);
+  const lineLo = Math.min(ulo, llo), lineHi = Math.max(uhi, lhi);
+  if (!(lineHi >= lineLo)) return null;
+  const span = Math.max(lineHi - lineLo, 1e-9);
+  const lo = Math.min(lineLo, slo), hi = Math.max(lineHi, Math.min(shi, lineHi + 2 * span));
+  const pad = 0.06 * (hi - lo);
   return [lo - pad, hi + pad];
 }
 
@@ -365,10 +372,10 @@ export class ChartSet {
           connectgaps: false,
         };
       });
-      if (spec.decisions) data.push(this._decisionTrace(ring, i0, i1, xa, xb));
+      if (spec.decisions) data.push(this._decisionTrace(ring, i0, i1, xa, xb, columns));
       const { shapes, annotations } = this._markers(spec, visibleMarkers, bands);
       const layout = this._layout(spec, [xa, xb], shapes, annotations);
-      const yRange = spec.fitY ? fitRange(data) : null;
+      const yRange = spec.fitY ? thesisRange(data[0], data[1], data[2]) : null;
       if (yRange) { layout.yaxis.range = yRange; layout.yaxis.autorange = false; }
       this._quiet = true;
       try {
@@ -391,18 +398,23 @@ export class ChartSet {
   /**
    * The thesis test's "fault" decisions in view: each sample where the sum reaches the
    * upper line coming from below (a new run of the repeated test, or an up-crossing of
-   * the single run of a file), the newest MAX_DECISION_MARKS of them.
+   * the single run of a file): the first of each pixel column, the newest MAX_DECISION_MARKS.
    */
-  _decisionTrace(ring, i0, i1, xa, xb) {
+  _decisionTrace(ring, i0, i1, xa, xb, columns) {
     const xs = [], ys = [];
     const S = ring.cols.residual_sum, U = ring.cols.line_upper, T = ring.cols.t, cap = ring.capacity, h = ring.head;
     const R = ring.present.thesis_restart ? ring.cols.thesis_restart : null;
+    const k = columns / (xb - xa);
+    let lastCol = NaN;
     if (ring.length && ring.present.residual_sum && ring.present.line_upper) {
       for (let i = Math.max(i0, 0); i <= i1; i++) {
         const p = (h + i) % cap;
         if (!(S[p] >= U[p]) || T[p] < xa || T[p] > xb) continue;
         const q = (h + i - 1 + cap) % cap;
-        if (i === 0 || (R && R[p] === 1) || !(S[q] >= U[q])) { xs.push(T[p]); ys.push(S[p]); }
+        const col = Math.floor((T[p] - xa) * k);
+        if (col !== lastCol && (i === 0 || (R && R[p] === 1) || !(S[q] >= U[q]))) {
+          xs.push(T[p]); ys.push(S[p]); lastCol = col;
+        }
       }
     }
     const keep = xs.length - MAX_DECISION_MARKS;

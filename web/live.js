@@ -309,7 +309,7 @@ export class LiveView {
     }
     if (st.error) text = [text, `⚠ ${st.error}`].filter(Boolean).join(" — ");
     // What the stream calibrated on, when it matters (a thesis scenario's one-loop healthy twin).
-    if (st.calibration_note) text = [text, `ⓘ ${st.calibration_note}`].filter(Boolean).join(" — ");
+    if (st.calibration_note) text = [text, `note: ${st.calibration_note}`].filter(Boolean).join(" — ");
     this.stateBanner = [s, head, text];
     if (Number.isFinite(st.samples)) this.lastSamples = st.samples;
     this._renderBanner();

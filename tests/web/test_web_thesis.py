@@ -40,8 +40,13 @@ def _check_lines(found: dict, sum_name: str) -> None:
     assert l0["color"] != l1["color"] and l0["dash"] != l1["dash"], (l0, l1)  # told apart two ways
     total = next(t for name, t in traces.items() if sum_name in name)
     lo, hi = found["range"]
-    for t in (l0, l1, total):  # the sum and both lines share the picture
+    for t in (l0, l1):  # both lines whole
         assert t["n"] > 0 and lo <= t["lo"] and t["hi"] <= hi, (t, found["range"])
+    # the sum shares the picture: its lowest point inside, and it is seen up to above the upper
+    # line (a taller transient may leave through the top)
+    assert total["n"] > 0 and lo <= total["lo"] <= hi, (total, found["range"])
+    top, span = max(l0["hi"], l1["hi"]), max(l0["hi"], l1["hi"]) - min(l0["lo"], l1["lo"])
+    assert hi >= min(total["hi"], top + span), (total, found["range"])
 
 
 def _offline_page(browser):
