@@ -19,6 +19,7 @@ from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import METADATA_NAME, open_recording
 from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.analysis.priors import prior_samples
+from hydrofdi.analysis.results import with_log_times
 from hydrofdi.model.params import Params
 from hydrofdi.model.reference import reference_samples
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
@@ -31,10 +32,13 @@ BATCH_SAMPLES = 65536
 @dataclass
 class Analysis:
     """``result``: the ``--json`` object. ``traces``: per-sample arrays (the frame keys,
-    plus ``r_<channel>`` residuals and ``state``) when asked for."""
+    plus ``r_<channel>`` residuals, ``state`` and ``log_time_ns``, each result's sample's
+    log time in the recording) when asked for. ``inputs``: then also the samples as read
+    (fields and ``log_time_ns``), for results files that carry their input."""
 
     result: dict
     traces: dict[str, np.ndarray] = field(default_factory=dict)
+    inputs: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def analyze_file(path: str, *, preset: str | None = None, detector: str | None = None,
@@ -71,18 +75,21 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     elif recording.message_count is not None and monitor.calibrated_detector:
         if recording.message_count / params.sample_rate_hz < monitor.startup_s + calibration_s:
             _calibrate_on_prior(monitor, recording)
-    frames = _run(monitor, recording, progress)
+    inputs: list[dict[str, np.ndarray]] | None = [] if keep_traces else None
+    frames = _run(monitor, recording, progress, inputs)
     if not monitor.calibrations and monitor.calibrated_detector and frames:
         # Too short to calibrate, and the file did not say so up front: rerun on priors.
         monitor = _new_monitor(params, detector, options, calibration_s)
         _calibrate_on_prior(monitor, recording)
-        frames = _run(monitor, recording, progress)
+        inputs = [] if keep_traces else None
+        frames = _run(monitor, recording, progress, inputs)
     warnings = recording.warnings + warnings + monitor.warnings
     result = json_safe(_summary(monitor, frames, params, recording, warnings))
     traces = concatenate(frames) if keep_traces else {}
+    samples = with_log_times(traces, inputs) if keep_traces else {}
     if progress:
         progress(1.0)
-    return Analysis(result, traces)
+    return Analysis(result, traces, samples)
 
 
 def json_safe(value):
@@ -138,9 +145,13 @@ def _calibrate_on_prior(monitor: Monitor, recording) -> None:
     monitor.calibrate_from(samples, prior=True, prior_noise=noise)
 
 
-def _run(monitor: Monitor, recording, progress) -> list[Frame]:
+def _run(monitor: Monitor, recording, progress, inputs: list | None = None) -> list[Frame]:
+    """Frames of every batch; the batches as read (with log times) go to ``inputs`` if given."""
     frames = []
-    for batch in recording.iter_batches(BATCH_SAMPLES):
+    for batch in recording.iter_batches(BATCH_SAMPLES, log_times=inputs is not None):
+        if inputs is not None:
+            inputs.append(batch)
+            batch = {k: v for k, v in batch.items() if k != "log_time_ns"}
         frames.append(monitor.process(batch))
         if progress:
             progress(min(recording.progress, 0.999))

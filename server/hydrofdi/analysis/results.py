@@ -1,8 +1,12 @@
 """Analysis results as files: MCAP ``/fdi/...`` topics (Foxglove) and CSV.
 
-MCAP topics (JSON, one JSON Schema each from :mod:`hydrofdi.monitor.topics`,
-log time = recording start + t):
+The MCAP file keeps the source recording's time base: each result has the log
+time of the sample it was computed from, and the input samples are in it as
+``/rig/sample`` (with their own log times), so Foxglove shows inputs and
+results of one file aligned, at the time the recording was made. Topics
+(JSON, one JSON Schema each from :mod:`hydrofdi.monitor.topics`):
 
+``/rig/sample``       the samples as read (rig-data.md), the input of the analysis
 ``/fdi/observer``     ``{t, v, p_a, p_b, x_sp}`` observed state (s, m/s, Pa, Pa, m)
 ``/fdi/residual``     ``{t, v, p_a, p_b, p_s, xv}`` residuals, measured − observed
                       (m/s, Pa, Pa, Pa, m; only the channels the recording had)
@@ -12,21 +16,23 @@ log time = recording start + t):
 ``/fdi/detection``    ``{t, sample, channel, residual, statistic, threshold}`` one
                       message per detected fault episode
 
-The CSV has one row per sample with the same quantities as columns.
+The CSV has one row per sample with the same quantities as columns. Both are
+written in blocks of samples, one encode per block and topic, not per message.
 """
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
+import orjson
 
-from hydrofdi.io import RecordingWriter
+from hydrofdi.io import FIELDS, RecordingWriter
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
 
-_SLICE = 8192
+_SLICE = 8192  # samples per block of the MCAP file: its topics interleave in time
+_CSV_SLICE = 65536
 # CSV columns: the frame's per-sample keys a file analysis keeps, then its residuals and state.
 _CSV_KEYS = [k for k in FRAME_KEYS if k not in ("alarm", "thesis_restart", "channel", "decision")]
 
@@ -44,48 +50,90 @@ def _topics(traces: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
     }
 
 
+def with_log_times(traces: dict[str, np.ndarray], batches: list[dict[str, np.ndarray]] | None
+                   ) -> dict[str, np.ndarray]:
+    """The input samples as one dict of arrays; adds ``traces["log_time_ns"]``, the log time
+    of each result's sample (results are per accepted sample, a subset of the input)."""
+    batches = [b for b in batches or [] if len(b.get("t", ()))]
+    if not batches:
+        return {}
+    inputs = {k: np.concatenate([b[k] for b in batches]) for k in batches[0]}
+    if traces and len(traces.get("t", ())):
+        at = np.minimum(np.searchsorted(inputs["t"], traces["t"]), len(inputs["t"]) - 1)
+        if np.array_equal(inputs["t"][at], traces["t"]):
+            traces["log_time_ns"] = inputs["log_time_ns"][at]
+    return inputs
+
+
 def _start_time_ns(traces: dict[str, np.ndarray]) -> int:
-    """A log-time base that keeps every log time >= 0, so a recording whose t starts
-    below 0 writes its results too (MCAP log times are unsigned)."""
+    """Without the source's log times: a base that keeps every log time >= 0, so a
+    recording whose t starts below 0 writes its results too (MCAP log times are unsigned)."""
     t = traces.get("t")
     first = float(t[0]) if t is not None and len(t) else 0.0
     return int(np.ceil(-first * 1e9)) if first < 0 else 0
 
 
 def write_results_mcap(analysis, path: str | Path) -> None:
-    """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``) as /fdi topics."""
-    result, traces = analysis.result, analysis.traces
+    """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``): its input samples
+    on ``/rig/sample`` and its results on the /fdi topics, in the source's time base."""
+    result, traces, inputs = analysis.result, analysis.traces, getattr(analysis, "inputs", {}) or {}
     meta = {"preset": result["preset"], "sample_rate_hz": f"{result['sample_rate_hz']:g}",
             "generator": "hydrofdi analyze", "source": str(result.get("file", "")),
             "detector": result["detector"]["name"]}
     topics = _topics(traces) if traces else {}
-    with RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces)) as writer:
+    logs = traces.get("log_time_ns") if traces else None
+    fields = [f for f in FIELDS if f in inputs] if logs is not None else []
+    with RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces),
+                         fields=fields or None) as writer:
         ids = {topic: writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(cols)))
                for topic, cols in topics.items()}
-        n = len(traces.get("t", ()))
+        n, done = len(traces.get("t", ())), 0
         for lo in range(0, n, _SLICE):
+            hi = min(lo + _SLICE, n)
+            if fields:  # the inputs up to this block's last result, then the block's results
+                upto = len(inputs["t"]) if hi == n else int(np.searchsorted(
+                    inputs["log_time_ns"], logs[hi - 1], side="right"))
+                writer.write_batch({f: inputs[f][done:upto] for f in fields},
+                                   log_time_ns=inputs["log_time_ns"][done:upto])
+                done = upto
             for topic, cols in topics.items():
-                writer.write_rows(ids[topic], {k: v[lo:lo + _SLICE] for k, v in cols.items()})
-        detection = writer.add_topic(DETECTION_TOPIC, schema_name(DETECTION_TOPIC), DETECTION_SCHEMA)
-        for d in result["detections"]:
-            writer.write_message(detection, d["t_s"], {"t": d["t_s"], "sample": d["sample"],
-                                                       "channel": d["channel"], "residual": d["residual"],
-                                                       "statistic": d["statistic"],
-                                                       "threshold": d["threshold"]})
+                writer.write_rows(ids[topic], {k: v[lo:hi] for k, v in cols.items()},
+                                  log_time_ns=None if logs is None else logs[lo:hi])
+        _write_detections(writer, result, traces)
+
+
+def _write_detections(writer: RecordingWriter, result: dict, traces: dict[str, np.ndarray]) -> None:
+    detection = writer.add_topic(DETECTION_TOPIC, schema_name(DETECTION_TOPIC), DETECTION_SCHEMA)
+    logs, t = traces.get("log_time_ns"), traces.get("t")
+    for d in result["detections"]:
+        log = None
+        if logs is not None and len(t):
+            log = int(logs[min(int(np.searchsorted(t, d["t_s"])), len(t) - 1)])
+        writer.write_message(detection, d["t_s"], {"t": d["t_s"], "sample": d["sample"],
+                                                   "channel": d["channel"], "residual": d["residual"],
+                                                   "statistic": d["statistic"],
+                                                   "threshold": d["threshold"]}, log_time_ns=log)
 
 
 def write_results_csv(analysis, path: str | Path) -> None:
-    """One row per sample: time, measured/observed states, residuals, lines, detector, state."""
+    """One row per sample: time, measured/observed states, residuals, lines, detector, state.
+
+    Numbers as the shortest text that reads back to the same double; NaN as ``nan``."""
     traces = analysis.traces
     head = _CSV_KEYS[:_CSV_KEYS.index("residual")]
     tail = _CSV_KEYS[_CSV_KEYS.index("residual_sum"):] + ["alarm", "state"]
     columns = [k for k in head if k in traces] + sorted(k for k in traces if k.startswith("r_"))
     columns += [c for c in tail if c in traces]
-    with open(path, "w", newline="") as handle:
-        out = csv.writer(handle)
-        out.writerow(columns)
+    numeric = [c for c in columns if c != "state"]
+    with open(path, "wb") as handle:
+        handle.write(",".join(columns).encode() + b"\r\n")
         n = len(traces.get("t", ()))
-        for lo in range(0, n, _SLICE):
-            block = [traces[c][lo:lo + _SLICE] for c in columns]
-            block = [b.astype(int) if b.dtype == bool else b for b in block]
-            out.writerows(zip(*(b.tolist() for b in block)))
+        for lo in range(0, n, _CSV_SLICE):
+            block = np.column_stack([np.asarray(traces[c][lo:lo + _CSV_SLICE], np.float64)
+                                     for c in numeric])
+            text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+            lines = text.replace(b"null", b"nan").split(b"],[")
+            if "state" in columns:
+                states = [s.encode() for s in traces["state"][lo:lo + _CSV_SLICE]]
+                lines = [line + b"," + state for line, state in zip(lines, states)]
+            handle.write(b"\r\n".join(lines) + b"\r\n")

@@ -96,8 +96,12 @@ class Recording:
         """Fraction of the file read so far, 0 to 1 (for progress bars)."""
         return self.bytes_read / self.file_size if self.file_size else 1.0
 
-    def iter_batches(self, batch_size: int = 65536) -> Iterator[dict[str, np.ndarray]]:
-        """Parallel float64 arrays per field, ``batch_size`` samples each (the last fewer)."""
+    def iter_batches(self, batch_size: int = 65536, log_times: bool = False
+                     ) -> Iterator[dict[str, np.ndarray]]:
+        """Parallel float64 arrays per field, ``batch_size`` samples each (the last fewer).
+
+        ``log_times``: each batch also has ``log_time_ns`` (int64), every sample's MCAP
+        log time, so results written from it keep the recording's time base."""
         if batch_size < 1:
             raise ParameterError("batch_size", batch_size, "a positive number of samples")
         plan = self._plan
@@ -111,7 +115,7 @@ class Recording:
         aligner = Aligner(plan.primary, {t: [f for f, _ in plan.fields_of(t)]
                                          for t in plan.topics[1:]})
         for log, values, missing in self._runs(plan, aligner):
-            part = self._clean(plan, log, values, missing)
+            part = self._clean(plan, log, values, missing, log_times)
             pending.append(part)
             held += len(part["t"])
             while held >= batch_size:
@@ -272,12 +276,14 @@ class Recording:
             missing |= lacking
         return np.array(times, np.int64), values, missing
 
-    def _clean(self, plan: planning.Plan, log: np.ndarray, values: dict, missing: np.ndarray):
+    def _clean(self, plan: planning.Plan, log: np.ndarray, values: dict, missing: np.ndarray,
+               log_times: bool = False):
         if plan.t_from_log and len(log):
             self._t0 = int(log[0]) if self._t0 is None else self._t0
             values["t"] = (log - self._t0) / 1e9
         if not len(log):
-            return {f: np.empty(0) for f in self.channels}
+            empty = {f: np.empty(0) for f in self.channels}
+            return {**empty, "log_time_ns": np.empty(0, np.int64)} if log_times else empty
         finite = np.ones(len(log), bool)
         for field in self.channels:
             finite &= np.isfinite(values[field])
@@ -291,7 +297,10 @@ class Recording:
         if len(t):
             self._last_t = max(self._last_t, float(t.max()))
         rows = np.flatnonzero(keep)[later]
-        return {f: values[f][rows] for f in self.channels}
+        out = {f: values[f][rows] for f in self.channels}
+        if log_times:
+            out["log_time_ns"] = np.asarray(log, np.int64)[rows]
+        return out
 
     def _note_skipped(self, skipped, block: Block) -> None:
         """Count what ``walk`` skipped in ``block``; the first of each kind is described."""

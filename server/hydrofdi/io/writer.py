@@ -113,17 +113,23 @@ class RecordingWriter:
         self._counts[channel_id] = 0
         return channel_id
 
-    def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object]) -> None:
-        """Write one JSON message at ``t_s`` (s since start) on a channel from add_topic."""
+    def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object],
+                      log_time_ns: int | None = None) -> None:
+        """Write one JSON message at ``t_s`` (s since start) on a channel from add_topic;
+        ``log_time_ns`` overrides its log time (e.g. the source recording's)."""
         if channel_id not in self._counts:
             raise ParameterError("channel_id", channel_id, f"one of {sorted(self._counts)}")
         payload = orjson.dumps(message, option=orjson.OPT_SERIALIZE_NUMPY)
-        self._add_one(channel_id, self._log_ns(t_s, self._counts[channel_id]), payload)
+        log = self._log_ns(t_s, self._counts[channel_id]) if log_time_ns is None else int(log_time_ns)
+        self._add_one(channel_id, log, payload)
 
-    def write_rows(self, channel_id: int, columns: Mapping[str, np.ndarray]) -> None:
+    def write_rows(self, channel_id: int, columns: Mapping[str, np.ndarray],
+                   log_time_ns: np.ndarray | None = None) -> None:
         """Write many flat numeric messages at once: parallel arrays including ``t`` (s).
 
         NaN becomes JSON null. For the analysis's ``/fdi/...`` result topics.
+        ``log_time_ns``: each message's log time (the source recording's), else
+        ``start_time_ns + round(t * 1e9)``.
         """
         if channel_id not in self._counts:
             raise ParameterError("channel_id", channel_id, f"one of {sorted(self._counts)}")
@@ -131,8 +137,10 @@ class RecordingWriter:
         cols = [np.asarray(columns[k], dtype=np.float64).reshape(-1) for k in names]
         if "t" not in names or len({len(c) for c in cols}) > 1:
             raise ParameterError("columns", names, "parallel arrays of one length, including t")
+        log = _checked_log_times(log_time_ns, len(cols[0]))
         for lo in range(0, len(cols[0]), _ROWS_PER_SLICE):
-            self._add_rows(channel_id, names, [c[lo:lo + _ROWS_PER_SLICE] for c in cols])
+            self._add_rows(channel_id, names, [c[lo:lo + _ROWS_PER_SLICE] for c in cols],
+                           None if log is None else log[lo:lo + _ROWS_PER_SLICE])
 
     def write_sample(self, sample: Mapping[str, float]) -> None:
         """Write one sample ``{"t": s, "u": V, "x": m, ...}`` (floats, SI units)."""
@@ -141,8 +149,9 @@ class RecordingWriter:
         cid = self._sample_channel
         self._add_one(cid, self._log_ns(float(sample["t"]), self._counts[cid]), payload)
 
-    def write_batch(self, samples: Mapping[str, np.ndarray]) -> None:
-        """Write parallel arrays ``{"t": [...], "u": [...], ...}`` (SI units), in time order."""
+    def write_batch(self, samples: Mapping[str, np.ndarray], log_time_ns: np.ndarray | None = None) -> None:
+        """Write parallel arrays ``{"t": [...], "u": [...], ...}`` (SI units), in time order;
+        ``log_time_ns`` as in :meth:`write_rows`."""
         cols = {k: np.asarray(v, dtype=np.float64).reshape(-1) for k, v in samples.items()}
         lengths = {len(c) for c in cols.values()}
         if len(lengths) > 1:
@@ -151,9 +160,11 @@ class RecordingWriter:
         first = self._counts.get(self._sample_channel, 0)
         fields = self._check_fields(cols.keys(), first)
         n = lengths.pop() if lengths else 0
+        log = _checked_log_times(log_time_ns, n)
         for lo in range(0, n, _ROWS_PER_SLICE):
             part = [cols[f][lo:lo + _ROWS_PER_SLICE] for f in fields]
-            self._add_rows(self._sample_channel, fields, part)
+            self._add_rows(self._sample_channel, fields, part,
+                           None if log is None else log[lo:lo + _ROWS_PER_SLICE])
 
     def write_fault(self, t_s: float, kind: str, value: float) -> None:
         """Write a ground-truth fault onset ``{t (s), kind, value (SI)}`` on ``/rig/fault``."""
@@ -316,6 +327,17 @@ class RecordingWriter:
             (rec.SCHEMA, self._schemas), (rec.CHANNEL, self._channels),
             (rec.STATISTICS, [stats]), (rec.CHUNK_INDEX, self._chunk_indexes),
             (rec.METADATA_INDEX, [self._metadata_index])]))
+
+
+def _checked_log_times(log_time_ns: np.ndarray | None, n: int) -> np.ndarray | None:
+    """``log_time_ns`` as int64, one per row and within MCAP's range; ParameterError if not."""
+    if log_time_ns is None:
+        return None
+    log = np.asarray(log_time_ns).reshape(-1)
+    if len(log) != n or (n and (log.min() < 0 or log.max() >= _LOG_LIMIT_NS)):
+        raise ParameterError("log_time_ns", f"{len(log)} values", f"{n} log times in [0, 2**63) ns, "
+                             "one per row")
+    return log.astype(np.int64)
 
 
 def _checked_fields(fields: list[str]) -> list[str]:
