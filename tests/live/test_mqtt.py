@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import aiomqtt
 import httpx
 import pytest
 from mqtt_support import SUPPLY_DROP_AT_S, Broker, batches, start_broker, stop_broker, supply_drop_run
+from prometheus_client.parser import text_string_to_metric_families
 from server_process import Server, start_server, stop_server
 
 from hydrofdi.live.sources.mqtt import Broker as BrokerAddress
@@ -124,8 +126,9 @@ def test_a_supply_drop_over_mqtt_turns_the_retained_state_to_fault(broker: Broke
 
 
 def test_bad_payloads_are_dropped_and_the_subscription_goes_on(broker: Broker, server: Server) -> None:
-    good = [{"t": 0.001 * i, "u": 0.1, "x": 0.3} for i in range(5)]
-    bad = ["{not json", "[1, 2]", {"type": "hello", "preset": 7}, {"t": [0.01, 0.02], "u": [[0.1], [0.2]]},
+    t0 = time.time()  # this rig stamps its samples with the Unix time: /metrics shows its lag
+    good = [{"t": t0 + 0.001 * i, "u": 0.1, "x": 0.3} for i in range(5)]
+    bad = ["{not json", "[1, 2]", {"type": "hello", "preset": 7}, {"t": [t0 + 0.01, t0 + 0.02], "u": [[0.1], [0.2]]},
            {"type": "hello", "preset": "no-such-preset"}]
     asyncio.run(_publish(broker, "hydrofdi/rigs/rig8/samples", [good[0], *bad, *good[1:]]))
 
@@ -140,6 +143,15 @@ def test_bad_payloads_are_dropped_and_the_subscription_goes_on(broker: Broker, s
     assert sum(state["dropped"].values()) == 0  # the bad payloads never reached the stream
     log = server.log()
     assert "not JSON" in log and "(4 so far from this rig)" in log and "(5 so far" not in log
+    with httpx.Client(base_url=server.url) as c:
+        metrics = c.get("/metrics").text
+        scraped_by = time.time()
+    samples = {(s.name, s.labels.get("stream")): s.value
+               for family in text_string_to_metric_families(metrics) for s in family.samples}
+    assert samples[("hydrofdi_mqtt_bad_payloads_total", "rig8")] == len(bad)
+    assert samples[("hydrofdi_mqtt_connected", None)] == 1
+    assert samples[("hydrofdi_stream_samples_total", "rig8")] == 5
+    assert -0.004 <= samples[("hydrofdi_stream_lag_seconds", "rig8")] <= scraped_by - t0
 
 
 def test_a_broker_restart_reconnects_and_no_sample_counts_twice(tmp_path: Path, broker: Broker,

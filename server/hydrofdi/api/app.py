@@ -1,7 +1,7 @@
 """The web application: REST and WebSocket routes, docs, Plotly and the browser page.
 
 Routes per resource: ``catalogue`` (health, detectors, scenarios,
-vocabulary), ``streams``, ``analyses``, ``ws``; errors become HTTP answers
+vocabulary), ``streams``, ``analyses``, ``ws``, ``metrics`` (Prometheus); errors become HTTP answers
 in ``errors`` only; the API token and the Origin check are ``access``, in
 front of every route. With ``HYDROFDI_MQTT_URL`` the MQTT bridge
 (:mod:`hydrofdi.live.sources.mqtt`) starts and stops with the streams, and so
@@ -26,7 +26,7 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from hydrofdi.api import analyses, catalogue, errors, streams, ws
+from hydrofdi.api import analyses, catalogue, errors, metrics, streams, ws
 from hydrofdi.api.access import AccessGuard
 from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
@@ -58,6 +58,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.streams = StreamManager(settings)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes)
         await app.state.streams.start(settings.streams)
+        metrics.install(app.state)
         app.state.mqtt = MqttBridge(app.state.streams, broker, settings.mqtt_topics) if broker else None
         if app.state.mqtt is not None:
             await app.state.mqtt.start()
@@ -84,6 +85,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(streams.router)
     app.include_router(analyses.router)
     app.include_router(ws.router)
+    app.include_router(metrics.router)
 
     @app.get("/docs", include_in_schema=False)
     def docs() -> HTMLResponse:

@@ -1,0 +1,78 @@
+"""GET /metrics on the real server, read with Prometheus's own text-format parser."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+from prometheus_client.parser import text_string_to_metric_families
+from server_process import FAULT_OFF_S, FAULT_ON_S, SPEED, Server
+
+
+def scrape(client: httpx.Client) -> dict[str, list[tuple[dict[str, str], float]]]:
+    """Sample name -> [(labels, value)] of one scrape."""
+    answer = client.get("/metrics")
+    assert answer.status_code == 200 and answer.headers["content-type"].startswith("text/plain; version=0.0.4")
+    out: dict[str, list[tuple[dict[str, str], float]]] = {}
+    for family in text_string_to_metric_families(answer.text):
+        for sample in family.samples:
+            out.setdefault(sample.name, []).append((sample.labels, sample.value))
+    return out
+
+
+def of(metrics: dict, name: str, stream: str = "short", **labels: str) -> list[tuple[dict, float]]:
+    return [(lab, v) for lab, v in metrics.get(name, []) if lab.get("stream") == stream
+            and all(lab.get(k) == want for k, want in labels.items())]
+
+
+def test_stream_metrics_follow_the_state(server: Server, client: httpx.Client) -> None:
+    deadline = time.monotonic() + 3 * (FAULT_OFF_S + 10) / SPEED + 30
+    while True:  # until the supply drop of the short scenario has been detected
+        metrics = scrape(client)
+        detections = of(metrics, "hydrofdi_detections_total")
+        if detections or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert detections, f"no detection within {FAULT_ON_S}..{FAULT_OFF_S} s of the short scenario"
+    events = [e for e in client.get("/api/streams/short/events").json() if e["type"] == "fault-detected"]
+    assert {lab["channel"] for lab, _ in detections} <= {e["channel"] for e in events}
+    assert sum(v for _, v in detections) >= 1
+
+    metrics = scrape(client)
+    state = client.get("/api/streams/short/state").json()
+    labels = {"source": "simulator:short", "preset": "thesis-sim"}
+    (fault_labels, fault), = of(metrics, "hydrofdi_stream_fault")
+    assert fault_labels == {"stream": "short", **labels} and fault in (0.0, 1.0)
+    states = {lab["state"]: v for lab, v in of(metrics, "hydrofdi_stream_state")}
+    assert set(states) == {"calibrating", "normal", "fault", "stopped"} and sum(states.values()) == 1
+    assert fault == states["fault"]
+    (_, samples), = of(metrics, "hydrofdi_stream_samples_total")
+    assert 0 < samples <= state["samples"]  # scraped before the state was read
+    dropped = {lab["reason"]: v for lab, v in of(metrics, "hydrofdi_stream_dropped_total")}
+    assert set(dropped) == set(state["dropped"])
+    (_, threshold), = of(metrics, "hydrofdi_detector_threshold")
+    assert threshold == state["threshold"]
+    assert not of(metrics, "hydrofdi_stream_lag_seconds")  # a simulation's t is not Unix time
+    diagnosis = state.get("diagnosis") or {}
+    info = of(metrics, "hydrofdi_diagnosis_info")
+    if diagnosis.get("fault") and state["state"] == "fault":
+        assert [lab["fault"] for lab, _ in info] == [diagnosis["fault"]]
+    elif not diagnosis.get("fault"):
+        assert info == []
+    assert metrics["process_cpu_seconds_total"][0][1] > 0
+    assert {lab["status"] for lab, _ in metrics["hydrofdi_analyses"]} == {"queued", "running", "done", "failed"}
+
+
+def test_metrics_need_no_token_like_every_read(tmp_path) -> None:
+    from server_process import start_server, stop_server
+
+    srv = start_server(tmp_path, {"HYDROFDI_STREAMS": "", "HYDROFDI_API_TOKEN": "s3cret",
+                                  "HYDROFDI_FOXGLOVE_PORT": "0"})
+    try:
+        with httpx.Client(base_url=srv.url) as c:
+            assert "process_cpu_seconds_total" in scrape(c)
+            assert c.post("/api/streams", json={"scenario": "demo"}).status_code == 401  # writes still do
+            with httpx.Client(base_url=srv.url, headers={"Authorization": "Bearer s3cret"}) as bearer:
+                assert "hydrofdi_analyses" in scrape(bearer)  # a Prometheus with credentials works too
+    finally:
+        stop_server(srv)
