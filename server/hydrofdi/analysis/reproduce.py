@@ -176,6 +176,7 @@ def monitor_iteration(sc: Scenario, samples: dict, lead: int) -> tuple[int | Non
 
 
 def run_scenario(sc: Scenario, reading: Reading = DEFAULT_READING, with_monitor: bool = True) -> Run:
+    """Simulate ``sc`` as ``reading`` says and run the thesis test (and the monitor) on it."""
     truth = simulated(sc, reading)
     samples = truth.samples()
     lead = int(round(reading.lead_s * sc.params.sample_rate_hz))
@@ -248,6 +249,7 @@ def why(run: Run) -> str:
 
 
 def row(run: Run) -> dict:
+    """The ``--json`` row of one run (figure key as the thesis numbers it)."""
     sc = run.scenario
     return {"figure": sc.figure, "scenario": sc.name, "thesis_iteration": sc.thesis_detection_iteration,
             "iteration": run.iteration, "monitor_iteration": run.monitor_iteration,
@@ -255,6 +257,7 @@ def row(run: Run) -> dict:
 
 
 def table(rows: list[dict]) -> str:
+    """The rows as the Markdown table ``reproduce`` prints and writes to ``table.md``."""
     header = ("fig", "scenario", "thesis", "ours: thesis-sprt", "ours: monitor", "via", "why they differ")
     keys = ("figure", "scenario", "thesis_iteration", "iteration", "monitor_iteration", "monitor_channel", "why")
     lines = [" | ".join(header), " | ".join("---" for _ in header)]
@@ -265,6 +268,8 @@ def table(rows: list[dict]) -> str:
 
 def reproduce(out_dir: str, only: list[str] | None = None, as_json: bool = False,
               reading: Reading = DEFAULT_READING) -> int:
+    """Run every scenario (or ``only`` those), write charts, ``table.md`` and ``table.json``
+    to ``out_dir`` and print the table (``as_json``: the JSON document)."""
     from hydrofdi.analysis.reproduce_chart import chart
 
     out = Path(out_dir)
