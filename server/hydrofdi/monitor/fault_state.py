@@ -1,7 +1,8 @@
 """The stream's fault state: ``calibrating``, ``normal`` or ``fault``, and its events.
 
 The state turns to ``fault`` at the first alarm (event ``fault-detected``,
-naming the residual channel that fired) and back to ``normal`` once
+naming the residual channel that fired, or ``balances`` for the diagnosis's balance
+equations, whose event carries the velocity residual) and back to ``normal`` once
 ``clear_after_s`` has passed without an alarm (event ``fault-cleared``).
 """
 
@@ -64,7 +65,7 @@ class FaultState:
                 self.state, self.since_t_s = "fault", float(t[i])
                 self.fault_channel = fired[i]
                 events.append({"type": "fault-detected", "t_s": float(t[i]), "sample": first_index + i,
-                               "channel": fired[i], "residual": float(residuals[fired[i] or "v"][i]),
+                               "channel": fired[i], "residual": float(residuals.get(fired[i], residuals["v"])[i]),
                                "statistic": float(detection.statistic[i]),
                                "threshold": float(detection.threshold[i])})
             self._last_alarm_t = float(t[i])

@@ -2,7 +2,8 @@
 
     samples -> contract (validate) -> residuals (observer) -> settle
             -> calibration -> detection stage (registry) -> fault state -> Frame
-                                    thesis chart (always) -^
+                                    thesis chart (always) -^        |
+              -> balances (diagnosis.py) -> alarms -^   diagnosis of each episode
 
 The calibrated detectors learn each channel from the first ``calibration_s``
 of data after a ``startup_s`` the observer needs to converge (state
@@ -29,7 +30,9 @@ from hydrofdi.monitor.contract import (
     DROP_REASONS, FIELDS, PhysicalLimits, as_arrays, clean, has_required_fields,
 )
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR, detector_options, detector_spec, thesis_options
+from hydrofdi.monitor.diagnosis import FALSE_ALARMS_PER_HOUR, Diagnoser
 from hydrofdi.monitor.fault_state import FaultState
+from hydrofdi.monitor.findings import diagnose
 from hydrofdi.monitor.frame import Frame
 from hydrofdi.monitor.residuals import ResidualBatch, ResidualGenerator
 from hydrofdi.monitor.settle import SettleTracker
@@ -89,6 +92,9 @@ class Monitor:
         self.calibrations: dict[str, ChannelCalibration] = {}
         self.fault = FaultState(clear_after_s)
         self._window = CalibrationWindow(startup_s, calibration_s)
+        self.diagnoser: Diagnoser | None = None
+        self.diagnoses: dict[int, dict] = {}  # sample of each fault-detected -> its episode's diagnosis
+        self._episode_sample: int | None = None
         self._healthy: Healthy | None = None
         self._stage: DetectionStage | None = None
         self._t0: float | None = None
@@ -138,6 +144,7 @@ class Monitor:
                                  f"a healthy recording longer than startup_s = {self.startup_s} s")
         self.channels = probe.channels
         self._start_stream()
+        self._adopt_balances(probe, alarms=True)
         self._fit(data)
         for cal in self.calibrations.values():
             cal.source = "recording"
@@ -151,6 +158,7 @@ class Monitor:
             self.initial_estimate = None
         if self.generator is None:
             return
+        self.diagnoser.restart()
         self.generator = self._new_generator()
         self._pause_until_t = self._last_t + self.startup_s
         if self._stage is not None:
@@ -194,10 +202,13 @@ class Monitor:
         settled = self.settle.run(t, res.u_v, kept.get("x")) & ~paused & (t >= self._pause_until_t)
         self.samples += len(t)
         chart = self.thesis_chart.run(t, res.residuals["v"], self._t0)
-        detection = self._detect(res, chart, settled)
+        balance_alarms = self._balances(kept, res)
+        detection = self._with_balance_alarms(self._detect(res, chart, settled), t, balance_alarms,
+                                              paused | (t < self._pause_until_t))
         if self.calibrations or not self.calibrated_detector:
             self.fault.calibrated()
         run = self.fault.advance(t, detection, first_index, res.residuals)
+        self._diagnose_episodes(run.events)
         events = sorted(gap_events + run.events, key=lambda e: e["sample"])
         return self._frame(kept, res, chart, detection, run.states, events, counts)
 
@@ -234,6 +245,7 @@ class Monitor:
 
     def _restart_after_gap(self, t_s: float, gap_s: float) -> None:
         self.gaps += 1
+        self.diagnoser.restart()
         self.generator = ResidualGenerator(self.params, self.channels, None, self.nonlinearity_at)
         if self._stage is not None:
             self._stage.restart()
@@ -310,11 +322,69 @@ class Monitor:
             raise ParameterError("prior", "reference run", f"samples spanning startup_s + calibration_s "
                                  f"= {duration_s:g} s")
         self.calibrations, self._healthy = as_prior(probe.calibrations, probe._healthy)
+        self._adopt_balances(probe, alarms=False)
         self._build_stage()
         self.warnings.append(
             f"the recording is shorter than startup_s + calibration_s = {duration_s:g} s, "
             f"so the detectors were calibrated on a simulated healthy run of {self.params.name}, {noise}, "
             "not on this rig (give a healthy recording with --calibration to calibrate properly)")
+
+    # --- balances and diagnosis ---------------------------------------------------
+    def _balances(self, kept: dict[str, np.ndarray], res: ResidualBatch) -> list[tuple[float, float]]:
+        """Feed the balances (diagnosis.py); they learn on the calibration window and,
+        once learned, return (t_s, g) of the windows whose evidence passed the threshold."""
+        begin = self._t0 + self.startup_s
+        alarms = self.diagnoser.run(kept, res.velocity_m_s, (begin, begin + self.calibration_s))
+        if self.diagnoser.too_few_windows:
+            self._warn("the calibration window held too few 0.1 s windows clear of the end stops "
+                       "to learn the balances: faults are detected but not diagnosed")
+        return alarms
+
+    def _with_balance_alarms(self, detection: Detection, t: np.ndarray, alarms: list[tuple[float, float]],
+                             paused: np.ndarray) -> Detection:
+        """The stage's alarms, and the balances' where the stage is calibrated (not for the
+        thesis's own test, which stays as written); channel ``balances``."""
+        if not alarms or not self.calibrated_detector or not self.calibrations:
+            return detection
+        at = np.searchsorted(t, [a[0] for a in alarms]).clip(0, len(t) - 1)
+        at = at[~paused[at]]
+        alarm = detection.alarm.copy()
+        fired = list(detection.fired)
+        for i in at.tolist():
+            if not alarm[i]:
+                alarm[i], fired[i] = True, "balances"
+        return Detection(detection.statistic, detection.threshold, alarm, fired)
+
+    def _diagnose_episodes(self, events: list[dict]) -> None:
+        """Open an episode at each fault-detected event and attach its diagnosis so far (the
+        windows ended by then); keep the episode's in ``diagnoses`` as evidence grows, and
+        attach the final one to the fault-cleared event."""
+        for event in events:
+            if event["type"] == "fault-detected":
+                until = next((e["t_s"] for e in events if e["type"] == "fault-cleared"
+                              and e["t_s"] > event["t_s"]), None)
+                self.diagnoser.open_episode(event["t_s"], until)
+                self._episode_sample = event["sample"]
+                event["diagnosis"] = diagnose(self.diagnoser, self.diagnoser.episode_until(event["t_s"]))
+                self.diagnoses[event["sample"]] = diagnose(self.diagnoser)
+            elif event["type"] == "fault-cleared" and self._episode_sample is not None:
+                event["diagnosis"] = self.diagnoses[self._episode_sample] = diagnose(self.diagnoser)
+                self.diagnoser.close_episode()
+                self._episode_sample = None
+
+    def diagnosis(self) -> dict | None:
+        """The diagnosis of the fault episode under way (None when there is none)."""
+        if self._episode_sample is None:
+            return None
+        self.diagnoses[self._episode_sample] = diagnose(self.diagnoser)
+        return self.diagnoses[self._episode_sample]
+
+    def _adopt_balances(self, probe: "Monitor", alarms: bool) -> None:
+        """Take the balances a probe learned (a healthy recording, or a prior: then they
+        diagnose but raise no alarms, their θ₀ being the model's, not this rig's)."""
+        if probe.diagnoser is not None and probe.diagnoser.calibrate():
+            self.diagnoser.healthy = probe.diagnoser.healthy
+            self.diagnoser.alarms_enabled = alarms
 
     def _build_stage(self) -> None:
         """A fresh stage for the active detector, thresholds hardened on the healthy data if any."""
@@ -329,6 +399,8 @@ class Monitor:
 
     def _start_stream(self) -> None:
         self.generator = self._new_generator()
+        budget = self.options.get("false_alarms_per_hour", FALSE_ALARMS_PER_HOUR)
+        self.diagnoser = Diagnoser(self.params, self.channels, budget)
         self.settle = SettleTracker(self.params.stroke_m, self.params.sample_rate_hz)
 
     def _warn(self, text: str) -> None:
@@ -352,6 +424,7 @@ class Monitor:
         return {"state": fault["state"], "since_t_s": fault["since_t_s"], "detector": self.detector,
                 "statistic": fault["statistic"], "threshold": fault["threshold"],
                 "channel": fault["channel"],
+                "diagnosis": self.diagnosis() if fault["state"] == "fault" else None,
                 "last_t_s": None if self._last_t == -math.inf else self._last_t,
                 "samples": self.accepted, "dropped": dict(self.dropped)}
 

@@ -1,0 +1,175 @@
+"""A second, independent implementation of the valve-cylinder plant, under closed-loop control.
+
+Written apart from ``hydrofdi.model`` (its own integrator, its own orifice
+law and spool model), so that the diagnosis study and its tests judge the
+monitor on data its own model did not make. It adds what a real rig has and
+the monitor's model lacks: parameters off the nominal (friction +6 %, bulk
+modulus −5 % by default), a valve whose two metering edges differ, Coulomb
+friction, a constant external load, pump ripple, sensor noise (v 5 mm/s,
+pressures 20 kPa) and a 0.066 mm encoder; a P controller on the *measured*
+position tracks a random multi-sine reference inside the stroke.
+
+    from plant_twin import run_twin
+    samples, truth = run_twin("thesis-sim", 30.0, seed=1,
+                              fault={"fault": "cross-port-leak", "value": 1.7e-12, "onset_s": 15.0})
+
+Faults: ``{"fault": KIND, "value": V, "onset_s": T}`` with KIND a plant class
+(``supply-pressure``, ``bulk-modulus``, ``friction``: V a factor;
+``cross-port-leak``, ``external-leak``: V in m³/(s·Pa)) or a sensor class
+with ``"sensor"`` (v, x, p_a, p_b, p_s) and ``"parameter"`` (gain: V a
+factor, bias: V in the sensor's SI unit). ``truth`` gives the faulty value
+in the diagnosis's terms (the faulty parameter itself).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hydrofdi.model.params import preset
+
+MISMATCH = {"friction": 1.06, "bulk_modulus": 0.95}
+SUBSTEPS = 8
+
+
+@njit(cache=True)
+def _flow(coefficient, opening, dp):
+    """Orifice flow with a laminar core below 5 kPa (not the monitor's regularisation)."""
+    core = 5e3
+    if abs(dp) < core:
+        return coefficient * opening * dp / math.sqrt(core)
+    return coefficient * opening * math.copysign(math.sqrt(abs(dp)), dp)
+
+
+@njit(cache=True)
+def _rates(state, u, c):
+    x, v, p_a, p_b, x_sp = state[0], state[1], state[2], state[3], state[4]
+    (p_s, p_r, f_v, f_c, load, beta, a_a, a_b, v_a0, v_b0, mass, tau, k_sp, kd_pa, kd_bt,
+     kd_pb, kd_at, w, c_i, c_o) = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9],
+                                    c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18], c[19])
+    if x_sp >= 0:
+        q_in_a = _flow(kd_pa, w * x_sp, p_s - p_a)
+        q_out_b = _flow(kd_bt, w * x_sp, p_b - p_r)
+    else:
+        q_in_a = -_flow(kd_at, -w * x_sp, p_a - p_r)
+        q_out_b = -_flow(kd_pb, -w * x_sp, p_s - p_b)
+    leak = c_i * (p_a - p_b)
+    friction = f_v * v + f_c * math.tanh(v / 1e-3)
+    out = np.empty(5)
+    out[0] = v
+    out[1] = (a_a * p_a - a_b * p_b - friction - load) / mass
+    out[2] = beta / (v_a0 + a_a * x) * (q_in_a - leak - a_a * v)
+    out[3] = beta / (v_b0 - a_b * x) * (a_b * v + leak - c_o * p_b - q_out_b)
+    out[4] = (k_sp * u - x_sp) / tau
+    return out
+
+
+@njit(cache=True)
+def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, sensor_mask, gains,
+              biases, noise, encoder, ripple, ripple_hz, seed):
+    np.random.seed(seed)
+    out = np.empty((n, 7))  # t, u, x, v, p_a, p_b, p_s (measured)
+    state = np.array([x0, 0.0, p0a, p0b, 0.0])
+    h = dt / SUBSTEPS
+    u = 0.0
+    for k in range(n):
+        c = c_faulty if k >= onset_index else c_healthy
+        t = k * dt
+        supply = c[0] * (1.0 + ripple * math.sin(2 * math.pi * ripple_hz * t))
+        cc = c.copy()
+        cc[0] = supply
+        true = np.array([state[0], state[1], state[2], state[3], supply])
+        meas = np.empty(5)
+        for j in range(5):
+            value = true[j]
+            if k >= onset_index and sensor_mask[j]:
+                value = value * gains[j] + biases[j]
+            meas[j] = value + noise[j] * np.random.randn()
+        if encoder > 0:
+            meas[0] = encoder * math.floor(meas[0] / encoder + 0.5)
+        out[k, 0] = t
+        out[k, 2:7] = meas[:5]
+        u = kp * (ref[k] - meas[0])
+        u = max(-10.0, min(10.0, u))
+        out[k, 1] = u
+        for _ in range(SUBSTEPS):  # classical RK4
+            k1 = _rates(state, u, cc)
+            k2 = _rates(state + 0.5 * h * k1, u, cc)
+            k3 = _rates(state + 0.5 * h * k2, u, cc)
+            k4 = _rates(state + h * k3, u, cc)
+            state = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return out
+
+
+def _constants(p, mismatch, asymmetry, coulomb_n, load_n):
+    kd = p.discharge_coefficient
+    return np.array([
+        p.supply_pressure_pa, p.return_pressure_pa, p.viscous_friction_n_s_m * mismatch["friction"],
+        coulomb_n, load_n, p.bulk_modulus_pa * mismatch["bulk_modulus"], p.area_a_m2, p.area_b_m2,
+        p.dead_volume_a_m3, p.dead_volume_b_m3, p.mass_kg, p.spool_time_constant_s * 1.05,
+        p.spool_gain_m_v, kd * (1 + asymmetry), kd * (1 - asymmetry), kd * (1 + asymmetry / 2), kd,
+        p.orifice_gradient_m, 0.0, 0.0])
+
+
+PLANT_INDEX = {"supply-pressure": 0, "friction": 2, "bulk-modulus": 5, "cross-port-leak": 18,
+               "external-leak": 19}
+SENSOR_INDEX = {"x": 0, "v": 1, "p_a": 2, "p_b": 3, "p_s": 4}
+
+
+def reference(duration_s: float, rate_hz: float, rng: np.random.Generator, stroke_m: float) -> np.ndarray:
+    """A random multi-sine position reference inside the middle of the stroke, m."""
+    t = np.arange(int(round(duration_s * rate_hz))) / rate_hz
+    freqs = rng.uniform(0.05, 0.4, 3)
+    phases = rng.uniform(0, 2 * np.pi, 3)
+    amps = rng.uniform(0.3, 1.0, 3)
+    wave = sum(a * np.sin(2 * np.pi * f * t + ph) for a, f, ph in zip(amps, freqs, phases))
+    return stroke_m * (0.5 + 0.3 * wave / amps.sum())
+
+
+def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | None = None,
+             channels: tuple[str, ...] | None = None, mismatch: dict | None = None,
+             asymmetry: float = 0.03, coulomb_n: float = 30.0, load_n: float = 200.0,
+             ripple: float = 0.005, ripple_hz: float = 37.0) -> tuple[dict[str, np.ndarray], dict]:
+    """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring)."""
+    p = preset(preset_name)
+    rate = p.sample_rate_hz
+    channels = channels or (("u", "x", "v", "p_a", "p_b", "p_s") if preset_name == "thesis-sim"
+                            else ("u", "x", "p_a", "p_b", "p_s"))
+    mismatch = {**MISMATCH, **(mismatch or {})}
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s * rate))
+    ref = reference(duration_s, rate, rng, p.stroke_m)
+    healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n)
+    faulty = healthy.copy()
+    mask, gains, biases = np.zeros(5, np.bool_), np.ones(5), np.zeros(5)
+    onset = n + 1
+    truth = {"fault": None}
+    if fault:
+        onset = int(round(fault["onset_s"] * rate))
+        kind, value = fault["fault"], float(fault["value"])
+        if kind in PLANT_INDEX:
+            i = PLANT_INDEX[kind]
+            faulty[i] = value if kind.endswith("leak") else healthy[i] * value
+            truth = {"fault": kind, "sensor": None, "value": faulty[i]}
+        else:
+            j = SENSOR_INDEX[fault["sensor"]]
+            mask[j] = True
+            if fault["parameter"] == "gain":
+                gains[j] = value
+            else:
+                biases[j] = value
+            truth = {"fault": kind, "sensor": fault["sensor"], "parameter": fault["parameter"], "value": value}
+        truth["onset_s"] = fault["onset_s"]
+    noise = np.array([0.0, 5e-3, 2e4, 2e4, 2e4])
+    encoder = 0.066e-3
+    x0 = float(ref[0])
+    p_mid = 0.5 * p.supply_pressure_pa
+    kp = 4.0 if preset_name == "thesis-sim" else 3.0
+    out = _simulate(n, 1.0 / rate, x0, p_mid, p_mid * p.area_a_m2 / p.area_b_m2 * 0.9, ref, kp,
+                    healthy, faulty, onset, mask, gains, biases, noise, encoder, ripple, ripple_hz, seed)
+    columns = {"t": 0, "u": 1, "x": 2, "v": 3, "p_a": 4, "p_b": 5, "p_s": 6}
+    samples = {k: out[:, columns[k]].copy() for k in ("t", *channels)}
+    truth["healthy"] = {"friction": healthy[2], "bulk-modulus": healthy[5], "supply-pressure": healthy[0]}
+    return samples, truth

@@ -1,0 +1,376 @@
+"""Diagnosis: which fault it is and how large (thesis §2 and §4.3: isolation, identification).
+
+Added evidence beside the thesis's observer, not a replacement. The
+measured signals are cut into windows of ``WINDOW_S``; each window closes the
+plant's balances in integral form (:mod:`hydrofdi.model.balances`: force,
+both chamber continuities, kinematics, supply level). Calibration learns θ₀
+of every balance by least squares on the same healthy window the detectors
+learn from (so a valve, a friction or an oil that is not quite the model's is
+learned, not flagged), and the covariance Σ of the residuals that are left.
+
+After calibration every window gives whitened residuals r̃ = L⁻¹r (Σ = LLᵀ)
+and whitened signatures J̃ (:mod:`hydrofdi.monitor.hypotheses`). For a
+hypothesis f over a run of windows, the least-squares size and the
+generalised likelihood ratio are
+
+    δ̂_f = Σ J̃_fᵀ r̃ / Σ J̃_fᵀ J̃_f,      g_f = (Σ J̃_fᵀ r̃)² / (Σ J̃_fᵀ J̃_f) / κ,
+
+κ the long-run variance factor of the residuals (they are correlated from
+window to window). Detection: g_f over the last 0.1, 1, 5 and 10 s against a
+threshold from the false-alarm budget (:func:`threshold_for`). Diagnosis of an episode: the
+hypotheses ranked by g_f, scores exp(g_f/2) normalised, a 95 % interval
+δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃). See :mod:`hydrofdi.monitor.findings` for the
+diagnosis object.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydrofdi.model.balances import THETA_NAMES, equations_for, spool_positions, window_rows
+from hydrofdi.model.params import Params
+from hydrofdi.monitor.hypotheses import Hypothesis, Signatures, hypotheses_for, residuals
+
+WINDOW_S = 0.1
+# Windows judged together: one call's numpy overhead shared by 0.5 s of data. Balance
+# alarms come at most this much later than a window closes.
+CHUNK_WINDOWS = 1
+RECENT_S, RECENT_G, RECENT_AGREE = 1.0, 4.0, 9.0  # see Diagnoser._largest_g
+HORIZONS_S = (0.1, RECENT_S, 5.0, 10.0)
+FALSE_ALARMS_PER_HOUR = 0.1
+# Threshold on g_f: the χ²₁ quantile that keeps the false alarms of all tests of an hour
+# (windows × horizons × hypotheses, Bonferroni) within the budget, times a margin for
+# θ₀ and Σ learned on only ~100 windows: over an hour of healthy twin-plant runs
+# (bench/plant_twin.py) the largest g was 1.45 times the plain quantile.
+THRESHOLD_MARGIN = 2.0
+HISTORY_S = 60.0  # how far back an episode's start is searched
+MIN_CAL_WINDOWS = 20
+# Typical size of each θ entry: the scale of the ridge that keeps a direction the
+# calibration data does not excite at its nominal value.
+THETA_SCALES = {"f_d": 1e3, "F_0": 1e2, "F_c": 1e2, "k_a+": 0.03, "k_a-": 0.03, "k_b+": 0.03,
+                "k_b-": 0.03, "C_i": 1e-11, "C_o": 1e-11, "b": 2e-10, "c_g": 0.01, "c_b": 1e-3,
+                "p_s0": 1e7}
+RIDGE = 1e-4
+SPOOL_SETTLE = 5.0  # time constants of eq. 6.9 skipped after a restart
+NOISE_FLOOR = 1e-6  # least spread of a balance's residual, as a fraction of its size
+# A window that comes this close to an end of the stroke (fraction of it) is not judged:
+# at an end stop the wall's force enters the force balance.
+END_STOP_FRACTION = 0.005
+
+
+@dataclass(frozen=True)
+class Healthy:
+    """What calibration learned: θ₀ per balance, the whitening L⁻¹ and κ."""
+
+    theta: dict[str, np.ndarray]
+    whitening: np.ndarray
+    kappa: float
+    windows: int
+
+    def value(self, name: str, default: float) -> float:
+        """θ₀'s entry ``name`` averaged over the balances that hold it."""
+        found = [float(t[THETA_NAMES[e].index(name)]) for e, t in self.theta.items() if name in THETA_NAMES[e]]
+        return float(np.mean(found)) if found else default
+
+
+def nominal_theta(params: Params, equations: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """θ of the nominal model (no load, no Coulomb friction, no leaks)."""
+    values = {"f_d": params.viscous_friction_n_s_m, "F_0": 0.0, "F_c": 0.0,
+              "k_a+": params.discharge_coefficient, "k_a-": params.discharge_coefficient,
+              "k_b+": params.discharge_coefficient, "k_b-": params.discharge_coefficient,
+              "C_i": params.cross_port_leak_m3_s_pa, "C_o": params.external_leak_m3_s_pa,
+              "b": 1.0 / params.bulk_modulus_pa, "c_g": 0.0, "c_b": 0.0, "p_s0": params.supply_pressure_pa}
+    return {e: np.array([values[k] for k in THETA_NAMES[e]]) for e in equations}
+
+
+def fit_healthy(rows: dict[str, tuple[np.ndarray, np.ndarray]], params: Params,
+                equations: tuple[str, ...]) -> Healthy:
+    """θ₀ by ridge-regularised least squares towards the nominal θ, then Σ and κ."""
+    theta = {}
+    for e, start in nominal_theta(params, equations).items():
+        y, phi = rows[e]
+        scale = np.array([THETA_SCALES[k] for k in THETA_NAMES[e]])
+        z = phi * scale
+        gram = z.T @ z
+        ridge = RIDGE * np.trace(gram) / len(scale) + 1e-300
+        step = np.linalg.solve(gram + ridge * np.eye(len(scale)), z.T @ (y - phi @ start))
+        theta[e] = start + step * scale
+    r = residuals(rows, theta, equations)
+    r = r - r.mean(axis=0)
+    cov = np.cov(r.T).reshape(len(equations), len(equations))
+    # A noise-free recording leaves no spread: floor each balance at NOISE_FLOOR of its size.
+    typical = {e: np.array([THETA_SCALES[k] for k in THETA_NAMES[e]]) for e in equations}
+    size = np.array([np.sqrt(max(np.mean(rows[e][0] ** 2), np.mean((rows[e][1] * typical[e]) ** 2, axis=0).max()))
+                     for e in equations])
+    cov = cov + np.diag(np.maximum((NOISE_FLOOR * size) ** 2, 1e-300) + 1e-6 * np.diag(cov))
+    whitening = np.linalg.inv(np.linalg.cholesky(cov))
+    z = r @ whitening.T
+    rho = [np.corrcoef(z[:-1, j], z[1:, j])[0, 1] for j in range(z.shape[1])] if len(z) > 3 else [0.0]
+    rho = float(np.clip(np.nanmax(rho), 0.0, 0.9))
+    return Healthy(theta, whitening, (1 + rho) / (1 - rho), len(r))
+
+
+def threshold_for(false_alarms_per_hour: float, hypotheses: int, horizons: int) -> float:
+    """The alarm threshold on g (see ``THRESHOLD_MARGIN``).
+
+    >>> round(threshold_for(0.1, 18, 4), 1)
+    60.4
+    """
+    from scipy.stats import chi2
+
+    tests_per_hour = 3600.0 / WINDOW_S * max(1, hypotheses) * horizons
+    return THRESHOLD_MARGIN * float(chi2.isf(min(0.5, false_alarms_per_hour / tests_per_hour), 1))
+
+
+def glr(a: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """a²/d, 0 where d holds no information (a signature that is zero throughout).
+
+    >>> glr(np.array([2.0, 1.0]), np.array([4.0, 0.0])).tolist()
+    [1.0, 0.0]
+    """
+    out = np.zeros(np.shape(a))
+    np.divide(np.square(a), d, out=out, where=d > 0)
+    return out
+
+
+class Diagnoser:
+    """Balances, calibration, detection and episodes of one stream (module docstring)."""
+
+    def __init__(self, params: Params, channels: tuple[str, ...],
+                 false_alarms_per_hour: float = FALSE_ALARMS_PER_HOUR) -> None:
+        self.params = params
+        self.channels = channels
+        self.equations = equations_for(channels)
+        self.hypotheses: list[Hypothesis] = hypotheses_for(channels, self.equations)
+        self._signatures = Signatures(self.hypotheses, channels, self.equations, params)
+        self.n = max(5, int(round(WINDOW_S * params.sample_rate_hz)))
+        self.healthy: Healthy | None = None
+        self.alarms_enabled = True
+        self.too_few_windows = False  # the calibration window closed with too few to fit
+        self._cal_rows: dict[str, list] = {e: [] for e in self.equations}
+        history = int(HISTORY_S / WINDOW_S)
+        self.history: deque = deque(maxlen=history)  # (t_end, a (H,), G (H, H))
+        self.episode: Episode | None = None
+        self._horizons = sorted({max(1, int(round(x / WINDOW_S))) for x in HORIZONS_S})
+        self._recent: deque = deque(maxlen=self._horizons[-1])  # (t_end, a, diag G) of the newest windows
+        self._not_impulse = np.array([0.0 if hyp.impulse else 1.0 for hyp in self.hypotheses])
+        self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._horizons))
+        self.restart()
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.equations)
+
+    def restart(self) -> None:
+        """The stream jumped: drop the partial window and the evidence of the newest
+        windows, and skip the windows in which the spool estimate (started at k_sp·u)
+        settles; what was learned stays."""
+        self._buffer: dict[str, np.ndarray] | None = None
+        self._x_sp = None
+        self._recent.clear()
+        self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
+
+    def run(self, kept: dict[str, np.ndarray], v: np.ndarray,
+            calibrating: tuple[float, float] | None) -> list[tuple[float, float]]:
+        """Feed accepted samples (``v`` the velocity used, measured or fitted). While
+        ``calibrating`` = (begin_s, end_s) windows inside it are kept for the fit.
+        Returns (t_end, g) of each window whose largest g passed ``self.threshold``."""
+        if not self.enabled or not len(kept["t"]):
+            return []
+        s = self._windows(kept, v)
+        if s is None:
+            return []
+        s, x_sp, v_all = s
+        t_end = s["t"][self.n::self.n]
+        free = self._away_from_end_stops(s)
+        skipped = min(self._skip, len(free))
+        free[:skipped] = False
+        self._skip -= skipped
+        if self.healthy is None:
+            rows = window_rows(s, x_sp, v_all, self.params, self.n, self.equations)
+            self._keep_for_calibration(rows, t_end, calibrating, free)
+            if calibrating is None or t_end[-1] < calibrating[1] or not self.calibrate():
+                return []
+            free = free & (t_end - WINDOW_S >= calibrating[1])  # judged from the window's end on
+        return self._judge(s, x_sp, v_all, t_end, free)
+
+    def _away_from_end_stops(self, s: dict[str, np.ndarray]) -> np.ndarray:
+        """Per window: whether the piston stayed clear of both ends of the stroke."""
+        w = (len(s["t"]) - 1) // self.n
+        if "x" not in s:
+            return np.ones(w, bool)
+        margin = END_STOP_FRACTION * self.params.stroke_m
+        x = s["x"][: w * self.n + 1]
+        ends = np.append(x[: w * self.n].reshape(w, self.n), x[self.n::self.n][:, None], axis=1)
+        return (ends.min(axis=1) > margin) & (ends.max(axis=1) < self.params.stroke_m - margin)
+
+    def calibrate(self) -> bool:
+        """Fit on the windows kept so far (once); False if there were too few."""
+        if self.healthy is not None or not self.enabled:
+            return self.healthy is not None
+        count = sum(len(part[0]) for part in self._cal_rows.get(self.equations[0], ()))
+        if count < MIN_CAL_WINDOWS:
+            self.too_few_windows = True
+            return False
+        rows = {e: (np.concatenate([p[0] for p in parts]), np.vstack([p[1] for p in parts]))
+                for e, parts in self._cal_rows.items()}
+        self.healthy = fit_healthy(rows, self.params, self.equations)
+        self._cal_rows = {}
+        return True
+
+    # --- windows -------------------------------------------------------------------
+    def _windows(self, kept, v):
+        """Complete windows of the buffered samples and these; keeps the rest."""
+        names = ["t", *[c for c in ("x", "v", "p_a", "p_b", "p_s") if c in self.channels], "u"]
+        fresh = {k: np.asarray(kept[k], float) for k in names}
+        fresh["_v"] = np.asarray(v, float)
+        if self._buffer is None:
+            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0])
+            buf = fresh
+        else:
+            buf = {k: np.concatenate((self._buffer[k], fresh[k])) for k in fresh}
+        w = (len(buf["t"]) - 1) // self.n
+        if w < CHUNK_WINDOWS:
+            self._buffer = buf
+            return None
+        used = w * self.n + 1
+        s = {k: buf[k][:used] for k in buf}
+        x_sp = spool_positions(s["u"], self.params, self._x_sp)
+        self._x_sp = float(x_sp[-1])
+        self._buffer = {k: buf[k][used - 1:] for k in buf}
+        v_all = s.pop("_v")
+        s.pop("u")
+        return s, x_sp, v_all
+
+    def _keep_for_calibration(self, rows, t_end, calibrating, free) -> None:
+        if calibrating is None:
+            return
+        begin, end = calibrating
+        t_start = t_end - WINDOW_S
+        inside = (t_start >= begin) & (t_end < end) & free
+        if inside.any():
+            for e in self.equations:
+                self._cal_rows[e].append((rows[e][0][inside], rows[e][1][inside]))
+
+    # --- judging ---------------------------------------------------------------------
+    def _judge(self, s, x_sp, v_all, t_end, free) -> list[tuple[float, float]]:
+        h = self.healthy
+        r, j = self._signatures.run(s, x_sp, v_all, self.n, h.theta)
+        r = r @ h.whitening.T  # (W, E)
+        j = j @ h.whitening.T  # (W, H, E)
+        r[~free] = 0.0  # windows at an end stop carry no evidence
+        j[~free] = 0.0
+        a = np.einsum("whe,we->wh", j, r)
+        gram = np.einsum("whe,wge->whg", j, j)
+        alarms = []
+        for k in range(len(t_end)):
+            self.history.append((float(t_end[k]), a[k], gram[k]))
+            self._recent.append((float(t_end[k]), a[k], np.diag(gram[k])))
+            if self.episode is not None:
+                self.episode.add(a[k], gram[k], float(t_end[k]))
+            g = self._largest_g()
+            if g > self.threshold and self.alarms_enabled:
+                alarms.append((float(t_end[k]), g))
+        return alarms
+
+    def _largest_g(self) -> float:
+        """Largest g_f over the horizons, ending at the newest window (impulse hypotheses:
+        the newest window only). A horizon longer than ``RECENT_S`` counts only while the
+        last ``RECENT_S`` still point the same way (g ≥ ``RECENT_G``), so that an alarm ends
+        soon after the fault does instead of when it leaves the horizon: its own size
+        within √``RECENT_AGREE`` standard errors of the horizon's."""
+        a = np.array([item[1] for item in self._recent])[::-1]  # newest first
+        d = np.array([item[2] for item in self._recent])[::-1]
+        sum_a, sum_d = np.cumsum(a, axis=0), np.cumsum(d, axis=0)
+        kappa = self.healthy.kappa
+        recent = self._horizons[1] - 1
+        best = 0.0
+        for count in self._horizons:
+            if count > len(a):
+                break
+            h_a, h_d = sum_a[count - 1], sum_d[count - 1]
+            g = glr(h_a, h_d) / kappa
+            if count > 1:
+                g = g * self._not_impulse
+            if count - 1 > recent:
+                late, late_d = sum_a[recent], sum_d[recent]
+                holds = ((np.sign(late) == np.sign(h_a)) & (glr(late, late_d) / kappa >= RECENT_G)
+                         & (glr(late * h_d - h_a * late_d, late_d * h_d * h_d) / kappa < RECENT_AGREE))
+                g = g * holds
+            best = max(best, float(g.max()))
+        return best
+
+    # --- episodes --------------------------------------------------------------------
+    def open_episode(self, t_detect_s: float, until_s: float | None = None) -> None:
+        """A fault was declared at ``t_detect_s``: start its episode where the evidence
+        begins (the start, within ``HISTORY_S``, that maximises g) and take the windows
+        from there up to now, or up to ``until_s`` (the fault cleared within the batch)."""
+        if self.healthy is None or not self.history:
+            self.episode = None
+            return
+        items = list(self.history)
+        past = [item for item in items if item[0] <= t_detect_s + 1e-9] or items[:1]
+        a = np.array([item[1] for item in past])
+        diag = np.array([np.diag(item[2]) for item in past])
+        g = glr(np.cumsum(a[::-1], axis=0)[::-1], np.cumsum(diag[::-1], axis=0)[::-1])
+        g[:, self._not_impulse == 0] = 0.0
+        start = int(np.unravel_index(np.argmax(g), g.shape)[0])
+        self.episode = self._episode(items[start:], until_s)
+
+    def _episode(self, items: list, until_s: float | None) -> "Episode":
+        episode = Episode(len(self.hypotheses), self._not_impulse == 0)
+        for t_end, a_w, gram in items:
+            if until_s is not None and t_end > until_s + 1e-9:
+                break
+            episode.add(a_w, gram, t_end)
+        return episode
+
+    def episode_until(self, t_s: float) -> "Episode | None":
+        """The current episode as it stood at ``t_s``: its windows that ended by then (the
+        same whatever the batches were: every such window is judged before ``t_s``'s
+        sample is)."""
+        if self.episode is None or self.episode.t_first_s is None:
+            return self.episode
+        first = self.episode.t_first_s + WINDOW_S - 1e-9
+        return self._episode([item for item in self.history if item[0] >= first], t_s)
+
+    def close_episode(self) -> None:
+        self.episode = None
+
+
+class Episode:
+    """Sums Σ J̃ᵀr̃ and Σ J̃ᵀJ̃ over a fault episode, and its strongest single window."""
+
+    def __init__(self, hypotheses: int, impulse: np.ndarray) -> None:
+        self.a = np.zeros(hypotheses)
+        self.gram = np.zeros((hypotheses, hypotheses))
+        self.windows = 0
+        self.t_first_s: float | None = None
+        self.t_last_s: float | None = None
+        self.impulse = impulse
+        self.peak_a = np.zeros(hypotheses)  # per hypothesis, its strongest single window
+        self.peak_g = np.zeros(hypotheses)
+        # The window where an impulse hypothesis is strongest, whole: what is left of the
+        # episode without it tells an offset (one window) from a gain (every window).
+        self.jump_a = np.zeros(hypotheses)
+        self.jump_gram = np.zeros((hypotheses, hypotheses))
+
+    def add(self, a: np.ndarray, gram: np.ndarray, t_end_s: float) -> None:
+        self.a += a
+        self.gram += gram
+        self.windows += 1
+        self.t_first_s = t_end_s - WINDOW_S if self.t_first_s is None else self.t_first_s
+        self.t_last_s = t_end_s
+        d = np.diag(gram)
+        stronger = glr(a, d) > glr(self.peak_a, self.peak_g)
+        if (stronger & self.impulse).any():
+            self.jump_a, self.jump_gram = a.copy(), gram.copy()
+        self.peak_a = np.where(stronger, a, self.peak_a)
+        self.peak_g = np.where(stronger, d, self.peak_g)
+
+    def without_jump(self) -> tuple[np.ndarray, np.ndarray]:
+        """Σ J̃ᵀr̃ and diag Σ J̃ᵀJ̃ over the episode less its strongest impulse window."""
+        return self.a - self.jump_a, np.diag(self.gram - self.jump_gram)

@@ -1,0 +1,146 @@
+"""The diagnosis object of a fault episode: class, size with a 95 % interval, candidates.
+
+    {"fault": "cross-port-leak", "sensor": null, "parameter": "C_i",
+     "estimate": 2.4e-12, "unit": "m^3/(s*Pa)", "interval": [1.9e-12, 2.9e-12],
+     "summary": "cross-port leak, about 0.15 L/min at 1 MPa",
+     "candidates": [{"fault": "cross-port-leak", "sensor": null, "parameter": "C_i", "score": 0.93}, ...]}
+
+``estimate`` is always the faulty value itself in SI (a gain as measured/true).
+Leaks are relative to the calibration, which is taken as leak-free; β,
+f_d and p_s are the calibrated healthy value moved by the estimated change.
+Classes whose evidence is within ``TIE_G`` of the best are named in the
+summary as not told apart; where no balance can be closed (no pressures
+recorded) ``fault`` is null and the summary says why.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hydrofdi.model.params import Params
+from hydrofdi.monitor.diagnosis import Diagnoser, Episode, glr
+
+TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
+Z95 = 1.959964
+MAX_CANDIDATES = 6
+UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "Pa", "f_d": "N*s/m", "gain": "1"}
+BIAS_UNITS = {"v": "m/s", "x": "m", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa"}
+PLANT_CLASSES = ("supply-pressure", "cross-port-leak", "external-leak", "bulk-modulus", "friction")
+
+
+def diagnose(diagnoser: Diagnoser, episode: Episode | None = None) -> dict:
+    """The diagnosis of ``episode``, by default the diagnoser's current one (module docstring)."""
+    episode = episode if episode is not None else diagnoser.episode
+    if not diagnoser.enabled:
+        return _undiagnosed(diagnoser.channels, "only " + ", ".join(diagnoser.channels) + " are recorded: "
+                            "telling faults apart needs the chamber pressures p_a and p_b")
+    if diagnoser.healthy is None or episode is None or not episode.windows:
+        return _undiagnosed(diagnoser.channels, "not diagnosed yet: the balances are learned on the "
+                            "calibration window and the episode needs one 0.1 s window")
+    return _ranked(diagnoser, episode)
+
+
+def _evidence(diagnoser: Diagnoser, episode: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """δ̂, g and the standard error of every hypothesis over the episode."""
+    impulse = np.array([h.impulse for h in diagnoser.hypotheses])
+    a = np.where(impulse, episode.peak_a, episode.a)
+    d = np.where(impulse, episode.peak_g, np.diag(episode.gram))
+    kappa = diagnoser.healthy.kappa
+    return _ratio(a, d), glr(a, d) / kappa, np.sqrt(_ratio(kappa, d, np.inf))
+
+
+def _ratio(a, d: np.ndarray, empty: float = 0.0) -> np.ndarray:
+    """a/d, ``empty`` where d holds no information."""
+    out = np.full(np.shape(d), empty)
+    np.divide(a, d, out=out, where=d > 0)
+    return out
+
+
+def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict:
+    delta, g, se = _evidence(diagnoser, episode)
+    impulse = episode.impulse
+    if impulse.any() and int(np.argmax(g)) in np.flatnonzero(impulse):
+        rest_a, rest_d = episode.without_jump()
+        kappa = diagnoser.healthy.kappa
+        rest_g = np.where(impulse, 0.0, glr(rest_a, rest_d) / kappa)
+        if rest_g.max() > diagnoser.threshold:  # evidence beyond the jump: not a plain offset,
+            # judge the others without the jump window (a gain fault that jumps in, say)
+            delta = np.where(impulse, delta, _ratio(rest_a, rest_d))
+            se = np.where(impulse, se, np.sqrt(_ratio(kappa, rest_d, np.inf)))
+            g = np.where(impulse, np.minimum(g, 0.5 * rest_g.max()), rest_g)
+    order = np.argsort(-g)
+    weights = np.exp((g - g.max()) / 2)
+    scores = weights / weights.sum()
+    best = diagnoser.hypotheses[order[0]]
+    value, low, high, text = _size(best, float(delta[order[0]]), float(se[order[0]]), diagnoser)
+    ties = []
+    for k in order[1:]:
+        other = diagnoser.hypotheses[k]
+        if g[order[0]] - g[k] < TIE_G and (other.fault, other.sensor) != (best.fault, best.sensor):
+            name = other.fault + (f" ({other.sensor} {other.parameter})" if other.sensor else "")
+            if name not in ties:
+                ties.append(name)
+    if ties:
+        text += "; the recorded channels do not tell it from " + ", ".join(ties)
+    candidates = [{"fault": diagnoser.hypotheses[k].fault, "sensor": diagnoser.hypotheses[k].sensor,
+                   "parameter": diagnoser.hypotheses[k].parameter, "score": round(float(scores[k]), 4)}
+                  for k in order[:MAX_CANDIDATES]]
+    unit = BIAS_UNITS[best.sensor] if best.parameter == "bias" else UNITS[best.parameter]
+    return {"fault": best.fault, "sensor": best.sensor, "parameter": best.parameter,
+            "estimate": value, "unit": unit, "interval": [low, high], "summary": text,
+            "evidence": round(float(g[order[0]]), 2), "window_s": [episode.t_first_s, episode.t_last_s],
+            "candidates": candidates}
+
+
+def _size(hyp, delta: float, se: float, diagnoser: Diagnoser) -> tuple:
+    """(estimate, interval low, high, summary) in the parameter's own terms."""
+    p: Params = diagnoser.params
+    healthy = diagnoser.healthy
+    lo, hi = delta - Z95 * se, delta + Z95 * se
+    if hyp.fault == "supply-pressure":
+        base = healthy.value("p_s0", p.supply_pressure_pa) if "p_s" in diagnoser.channels else p.supply_pressure_pa
+        est = base + delta
+        return est, base + lo, base + hi, (f"supply pressure {est / 1e6:.3g} MPa, "
+                                           f"{100 * (est / base - 1):+.1f} % of the healthy {base / 1e6:.3g} MPa")
+    if hyp.parameter in ("C_i", "C_o"):
+        name = "cross-port leak" if hyp.parameter == "C_i" else "external leak"
+        return delta, lo, hi, f"{name}, about {delta * 1e6 * 6e4:.2g} L/min at 1 MPa"
+    if hyp.parameter == "beta":
+        b0 = healthy.value("b", 1 / p.bulk_modulus_pa)
+        b0 = b0 if b0 > 0 else 1 / p.bulk_modulus_pa
+        est = _inverse(b0 + delta)
+        text = (f"bulk modulus {est / 1e9:.3g} GPa, {est * b0:.2g} of the healthy {1 / b0 / 1e9:.3g} GPa"
+                + (" (air in the oil)" if est * b0 < 1 else "") if est is not None
+                else "bulk modulus: no positive value fits")
+        return est, _inverse(b0 + hi), _inverse(b0 + lo), text
+    if hyp.parameter == "f_d":
+        f0 = healthy.value("f_d", p.viscous_friction_n_s_m)
+        est = f0 + delta
+        return est, f0 + lo, f0 + hi, f"viscous friction {est:.4g} N·s/m, ×{est / f0:.3g} of the healthy {f0:.4g}"
+    reading = {"v": "velocity sensor", "x": "position sensor"}.get(hyp.sensor, f"pressure sensor {hyp.sensor}")
+    if hyp.parameter == "gain":  # δ is relative to the measured reading: gain = 1 / (1 − δ)
+        gain = _gain(delta)
+        return gain, _gain(lo), _gain(hi), (f"{reading} reads ×{gain:.3g} of the true value (gain)"
+                                           if gain is not None else f"{reading}: no positive gain fits")
+    scale, unit = {"v": (1e3, "mm/s"), "x": (1e3, "mm")}.get(hyp.sensor, (1e-6, "MPa"))
+    return delta, lo, hi, f"{reading} reads {delta * scale:+.3g} {unit} off (bias)"
+
+
+def _gain(delta: float) -> float | None:
+    return 1.0 / (1.0 - delta) if delta < 1 else None
+
+
+def _inverse(b: float) -> float | None:
+    return 1.0 / b if b > 0 and math.isfinite(b) else None
+
+
+def _undiagnosed(channels: tuple[str, ...], why: str) -> dict:
+    classes = list(PLANT_CLASSES) + [c for s, c in (("v", "velocity-sensor"), ("x", "position-sensor"))
+                                     if s in channels]
+    share = round(1 / len(classes), 4)
+    return {"fault": None, "sensor": None, "parameter": None, "estimate": None, "unit": None,
+            "interval": None, "summary": f"{why}; it could be any of {', '.join(classes)}",
+            "evidence": None, "window_s": None,
+            "candidates": [{"fault": c, "sensor": None, "parameter": None, "score": share} for c in classes]}

@@ -1,0 +1,135 @@
+"""The fault hypotheses of the diagnosis and how each one moves the balance residuals.
+
+A balance residual is r = y − φᵀθ₀ per window and equation
+(:mod:`hydrofdi.model.balances`), θ₀ learned on healthy data. A fault of
+size δ moves it by about J·δ, its *signature* (thesis §4.3: structured,
+directional residuals; the fault code is the direction):
+
+* a plant parameter that θ holds (C_i, C_o, b = 1/β, f_d): J is its column
+  of φ in each equation that holds it (the measured signals obey the faulty
+  plant);
+* the supply pressure: where p_s is recorded only its level moves (the flows
+  are computed from the measured, faulty p_s); otherwise the orifice flows
+  computed with the nominal p_s miss it, J = ∂(φᵀθ₀)/∂p_s;
+* a sensor fault (gain or bias on v, x, p_a, p_b, p_s): the residual of the
+  measured signals minus that of the true ones, J = ∂r/∂(reading), by a
+  finite difference. A position offset moves no increment: it shows only in
+  the window where it appears (an impulse: Δx jumps while ∫v does not).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydrofdi.model.balances import EQUATIONS, SIGNALS, THETA_NAMES, window_rows_variants
+from hydrofdi.model.params import Params
+
+SENSOR_CHANNELS = ("v", "x", "p_a", "p_b", "p_s")
+# Finite-difference steps of the sensor signatures, in the reading's unit (gains: no unit).
+BIAS_STEPS = {"v": 1e-3, "x": 1e-4, "p_a": 1e3, "p_b": 1e3, "p_s": 1e3}
+GAIN_STEP = 1e-3
+SUPPLY_STEP_PA = 1e4
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One fault class: ``fault`` as the diagnosis names it, the ``sensor`` it sits on (or
+    None), the ``parameter`` whose change δ is estimated, and whether it is an ``impulse``
+    (it shows in one window only)."""
+
+    fault: str
+    sensor: str | None
+    parameter: str
+    impulse: bool = False
+
+    @property
+    def key(self) -> str:
+        return f"{self.fault}/{self.sensor}/{self.parameter}" if self.sensor else self.fault
+
+
+def hypotheses_for(channels: tuple[str, ...], equations: tuple[str, ...]) -> list[Hypothesis]:
+    """Every hypothesis the recorded channels and their balances can speak to."""
+    out = [Hypothesis("supply-pressure", None, "p_s")]
+    if {"A", "B"} & set(equations):
+        out += [Hypothesis("cross-port-leak", None, "C_i"), Hypothesis("bulk-modulus", None, "beta")]
+    if "B" in equations:
+        out.append(Hypothesis("external-leak", None, "C_o"))
+    if "F" in equations:
+        out.append(Hypothesis("friction", None, "f_d"))
+    for sensor in SENSOR_CHANNELS:
+        if sensor in channels:
+            fault = {"v": "velocity-sensor", "x": "position-sensor"}.get(sensor, "pressure-sensor")
+            out += [Hypothesis(fault, sensor, "gain"), Hypothesis(fault, sensor, "bias", sensor == "x")]
+    return out
+
+
+def residuals(rows: dict[str, tuple[np.ndarray, np.ndarray]], theta: dict[str, np.ndarray],
+              equations: tuple[str, ...]) -> np.ndarray:
+    """r = y − φᵀθ per window (rows) and equation (columns, in ``equations`` order)."""
+    return np.column_stack([rows[e][0] - rows[e][1] @ theta[e] for e in equations])
+
+
+class Signatures:
+    """How to compute r and the signature J of every hypothesis in one pass over the windows.
+
+    Each sensor hypothesis is one variant of the signals (a reading moved by a small
+    gain or bias step) of :func:`window_rows_variants`; a plant parameter that θ holds
+    is its column of φ; the supply without a p_s sensor is a variant too (the nominal
+    p_s that stands in, moved).
+    """
+
+    def __init__(self, hypotheses: list[Hypothesis], channels: tuple[str, ...],
+                 equations: tuple[str, ...], params: Params) -> None:
+        self.hypotheses, self.equations, self.params = hypotheses, equations, params
+        self.eq_index = np.array([EQUATIONS.index(e) for e in equations])
+        signal, gain, bias, scale_vel = [-1], [1.0], [0.0], [False]
+        self.plan: list[tuple] = []
+        for hyp in hypotheses:
+            column = {"beta": "b", "supply-pressure": "p_s0"}.get(hyp.parameter, hyp.parameter)
+            if hyp.fault == "supply-pressure" and "p_s" not in channels:
+                signal.append(SIGNALS.index("p_s")); gain.append(1.0); bias.append(SUPPLY_STEP_PA)
+                scale_vel.append(False)
+                self.plan.append(("variant", len(signal) - 1, -SUPPLY_STEP_PA))
+            elif hyp.sensor is None or hyp.fault == "supply-pressure":
+                self.plan.append(("column", column if hyp.sensor is None else "p_s0"))
+            elif hyp.impulse:
+                self.plan.append(("impulse",))
+            else:
+                step = GAIN_STEP if hyp.parameter == "gain" else BIAS_STEPS[hyp.sensor]
+                signal.append(SIGNALS.index(hyp.sensor))
+                gain.append(1 + step if hyp.parameter == "gain" else 1.0)
+                bias.append(0.0 if hyp.parameter == "gain" else step)
+                scale_vel.append(hyp.sensor == "x" and hyp.parameter == "gain" and "v" not in channels)
+                self.plan.append(("variant", len(signal) - 1, step))
+        self.variants = (np.array(signal), np.array(gain), np.array(bias), np.array(scale_vel))
+        self.has_v = "v" in channels
+
+    def run(self, s: dict[str, np.ndarray], x_sp: np.ndarray, v: np.ndarray, n: int,
+            theta: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """r of shape (W, E) and J of shape (W, H, E) for the windows of ``s``."""
+        y, phi = window_rows_variants(s, x_sp, v, self.params, n, *self.variants)
+        matrix = np.zeros((len(EQUATIONS), 5))
+        for e, values in theta.items():
+            matrix[EQUATIONS.index(e), :len(values)] = values
+        r_all = (y - np.einsum("pwej,ej->pwe", phi, matrix))[:, :, self.eq_index]
+        base = r_all[0]
+        out = np.zeros((base.shape[0], len(self.hypotheses), len(self.equations)))
+        for h, step in enumerate(self.plan):
+            if step[0] == "variant":
+                out[:, h] = (r_all[step[1]] - base) / step[2]
+            elif step[0] == "column":
+                for k, e in enumerate(self.equations):
+                    if step[1] in THETA_NAMES[e]:
+                        out[:, h, k] = phi[0, :, self.eq_index[k], THETA_NAMES[e].index(step[1])]
+            else:
+                out[:, h] = _position_jump(self.equations, self.params, theta, self.has_v)
+        return base, out
+
+
+def _position_jump(equations, params: Params, theta, has_v: bool) -> np.ndarray:
+    """A position offset appearing inside a window: Δx moves by it, nothing else does."""
+    effect = {"A": params.area_a_m2, "B": params.area_b_m2, "K": -1.0,
+              "F": 0.0 if has_v else float(theta["F"][0])}
+    return np.array([effect.get(e, 0.0) for e in equations])
