@@ -1,4 +1,4 @@
-"""The ``hydrofdi`` command: simulate, scenarios, analyze, recover, observer-check, reproduce, serve."""
+"""The ``hydrofdi`` command: simulate, scenarios, analyze, batch, recover, observer-check, reproduce, serve."""
 
 from __future__ import annotations
 
@@ -126,6 +126,22 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _batch(args: argparse.Namespace) -> int:
+    from hydrofdi.analysis.batch import run_batch
+    from hydrofdi.progress import ProgressBar
+
+    options = {k: v for k, v in (("preset", args.preset), ("detector", args.detector)) if v}
+    bar = ProgressBar(sys.stderr, label="analysing", enabled=not args.quiet)
+    rows = run_batch(args.files, args.out_dir, scheduler=args.scheduler, workers=args.workers,
+                     options=options, progress=bar.update)
+    bar.close()
+    failed = [r for r in rows if r["error"]]
+    print(f"analysed {len(rows) - len(failed)} of {len(rows)} recordings; wrote {args.out_dir}/summary.csv")
+    for row in failed:
+        print(f"  failed: {row['file']}: {row['error']}")
+    return 0
+
+
 def _recover(args: argparse.Namespace) -> int:
     from hydrofdi.io.recover import recover
 
@@ -208,6 +224,18 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--csv", help="write results as CSV")
     ana.add_argument("--quiet", action="store_true", help="no progress bar")
     ana.set_defaults(func=_analyze)
+
+    bat = sub.add_parser("batch", help="analyse many recordings on a Dask cluster (local by default)")
+    bat.add_argument("files", nargs="+", metavar="FILES_OR_DIRS", help=".mcap files or folders of them")
+    bat.add_argument("--out-dir", required=True, metavar="DIR",
+                     help="writes DIR/<name>.json, DIR/<name>.results.mcap and DIR/summary.csv")
+    bat.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                     help="a running Dask scheduler (default: one local worker process per core)")
+    bat.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    bat.add_argument("--detector", choices=list(DETECTORS), help="as for analyze")
+    bat.add_argument("--preset", choices=presets, help="as for analyze")
+    bat.add_argument("--quiet", action="store_true", help="no progress bar")
+    bat.set_defaults(func=_batch)
 
     rcv = sub.add_parser("recover", help="rewrite a recording whose writer never finished "
                          "(crash, kill -9) as a finished MCAP file")

@@ -1,0 +1,129 @@
+"""`hydrofdi batch` on a real Dask scheduler and worker: the same results as `analyze`, a broken file reported."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from hydrofdi.analysis.batch import output_names, recordings
+from hydrofdi.io import recording_metadata as recording
+from hydrofdi.model.commands import parse_command
+from hydrofdi.model.faults import parse_fault
+from hydrofdi.model.params import preset
+from hydrofdi.model.simulate import simulate
+
+DASK = shutil.which("dask", path=os.path.dirname(sys.executable)) or shutil.which("dask")
+
+
+def _cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hydrofdi.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory) -> Path:
+    """Two recordings (one with a supply drop) in a folder and a sub-folder, and one broken file."""
+    folder = tmp_path_factory.mktemp("fleet")
+    (folder / "rig2").mkdir()
+    params = preset("thesis-sim", noise_v_m_s=0.002, noise_p_pa=2e4)
+    command = parse_command("square:0.3:2.1577:0.4635")
+    recording.save(simulate(params, command, [parse_fault("supply-pressure:0.7@12")], 15.0, seed=5),
+                   folder / "drop.mcap")
+    recording.save(simulate(params, command, [], 12.0, seed=6), folder / "rig2" / "healthy.mcap")
+    (folder / "broken.mcap").write_bytes(b"this is not a recording")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    """A `dask scheduler` and one `dask worker` process on free ports; yields the address."""
+    assert DASK, "the dask command comes with dask[distributed] (pip install -e '.[test]')"
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    logs = tmp_path_factory.mktemp("dask")
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    commands = {"scheduler": [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                "worker": [DASK, "worker", address, "--nworkers", "1", "--nthreads", "1",
+                           "--no-dashboard", "--host", "127.0.0.1"]}
+    handles = {name: open(logs / f"{name}.log", "w") for name in commands}  # noqa: SIM115 - closed below
+    procs = [subprocess.Popen(command, stdout=handles[name], stderr=subprocess.STDOUT, env=env,
+                              start_new_session=True) for name, command in commands.items()]
+    probe = ("from distributed import Client; c = Client(%r, timeout='5s'); "
+             "c.wait_for_workers(1, timeout=60); c.close()" % address)
+    deadline = time.monotonic() + 180
+    while subprocess.run([sys.executable, "-c", probe], capture_output=True, env=env).returncode:
+        assert time.monotonic() < deadline, (logs / "worker.log").read_text()[-2000:]
+        time.sleep(1)
+    yield address
+    for proc in procs:
+        os.killpg(proc.pid, signal.SIGTERM)
+    for proc in procs:
+        proc.wait(timeout=30)
+    for handle in handles.values():
+        handle.close()
+
+
+def _check_outputs(fleet: Path, out: Path) -> None:
+    with open(out / "summary.csv", newline="") as handle:
+        rows = {Path(r["file"]).name: r for r in csv.DictReader(handle)}
+    assert set(rows) == {"drop.mcap", "healthy.mcap", "broken.mcap"}
+    assert "not an MCAP file" in rows["broken.mcap"]["error"] and not rows["broken.mcap"]["detections"]
+    for name in ("drop", "healthy"):
+        source = next(fleet.rglob(f"{name}.mcap"))
+        alone = _cli("analyze", str(source), "--json")
+        assert alone.returncode == 0, alone.stderr
+        assert (out / f"{name}.json").read_text() == alone.stdout  # exactly analyze's --json
+        with open(out / f"{name}.results.mcap", "rb") as handle:
+            topics = {c.topic for _, c, _ in make_reader(handle).iter_messages()}
+        assert {"/rig/sample", "/fdi/residual", "/fdi/detector"} <= topics
+        assert rows[f"{name}.mcap"]["error"] == ""
+    assert int(rows["drop.mcap"]["detections"]) >= 1 and 12.0 <= float(rows["drop.mcap"]["first_fault_s"]) < 15.0
+    assert float(rows["drop.mcap"]["duration_s"]) == pytest.approx(15.0)
+
+
+def test_batch_on_a_dask_scheduler_matches_analyze_and_reports_the_broken_file(fleet, scheduler, tmp_path):
+    out = tmp_path / "out"
+    proc = _cli("batch", str(fleet), "--out-dir", str(out), "--scheduler", scheduler, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert "analysed 2 of 3 recordings" in proc.stdout and "broken.mcap" in proc.stdout
+    _check_outputs(fleet, out)
+
+
+def test_batch_on_a_local_cluster_writes_the_same(fleet, tmp_path):
+    out = tmp_path / "out"
+    files = [str(fleet / "drop.mcap"), str(fleet / "rig2"), str(fleet / "broken.mcap")]
+    proc = _cli("batch", *files, "--out-dir", str(out), "--workers", "1", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    _check_outputs(fleet, out)
+
+
+def test_an_unreachable_scheduler_says_so(fleet, tmp_path):
+    proc = _cli("batch", str(fleet), "--out-dir", str(tmp_path), "--scheduler",
+                f"tcp://127.0.0.1:{_free_port()}", "--quiet", timeout=120)
+    assert proc.returncode == 2 and "--scheduler" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_folders_are_searched_and_names_kept_distinct(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    for folder in ("a", "b"):
+        (tmp_path / folder / "run.mcap").write_bytes(b"")
+    found = recordings([str(tmp_path)])
+    assert [Path(p).relative_to(tmp_path).as_posix() for p in found] == ["a/run.mcap", "b/run.mcap"]
+    assert output_names(found) == ["run", "run-2"]
