@@ -22,12 +22,17 @@ SUFFIXES = ("/rig/sample", "/fdi/observer", "/fdi/residual", "/fdi/thesis_sprt",
             "/fdi/detection", "/fdi/state")
 
 
+SPEED = 4
+
+
 @pytest.fixture
-def served(tmp_path: Path) -> Iterator[tuple[Server, int]]:
+def served(tmp_path: Path) -> Iterator[tuple[Server, int, int]]:
+    """The server, its Foxglove port, and the wall clock (ns) before it started."""
     write_short_scenario(tmp_path)
     port = free_port()
-    srv = start_server(tmp_path, {"HYDROFDI_STREAMS": "sim:short@4", "HYDROFDI_FOXGLOVE_PORT": str(port)})
-    yield srv, port
+    before_ns = time.time_ns()
+    srv = start_server(tmp_path, {"HYDROFDI_STREAMS": f"sim:short@{SPEED}", "HYDROFDI_FOXGLOVE_PORT": str(port)})
+    yield srv, port, before_ns
     stop_server(srv)
     assert "Traceback" not in srv.log(), srv.log()
 
@@ -62,9 +67,8 @@ class FoxgloveClient:
             {"id": sub, "channelId": self.channels[topic]["id"]} for sub, topic in subscriptions.items()]}))
 
 
-def test_channels_schemas_and_message_frames(served: tuple[Server, int]) -> None:
-    server, port = served
-    started_ns = time.time_ns()
+def test_channels_schemas_and_message_frames(served: tuple[Server, int, int]) -> None:
+    server, port, started_ns = served
 
     async def scenario() -> FoxgloveClient:
         async with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
@@ -111,7 +115,10 @@ def test_channels_schemas_and_message_frames(served: tuple[Server, int]) -> None
     assert states[0][1]["state"] in ("calibrating", "normal", "fault") and "samples" in states[0][1]
     for messages in (sums, samples):
         (log0, m0), (log1, m1) = messages[0], messages[-1]
-        assert started_ns <= log0 <= now_ns  # wall clock: Foxglove shows today, not 1970
+        # Wall clock, so Foxglove shows today, not 1970: the first frame's samples at the moment
+        # it came (after the server started), later ones by t, which the stream plays at most
+        # SPEED x as fast as the wall clock.
+        assert started_ns <= log0 and log1 <= started_ns + SPEED * (now_ns - started_ns)
         assert log1 - log0 == pytest.approx((m1["t"] - m0["t"]) * 1e9, abs=2)  # spaced by t
 
 
