@@ -52,7 +52,8 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     ``detector`` (name and options; for ``thesis-sprt`` also ``slope``,
     ``h0``, ``h1``), ``calibration``, ``warnings``, ``dropped``,
     ``channels``, ``detections`` (``{t_s, sample, residual, statistic,
-    threshold, channel}`` in time order: each start of a fault episode) and
+    threshold, channel, diagnosis}`` in time order: each start of a fault episode, with
+    the diagnosis of the whole episode, see ``monitor/findings.py``) and
     ``cleared`` (``{t_s, sample}``). Raises ``RecordingError``,
     ``ParameterError`` or ``SpecError`` with a message for the user.
     """
@@ -160,6 +161,8 @@ def _run(monitor: Monitor, recording, progress, inputs: list | None = None) -> l
 
 def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, warnings) -> dict:
     events = [e for f in frames for e in f.events]
+    monitor.diagnosis()  # an episode still open at the end: its diagnosis over all of it
+    diagnoses = monitor.diagnoses
     t_first = next((float(f.t_s[0]) for f in frames if len(f)), math.nan)
     t_last = next((float(f.t_s[-1]) for f in reversed(frames) if len(f)), math.nan)
     return {
@@ -174,7 +177,8 @@ def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, w
         "calibration": monitor.calibration_summary(),
         "warnings": warnings,
         "dropped": dict(monitor.dropped),
-        "detections": [{k: e[k] for k in ("t_s", "sample", "residual", "statistic", "threshold", "channel")}
+        "detections": [{**{k: e[k] for k in ("t_s", "sample", "residual", "statistic", "threshold", "channel")},
+                        "diagnosis": diagnoses.get(e["sample"], e.get("diagnosis"))}
                        for e in events if e["type"] == "fault-detected"],
         "cleared": [{"t_s": e["t_s"], "sample": e["sample"]} for e in events if e["type"] == "fault-cleared"],
         "state": monitor.state(),

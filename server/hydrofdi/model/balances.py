@@ -75,49 +75,76 @@ def _ssqrt(dp: float, dp_transition: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
+def _terms(k, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, out):
+    """The integrands of sample k: out = [force, sign(v), v, leak Δp, q_a⁺, q_a⁻, q_b⁺, q_b⁻, p_b, p_s]."""
+    a_a, a_b, grad, p_r, dp_t = c[1], c[2], c[5], c[6], c[7]
+    fwd = x_sp[k] >= 0.0
+    opening = grad * x_sp[k]
+    out[:] = 0.0
+    out[0] = a_a * p_a[k] - a_b * p_b[k]
+    out[1] = 0.0 if vel[k] == 0.0 else math.copysign(1.0, vel[k])
+    out[2] = v[k]
+    out[3] = p_a[k] - p_b[k] if (has_pa and has_pb) else 0.0
+    if has_pa:
+        s_a = _ssqrt(p_s[k] - p_a[k], dp_t) if fwd else _ssqrt(p_a[k] - p_r, dp_t)
+        out[4 if fwd else 5] = opening * s_a
+    if has_pb:
+        s_b = _ssqrt(p_b[k] - p_r, dp_t) if fwd else _ssqrt(p_s[k] - p_b[k], dp_t)
+        out[6 if fwd else 7] = opening * s_b
+    out[8] = p_b[k]
+    out[9] = p_s[k]
+
+
+@njit(cache=True, error_model="numpy")
 def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c):
     """All five balances of every window; y (W, 5) and φ (W, 5, 5), unused entries 0.
 
-    ``c`` = [m, A_a, A_b, V̄_a, V̄_b, w, p_r, Δp_t]. Left-rectangle sums over each
-    window's n steps; increments between its end samples.
+    ``c`` = [m, A_a, A_b, V̄_a, V̄_b, w, p_r, Δp_t]. Trapezoid sums over each
+    window's n steps (Σ V Δp with V at the step's middle); increments between its
+    end samples.
     """
-    m, a_a, a_b, v_a0, v_b0, grad, p_r, dp_t = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    m, a_a, a_b, v_a0, v_b0 = c[0], c[1], c[2], c[3], c[4]
     w_count = (len(t) - 1) // n
     y = np.zeros((w_count, 5))
     phi = np.zeros((w_count, 5, 5))
+    here = np.zeros(10)
+    there = np.zeros(10)
+    total = np.zeros(10)
     for w in range(w_count):
         lo, hi = w * n, (w + 1) * n
-        travel_v = 0.0
+        total[:] = 0.0
+        _terms(lo, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, here)
         for k in range(lo, hi):
+            _terms(k + 1, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, there)
             dt = t[k + 1] - t[k]
-            fwd = x_sp[k] >= 0.0
-            opening = grad * x_sp[k]
-            leak = (p_a[k] - p_b[k]) * dt if (has_pa and has_pb) else 0.0
-            travel_v += v[k] * dt
-            y[w, 0] -= (a_a * p_a[k] - a_b * p_b[k]) * dt
-            phi[w, 0, 1] -= dt
-            phi[w, 0, 2] -= math.copysign(1.0, vel[k]) * dt if vel[k] != 0.0 else 0.0
+            for j in range(10):
+                total[j] += 0.5 * (here[j] + there[j]) * dt
+            here[:] = there
+            x_mid = 0.5 * (x[k] + x[k + 1])
             if has_pa:
-                s_a = _ssqrt(p_s[k] - p_a[k], dp_t) if fwd else _ssqrt(p_a[k] - p_r, dp_t)
-                phi[w, 1, 0 if fwd else 1] += opening * s_a * dt
-                phi[w, 1, 2] -= leak
-                phi[w, 1, 3] -= (v_a0 + a_a * x[k]) * (p_a[k + 1] - p_a[k])
+                phi[w, 1, 3] -= (v_a0 + a_a * x_mid) * (p_a[k + 1] - p_a[k])
             if has_pb:
-                s_b = _ssqrt(p_b[k] - p_r, dp_t) if fwd else _ssqrt(p_s[k] - p_b[k], dp_t)
-                phi[w, 2, 0] += (v_b0 - a_b * x[k]) * (p_b[k + 1] - p_b[k])
-                phi[w, 2, 1] -= leak
-                phi[w, 2, 2] += p_b[k] * dt
-                phi[w, 2, 3 if fwd else 4] += opening * s_b * dt
-            y[w, 4] += p_s[k] * dt
+                phi[w, 2, 0] += (v_b0 - a_b * x_mid) * (p_b[k + 1] - p_b[k])
         span = t[hi] - t[lo]
+        travel_v = total[2]
         dx = x[hi] - x[lo] if has_x else travel_v
-        y[w, 0] += m * (vel[hi] - vel[lo])
+        y[w, 0] = m * (vel[hi] - vel[lo]) - total[0]
         phi[w, 0, 0] = -(travel_v if has_v else dx)
+        phi[w, 0, 1] = -span
+        phi[w, 0, 2] = -total[1]
         y[w, 1] = a_a * dx
+        phi[w, 1, 0] = total[4]
+        phi[w, 1, 1] = total[5]
+        phi[w, 1, 2] = -total[3]
         y[w, 2] = a_b * dx
+        phi[w, 2, 1] = -total[3]
+        phi[w, 2, 2] = total[8]
+        phi[w, 2, 3] = total[6]
+        phi[w, 2, 4] = total[7]
         y[w, 3] = travel_v - dx
         phi[w, 3, 0] = travel_v
         phi[w, 3, 1] = span
+        y[w, 4] = total[9]
         phi[w, 4, 0] = span
     return y, phi
 
