@@ -44,8 +44,8 @@ from hydrofdi.monitor.topics import (
     STATE_SCHEMA,
     STATE_TOPIC,
     detection_message,
-    frame_columns,
     schema_name,
+    topic_columns,
     topic_schema,
 )
 
@@ -121,10 +121,12 @@ class FoxgloveLive:
         if channels is None:
             channels = self._streams[stream.id] = self._advertise(stream.id, samples, frame["t"][0])
         self._log_samples(channels, samples)
-        for topic, columns in frame_columns(frame):
-            self._log_rows(channels.by_topic[topic], channels, columns)
+        for topic in FRAME_TOPICS:
+            channel = channels.by_topic[topic]
+            if channel.has_sinks():
+                self._log_rows(channel, channels, topic_columns(frame, topic))
         detection = channels.by_topic[DETECTION_TOPIC]
-        for event in frame["events"]:
+        for event in frame["events"] if detection.has_sinks() else ():
             if event["type"] == "fault-detected":
                 detection.log(orjson.dumps(detection_message(event)), log_time=channels.log_ns(event["t_s"]))
         state_channel = channels.by_topic[STATE_TOPIC]

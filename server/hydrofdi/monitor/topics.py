@@ -76,15 +76,20 @@ def topic_schema(title: str, names: list[str]) -> dict:
                            for n in names}}
 
 
+def topic_columns(frame: dict, topic: str) -> dict[str, list]:
+    """``{"t": [...], field: [...]}`` of one of :data:`FRAME_TOPICS`, from a frame as
+    ``Frame.to_json`` makes it (``alarm`` as 1.0 / 0.0, like the results files)."""
+    columns = {"t": frame["t"]}
+    for name, key in FRAME_TOPICS[topic].items():
+        values = frame[key]
+        columns[name] = [float(a) for a in values] if key == "alarm" else values
+    return columns
+
+
 def frame_columns(frame: dict) -> Iterator[tuple[str, dict[str, list]]]:
-    """``(topic, {"t": [...], field: [...]})`` for each of :data:`FRAME_TOPICS`, from a
-    frame as ``Frame.to_json`` makes it (``alarm`` as 1.0 / 0.0, like the results files)."""
-    for topic, fields in FRAME_TOPICS.items():
-        columns = {"t": frame["t"]}
-        for name, key in fields.items():
-            values = frame[key]
-            columns[name] = [float(a) for a in values] if key == "alarm" else values
-        yield topic, columns
+    """``(topic, columns)`` for each of :data:`FRAME_TOPICS` (see :func:`topic_columns`)."""
+    for topic in FRAME_TOPICS:
+        yield topic, topic_columns(frame, topic)
 
 
 def detection_message(event: dict) -> dict:

@@ -17,8 +17,8 @@ WebSocket. Nothing stops the subscription.
 Out, for every live stream of this server: ``hydrofdi/rigs/{id}/state``
 (retained, QoS 1) the state object of ``GET /api/streams/{id}/state``, at once
 when its ``state``, ``since_t_s``, ``detector``, ``channel``, ``error`` or
-``diagnosis`` changes and at least once a second; ``hydrofdi/rigs/{id}/events``
-(QoS 1) each ``fault-detected`` and ``fault-cleared`` event as
+diagnosed fault (``diagnosis.fault``) changes, and at least once a second;
+``hydrofdi/rigs/{id}/events`` (QoS 1) each ``fault-detected`` and ``fault-cleared`` event as
 ``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
 
 The connection runs in the server's event loop (aiomqtt, on paho-mqtt) and
@@ -299,6 +299,9 @@ class MqttBridge:
 
 
 def _said(state: dict) -> tuple:
-    """The keys of a state whose change is published at once (counters wait for the second)."""
-    return tuple(orjson.dumps(state.get(k)) for k in ("state", "since_t_s", "detector", "channel", "error",
-                                                       "diagnosis"))
+    """What of a state is published at once when it changes: the fault state, detector, channel,
+    error and the diagnosed fault (counters, statistics and the diagnosis's estimate wait for the
+    second: they change with every frame)."""
+    diagnosis = state.get("diagnosis")
+    fault = diagnosis.get("fault") if isinstance(diagnosis, dict) else None
+    return (*(orjson.dumps(state.get(k)) for k in ("state", "since_t_s", "detector", "channel", "error")), fault)
