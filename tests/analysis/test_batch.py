@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 import signal
@@ -127,3 +128,27 @@ def test_folders_are_searched_and_names_kept_distinct(tmp_path):
     found = recordings([str(tmp_path)])
     assert [Path(p).relative_to(tmp_path).as_posix() for p in found] == ["a/run.mcap", "b/run.mcap"]
     assert output_names(found) == ["run", "run-2"]
+
+
+def test_the_server_sends_an_upload_analysis_to_the_dask_cluster(fleet, scheduler, tmp_path):
+    from hydrofdi.analysis import analyze_file
+    from hydrofdi.api.jobs import UPLOAD_NAME, JobStore
+
+    store = JobStore(tmp_path / "analyses", scheduler=scheduler)
+    try:
+        job_id, folder = store.new_folder()
+        shutil.copy(fleet / "drop.mcap", folder / UPLOAD_NAME)
+        job = store.submit(job_id, "drop.mcap", {})
+        deadline = time.monotonic() + 300
+        while job.status not in ("done", "failed"):
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        assert job.status == "done", job.error
+        expected = analyze_file(str(fleet / "drop.mcap")).result
+        got, want = json.dumps(job.result["detections"]), json.dumps(expected["detections"])
+        first = next((i for i, (a, b) in enumerate(zip(got, want)) if a != b), None)
+        assert got == want, (first, got[first - 80:first + 80], want[first - 80:first + 80])
+        assert job.result["file"] == "drop.mcap"
+        assert {"results.mcap", "results.csv", "traces.npz"} <= {p.name for p in folder.iterdir()}
+    finally:
+        store.close()

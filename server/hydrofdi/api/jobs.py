@@ -2,10 +2,15 @@
 
 A folder holds ``upload.mcap``, ``job.json`` (status, progress, error,
 result, options), and once done ``results.mcap``, ``results.csv`` and
-``traces.npz`` (per-sample arrays for the charts). Jobs run in a single
-worker thread, off the event loop, through :func:`hydrofdi.analysis.analyze.analyze_file`
-(what ``hydrofdi analyze`` runs). Jobs survive a restart; one that was queued
-or running when the server stopped is marked failed.
+``traces.npz`` (per-sample arrays for the charts). Jobs run through
+:func:`analyze_upload` (:func:`hydrofdi.analysis.analyze.analyze_file`, what
+``hydrofdi analyze`` runs) outside the server's process, so a large upload
+never takes the interpreter from the live streams: on the Dask cluster named
+by ``HYDROFDI_DASK_SCHEDULER`` (``tcp://HOST:8786``; its workers must see
+``DATA_DIR`` at the same path), else in one local worker process, one
+analysis at a time. The worker reports progress through a ``progress`` file
+in the folder. Jobs survive a restart; one that was queued or running when
+the server stopped is marked failed.
 
 Retention: the folders together take at most ``max_bytes``
 (``HYDROFDI_ANALYSES_MAX_GB``); after every analysis and at start, the oldest
@@ -25,20 +30,83 @@ import shutil
 import threading
 import time
 import uuid
-from concurrent.futures import Future, ThreadPoolExecutor
+import multiprocessing
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import orjson
 
-from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
 from hydrofdi.api.errors import AnalysisBusy
 from hydrofdi.errors import HydroFDIError, NotFoundError
 
 log = logging.getLogger("hydrofdi.api")
 UPLOAD_NAME = "upload.mcap"
+PROGRESS_NAME = "progress"
 FINISHED = ("done", "failed")
+POLL_S = 0.2  # how often a job's thread looks at its worker's progress
+
+
+def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
+    """Run in a worker process: analyse ``folder/upload.mcap``, write its result files.
+
+    Returns ("done", result), ("failed", message for the user) or ("crashed", repr)."""
+    from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
+
+    root = Path(folder)
+    last = [0.0]
+
+    def progress(fraction: float) -> None:
+        if time.monotonic() - last[0] >= POLL_S or fraction >= 1.0:
+            last[0] = time.monotonic()
+            (root / PROGRESS_NAME).write_text(f"{fraction:.4f}")
+
+    try:
+        analysis = analyze_file(str(root / UPLOAD_NAME), preset=options.get("preset"),
+                                detector=options.get("detector"), progress=progress, keep_traces=True)
+        np.savez(root / "traces.npz", **analysis.traces)
+        write_results_mcap(analysis, str(root / "results.mcap"))
+        write_results_csv(analysis, str(root / "results.csv"))
+    except HydroFDIError as error:
+        return "failed", str(error)
+    except Exception as error:  # noqa: BLE001 - a bug must fail the job, not the worker
+        return "crashed", repr(error)
+    return "done", analysis.result
+
+
+class Engine:
+    """Where analyses run: a Dask cluster (``scheduler``) or one local worker process."""
+
+    def __init__(self, scheduler: str | None) -> None:
+        self.scheduler = scheduler
+        self._pool: ProcessPoolExecutor | None = None
+        self._client = None
+        self._lock = threading.Lock()
+
+    @property
+    def slots(self) -> int:
+        """Analyses in flight at once: the cluster queues many, the local process one."""
+        return 8 if self.scheduler else 1
+
+    def submit(self, folder: Path, options: dict):
+        with self._lock:
+            if self.scheduler:
+                if self._client is None:
+                    from distributed import Client
+
+                    self._client = Client(self.scheduler, timeout="10s")
+                return self._client.submit(analyze_upload, str(folder), options, pure=False)
+            if self._pool is None:  # spawn: the server's threads must not be forked
+                self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+            return self._pool.submit(analyze_upload, str(folder), options)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._pool is not None:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+            if self._client is not None:
+                self._client.close()
 
 
 @dataclass
@@ -88,14 +156,15 @@ class Job:
 class JobStore:
     """Jobs by id, persisted in ``root``, at most ``max_bytes`` of them; see the module docstring."""
 
-    def __init__(self, root: Path, max_bytes: int | None = None) -> None:
+    def __init__(self, root: Path, max_bytes: int | None = None, scheduler: str | None = None) -> None:
         self.root = root
+        self.engine = Engine(scheduler if scheduler is not None else os.environ.get("HYDROFDI_DASK_SCHEDULER") or None)
         self.max_bytes = max_bytes
         root.mkdir(parents=True, exist_ok=True)
         self.jobs: dict[str, Job] = {}
         self._futures: dict[str, Future] = {}
         self._lock = threading.Lock()  # the jobs dict and deletions: the loop, request threads, the worker
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hydrofdi-analysis")
+        self._worker = ThreadPoolExecutor(max_workers=self.engine.slots, thread_name_prefix="hydrofdi-analysis")
         self._load()
         self.enforce_retention()
 
@@ -161,31 +230,44 @@ class JobStore:
     def close(self) -> None:
         """Stop taking work; a running analysis finishes in the background."""
         self._worker.shutdown(wait=False, cancel_futures=True)
+        self.engine.close()
 
     def _run(self, job: Job) -> None:
         job.status = "running"
         job.save()
         upload = str(job.folder / UPLOAD_NAME)
         try:
-            analysis = analyze_file(upload, preset=job.options.get("preset"),
-                                    detector=job.options.get("detector"), progress=job.set_progress,
-                                    keep_traces=True)
-            np.savez(job.folder / "traces.npz", **analysis.traces)
-            write_results_mcap(analysis, str(job.folder / "results.mcap"))
-            write_results_csv(analysis, str(job.folder / "results.csv"))
-        except HydroFDIError as error:
-            job.status, job.error = "failed", str(error).replace(upload, job.filename)
-        except Exception as error:  # noqa: BLE001 - a bug must fail the job, not the worker
-            log.exception("analysis %s crashed", job.id)
-            job.status, job.error = "failed", f"internal error while analysing: {error!r}"
+            status, value = self._wait(job, self.engine.submit(job.folder, job.options))
+        except Exception as error:  # noqa: BLE001 - a lost worker or cluster fails the job only
+            log.exception("analysis %s could not run", job.id)
+            status, value = "crashed", repr(error)
+        if status == "done":
+            result = dict(value)
+            result["file"] = job.filename
+            result["warnings"] = [w.replace(upload, job.filename) for w in result["warnings"]]
+            job.result, job.status, job.progress = result, "done", 1.0
+        elif status == "failed":
+            job.status, job.error = "failed", str(value).replace(upload, job.filename)
         else:
-            analysis.result["file"] = job.filename
-            analysis.result["warnings"] = [w.replace(upload, job.filename) for w in analysis.result["warnings"]]
-            job.result, job.status, job.progress = analysis.result, "done", 1.0
+            log.error("analysis %s crashed: %s", job.id, value)
+            job.status, job.error = "failed", f"internal error while analysing: {value}"
+        (job.folder / PROGRESS_NAME).unlink(missing_ok=True)
         job.save()
         with self._lock:
             self._futures.pop(job.id, None)
         self.enforce_retention()
+
+    @staticmethod
+    def _wait(job: Job, future) -> tuple[str, object]:
+        """The worker's answer; meanwhile its progress file sets ``job.progress``."""
+        progress = job.folder / PROGRESS_NAME
+        while not future.done():
+            time.sleep(POLL_S)
+            try:
+                job.set_progress(float(progress.read_text() or 0.0))
+            except (OSError, ValueError):
+                continue
+        return future.result()
 
     def _load(self) -> None:
         for folder in self.root.iterdir():  # an upload cut short by a crash: no job.json
