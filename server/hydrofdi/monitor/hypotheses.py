@@ -87,13 +87,13 @@ class Signatures:
         signal, gain, bias, scale_vel = [-1], [1.0], [0.0], [False]
         self.plan: list[tuple] = []
         for hyp in hypotheses:
-            column = {"beta": "b", "supply-pressure": "p_s0"}.get(hyp.parameter, hyp.parameter)
+            column = {"beta": "b", "p_s": "p_s0"}.get(hyp.parameter, hyp.parameter)
             if hyp.fault == "supply-pressure" and "p_s" not in channels:
                 signal.append(SIGNALS.index("p_s")); gain.append(1.0); bias.append(SUPPLY_STEP_PA)
                 scale_vel.append(False)
                 self.plan.append(("variant", len(signal) - 1, -SUPPLY_STEP_PA))
-            elif hyp.sensor is None or hyp.fault == "supply-pressure":
-                self.plan.append(("column", column if hyp.sensor is None else "p_s0"))
+            elif hyp.sensor is None:
+                self.plan.append(("column", column))
             elif hyp.impulse:
                 self.plan.append(("impulse",))
             else:
