@@ -38,8 +38,9 @@ def test_stream_metrics_follow_the_state(server: Server, client: httpx.Client) -
     assert {lab["channel"] for lab, _ in detections} <= {e["channel"] for e in events}
     assert sum(v for _, v in detections) >= 1
 
+    before = client.get("/api/streams/short/state").json()
     metrics = scrape(client)
-    state = client.get("/api/streams/short/state").json()
+    state = client.get("/api/streams/short/state").json()  # what did not change between the two, the scrape saw
     labels = {"source": "simulator:short", "preset": "thesis-sim"}
     (fault_labels, fault), = of(metrics, "hydrofdi_stream_fault")
     assert fault_labels == {"stream": "short", **labels} and fault in (0.0, 1.0)
@@ -47,18 +48,18 @@ def test_stream_metrics_follow_the_state(server: Server, client: httpx.Client) -
     assert set(states) == {"calibrating", "normal", "fault", "stopped"} and sum(states.values()) == 1
     assert fault == states["fault"]
     (_, samples), = of(metrics, "hydrofdi_stream_samples_total")
-    assert 0 < samples <= state["samples"]  # scraped before the state was read
+    assert before["samples"] <= samples <= state["samples"]
     dropped = {lab["reason"]: v for lab, v in of(metrics, "hydrofdi_stream_dropped_total")}
     assert set(dropped) == set(state["dropped"])
     (_, threshold), = of(metrics, "hydrofdi_detector_threshold")
-    assert threshold == state["threshold"]
+    assert threshold in (before["threshold"], state["threshold"])
     assert not of(metrics, "hydrofdi_stream_lag_seconds")  # a simulation's t is not Unix time
-    diagnosis = state.get("diagnosis") or {}
-    info = of(metrics, "hydrofdi_diagnosis_info")
-    if diagnosis.get("fault") and state["state"] == "fault":
-        assert [lab["fault"] for lab, _ in info] == [diagnosis["fault"]]
-    elif not diagnosis.get("fault"):
-        assert info == []
+    diagnosed = [(s.get("diagnosis") or {}).get("fault") for s in (before, state)]
+    info = [lab["fault"] for lab, _ in of(metrics, "hydrofdi_diagnosis_info")]
+    if diagnosed[0] == diagnosed[1]:
+        assert info == ([diagnosed[0]] if diagnosed[0] else [])
+    else:
+        assert len(info) <= 1 and set(info) <= set(diagnosed)
     assert metrics["process_cpu_seconds_total"][0][1] > 0
     assert {lab["status"] for lab, _ in metrics["hydrofdi_analyses"]} == {"queued", "running", "done", "failed"}
 

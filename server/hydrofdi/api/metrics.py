@@ -153,8 +153,8 @@ class HydrofdiCollector:
         if jobs is None:
             return
         by_status = dict.fromkeys(ANALYSIS_STATUSES, 0)
-        for job in jobs.list():
-            by_status[job["status"]] = by_status.get(job["status"], 0) + 1
+        for job in list(jobs.jobs.values()):  # not jobs.list(): that sizes every folder on disk
+            by_status[job.status] = by_status.get(job.status, 0) + 1
         metric = GaugeMetricFamily("hydrofdi_analyses", "analyses kept, per status (queued = the queue)",
                                    labels=["status"])
         for status, count in by_status.items():
