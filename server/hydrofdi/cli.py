@@ -55,9 +55,15 @@ def _simulate(args: argparse.Namespace) -> int:
         noise = False
     if args.seed is not None:
         seed = args.seed
+    from hydrofdi.progress import ProgressBar
+
     started = time.perf_counter()
-    result = simulate(params, command, faults, duration, noise=noise, seed=seed)
+    bar = ProgressBar(sys.stderr, label=f"simulating {duration:g} s")
+    result = simulate(params, command, faults, duration, noise=noise, seed=seed,
+                      progress=lambda fraction: bar.update(0.9 * fraction))
     recording.save(result, args.out, {"command": command.text, "seed": str(seed), **extra})
+    bar.update(1.0)
+    bar.close()
     elapsed = time.perf_counter() - started
     print(f"wrote {args.out}: {len(result.t_s)} samples, {duration:g} s at {params.sample_rate_hz:g} Hz, "
           f"preset {params.name}, channels {','.join(params.channels)}, "

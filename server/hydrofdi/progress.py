@@ -1,11 +1,11 @@
-"""A small progress bar on stderr, shown only for work that takes more than a moment."""
+"""A small progress bar on stderr, shown on a terminal only, once work has taken more than a second."""
 
 from __future__ import annotations
 
 import time
 from typing import TextIO
 
-SHOW_AFTER_S = 0.5
+SHOW_AFTER_S = 1.0
 
 
 class ProgressBar:

@@ -17,6 +17,7 @@ sensor faults included) and, separately, the true state for tests and charts.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,7 +102,8 @@ class _Segments:
         u = self.command.value(t_mid) if self.command.piecewise_constant else None
         from scipy.integrate import odeint  # here: the analysis imports this module, not scipy's
 
-        return odeint(self._rhs, y0, times, args=(u, vector, mode != 0), tfirst=True,
+        rhs = plant.derivative_at if u is not None and vector is not None else self._rhs
+        return odeint(rhs, y0, times, args=(u, vector, mode != 0), tfirst=True,
                       rtol=_RTOL, atol=_ATOL, mxstep=50000, tcrit=[times[-1]])
 
     def _event(self, y: np.ndarray, mode: int) -> bool:
@@ -157,7 +159,7 @@ class _Segments:
 
 def simulate(params: Params, command: Command, faults: list[Fault] = (), duration_s: float = 2.0,
              *, noise: bool = True, seed: int = 0, initial_state: np.ndarray | None = None,
-             ) -> SimulationResult:
+             progress: Callable[[float], None] | None = None) -> SimulationResult:
     """Integrate the plant and sample it at ``params.sample_rate_hz``.
 
     Parameters
@@ -169,6 +171,7 @@ def simulate(params: Params, command: Command, faults: list[Fault] = (), duratio
     noise : apply the per-channel sensor noise of ``params`` (quantisation always applies).
     seed : seed of the noise generator, so a run is reproducible.
     initial_state : [v, p_a, p_b, x_sp, x]; default :func:`rest_state`.
+    progress : called with the fraction of simulated time done (0 to 1), per segment.
     """
     faults = list(faults)
     n = int(np.floor(duration_s * params.sample_rate_hz + 1e-9)) + 1
@@ -185,11 +188,53 @@ def simulate(params: Params, command: Command, faults: list[Fault] = (), duratio
         first = int(np.searchsorted(t_s, t0, side="right"))
         last = int(np.searchsorted(t_s, t1, side="right"))
         states[first:last], y, mode = segments.run(y, t0, t1, t_s[first:last], mode)
-    supply = np.array([plant_vector(segments.base, params, faults, t)[plant.P_S] for t in t_s]) \
-        if any(f.kind == "supply-pressure" for f in faults) else np.full(n, params.supply_pressure_pa)
-    u = np.array([command.value(t) for t in t_s])
+        if progress:
+            progress(t1 / edges[-1] if edges[-1] > 0 else 1.0)
+    supply = supply_pressure(segments.base, faults, t_s)
+    u = command_values(command, t_s)
     measured = measure(params, t_s, states, u, supply, faults, noise, seed)
     return SimulationResult(params, t_s, measured, states, supply, faults, segments.contacts)
+
+
+def strengths(fault: Fault, t_s: np.ndarray) -> np.ndarray:
+    """:meth:`Fault.strength` at every time of ``t_s``, with the same float operations."""
+    s = np.ones(len(t_s))
+    if fault.ramp_s > 0:
+        s = np.minimum(1.0, (t_s - fault.onset_s) / fault.ramp_s)
+    off = t_s < fault.onset_s
+    if fault.end_s is not None:
+        off |= t_s >= fault.end_s
+    return np.where(off, 0.0, s)
+
+
+def supply_pressure(base: np.ndarray, faults: list[Fault], t_s: np.ndarray) -> np.ndarray:
+    """The supply pressure at every sample, Pa: ``plant_vector(...)[P_S]`` per time, vectorised
+    (the last active supply fault sets it, from the nominal value, as in :func:`plant_vector`)."""
+    nominal = float(base[plant.P_S])
+    out = np.full(len(t_s), nominal)
+    for fault in faults:
+        if fault.is_sensor_fault or PLANT_FAULTS[fault.kind][0] != "supply_pressure_pa":
+            continue
+        s = strengths(fault, t_s)
+        if fault.mode == "factor":
+            value = nominal * (1.0 + (fault.value - 1.0) * s)
+        elif fault.mode == "offset":
+            value = nominal + fault.value * s
+        else:
+            value = nominal + (fault.value - nominal) * s
+        out = np.where(s != 0.0, value, out)
+    return out
+
+
+def command_values(command: Command, t_s: np.ndarray) -> np.ndarray:
+    """u at every sample, V: :meth:`Command.value` per time (vectorised for square and step)."""
+    if command.kind == "square":
+        cycles = t_s / command.period_s
+        phase = np.maximum(cycles - np.floor(cycles + 1e-12), 0.0)  # Command.value: phase < 0 -> 0
+        return np.where(phase < command.duty - 1e-12, command.amplitude_v, -command.amplitude_v)
+    if command.kind == "step":
+        return np.where(t_s >= 0, command.amplitude_v, 0.0)
+    return np.array([command.value(t) for t in t_s])
 
 
 def measure(params: Params, t_s: np.ndarray, states: np.ndarray, u_v: np.ndarray,
