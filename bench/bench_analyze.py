@@ -1,67 +1,85 @@
-"""Analysis speed of a 10-minute 1 kHz recording, against merely reading it.
+"""Analysis speed of a 10-minute 1 kHz recording: the whole command, against merely reading the file.
 
-    python bench/bench_analyze.py [--minutes 10]
+    python bench/bench_analyze.py [--minutes 10] [--runs 3]
 
-Prints samples/s of ``analyze_file`` (read + observer + detectors) and the
-ratio to reading and JSON-decoding the same file with
-``mcap.reader.make_reader(f).iter_messages()`` + ``json.loads``, in one run.
-Goal (issue 3): the whole analysis in at most half the time of that plain read.
+Times, as a user runs them and start-up included, in turn (A B A B ...) so the
+machine's drift hits both alike:
+
+  read      python: ``mcap.reader.make_reader(f).iter_messages()`` + ``json.loads``
+  analyze   ``hydrofdi analyze --json FILE``
+  outputs   ``hydrofdi analyze --json FILE --out results.mcap --csv results.csv``
+
+and prints the medians (wall and CPU seconds) and the ratios analyze/read
+(goal, issue 13: <= 0.2, moonshot 0.1) and (outputs - analyze)/analyze (goal <= 1).
 """
 
+from __future__ import annotations
+
 import argparse
-import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+PLAIN_READ = """
+import json, sys
 from mcap.reader import make_reader
-
-from hydrofdi.io import recording_metadata as recording
-from hydrofdi.analysis import analyze_file
-from hydrofdi.model.commands import parse_command
-from hydrofdi.model.faults import parse_fault
-from hydrofdi.model.params import preset
-from hydrofdi.model.simulate import simulate
+with open(sys.argv[1], "rb") as handle:
+    for _, _, message in make_reader(handle).iter_messages():
+        json.loads(message.data)
+"""
 
 
-def plain_read(path: Path) -> int:
-    count = 0
-    with open(path, "rb") as handle:
-        for _, _, message in make_reader(handle).iter_messages():
-            json.loads(message.data)
-            count += 1
-    return count
+def timed(command: list[str]) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one run."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def make_recording(path: Path, minutes: float) -> None:
+    duration = 60.0 * minutes
+    subprocess.run([sys.executable, "-m", "hydrofdi.cli", "simulate", "--duration", f"{duration:g}",
+                    "--command", "square:0.3:2.1577:0.4635", "--set", "noise_v_m_s=0.002",
+                    "--set", "noise_p_pa=2e4", "--fault", f"supply-pressure:0.7@{duration - 30:g}",
+                    "--seed", "1", "--out", str(path)], check=True, stdout=subprocess.DEVNULL)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
-    duration = 60.0 * args.minutes
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "long.mcap"
-        params = preset("thesis-sim", noise_v_m_s=0.002, noise_p_pa=2e4, encoder_resolution_m=0.066e-3)
-        started = time.perf_counter()
-        result = simulate(params, parse_command("square:0.3:2.1577:0.4635"),
-                          [parse_fault(f"supply-pressure:0.7@{duration - 30:g}")], duration, seed=1)
-        recording.save(result, path)
-        print(f"wrote {len(result.t_s)} samples ({path.stat().st_size / 1e6:.1f} MB) in "
-              f"{time.perf_counter() - started:.1f} s")
-        analyze_file(str(path))  # warm numba caches and the page cache
-        timings = {"plain read": [], "analysis": []}
-        for _ in range(3):
-            started = time.perf_counter()
-            messages = plain_read(path)
-            timings["plain read"].append(time.perf_counter() - started)
-            started = time.perf_counter()
-            analysis = analyze_file(str(path))
-            timings["analysis"].append(time.perf_counter() - started)
-        read_s, analysis_s = min(timings["plain read"]), min(timings["analysis"])
-        samples = analysis.result["samples"]
-        print(f"plain make_reader + json.loads: {read_s:.2f} s ({messages / read_s / 1e3:.0f} k msg/s)")
-        print(f"hydrofdi analyze:               {analysis_s:.2f} s ({samples / analysis_s / 1e3:.0f} k samples/s)")
-        print(f"analysis / plain read = {analysis_s / read_s:.2f} (goal <= 0.5); "
-              f"detections at {[round(d['t_s'], 2) for d in analysis.result['detections']]}")
+        make_recording(path, args.minutes)
+        hydrofdi = [sys.executable, "-m", "hydrofdi.cli", "analyze", "--json", "--quiet", str(path)]
+        commands = {"read": [sys.executable, "-c", PLAIN_READ, str(path)], "analyze": hydrofdi,
+                    "outputs": hydrofdi + ["--out", f"{folder}/results.mcap", "--csv", f"{folder}/results.csv"]}
+        for command in commands.values():
+            timed(command)  # warm the page cache and numba's cache
+        runs: dict[str, list[tuple[float, float]]] = {name: [] for name in commands}
+        for _ in range(args.runs):
+            for name, command in commands.items():
+                runs[name].append(timed(command))
+        print(f"{path.stat().st_size / 1e6:.1f} MB, {args.minutes:g} min at 1 kHz; {os.cpu_count()} cores; "
+              f"medians of {args.runs} runs, whole commands")
+        wall = {n: statistics.median(w for w, _ in r) for n, r in runs.items()}
+        cpu = {n: statistics.median(c for _, c in r) for n, r in runs.items()}
+        for name in commands:
+            print(f"  {name:8s} {wall[name]:7.2f} s wall  {cpu[name]:7.2f} s CPU")
+        ratios = [a[0] / r[0] for a, r in zip(runs["analyze"], runs["read"])]
+        extra = [(o[0] - a[0]) / a[0] for o, a in zip(runs["outputs"], runs["analyze"])]
+        print(f"analyze / plain read = {statistics.median(ratios):.3f} wall, "
+              f"{cpu['analyze'] / cpu['read']:.3f} CPU (goal <= 0.2, moonshot 0.1)")
+        print(f"--out + --csv cost {statistics.median(extra):.2f}x the analysis (goal <= 1)")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,8 @@ Builds the file in a temporary directory with hydrofdi's writer, then times
   (a) baseline: ``mcap.reader.make_reader(f).iter_messages()`` + ``json.loads``
   (b) ``NonSeekingReader`` in file order, no decoding
   (c) ``hydrofdi.io.open_recording(path).read_all()``
+  (d) the same on one thread through orjson only (the general path the compiled
+      decoder of ``io/fastjson.py`` falls back to)
 
 and prints samples/s and the ratios. Run: ``python bench/bench_read.py [--repeat 3]``.
 """
@@ -58,6 +60,17 @@ def hydrofdi_read(path: str) -> int:
     return len(open_recording(path).read_all()["t"])
 
 
+def general_read(path: str) -> int:
+    from hydrofdi.io import reader
+
+    flat, threads = reader._flat_fields, reader.READ_THREADS
+    reader._flat_fields, reader.READ_THREADS = (lambda plan: None), 1
+    try:
+        return hydrofdi_read(path)
+    finally:
+        reader._flat_fields, reader.READ_THREADS = flat, threads
+
+
 def best_of(fn, path: str, repeat: int) -> tuple[float, int]:
     times, count = [], 0
     for _ in range(repeat):
@@ -79,7 +92,8 @@ def main() -> None:
         print(f"file: {args.samples} samples, {size / 1e6:.1f} MB, written in {write_s:.2f} s")
         rows = [("(a) make_reader + json.loads", baseline, 1),
                 ("(b) NonSeekingReader, no decoding", nonseeking, args.repeat),
-                ("(c) hydrofdi open_recording().read_all()", hydrofdi_read, args.repeat)]
+                ("(c) hydrofdi open_recording().read_all()", hydrofdi_read, args.repeat),
+                ("(d) hydrofdi, general path, one thread", general_read, args.repeat)]
         results = {}
         for name, fn, repeat in rows:
             seconds, count = best_of(fn, path, repeat)
