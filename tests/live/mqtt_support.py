@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import getpass
 import shutil
 import socket
 import subprocess
@@ -35,15 +36,22 @@ class Broker:
         return self.log_path.read_text()
 
 
-def start_broker(tmp: Path, port: int | None = None) -> Broker:
-    """``mosquitto -p PORT`` (loopback only, no config file), once it accepts connections."""
-    binary = shutil.which("mosquitto") or ("/usr/sbin/mosquitto" if Path("/usr/sbin/mosquitto").exists() else None)
-    if binary is None:
-        pytest.fail("mosquitto is not installed: scripts/test.sh installs it (apt-get install mosquitto)")
+def _mosquitto(name: str = "mosquitto") -> str:
+    found = shutil.which(name) or next((str(p) for p in (Path("/usr/sbin") / name, Path("/usr/bin") / name)
+                                        if p.exists()), None)
+    if found is None:
+        pytest.fail(f"{name} is not installed: scripts/test.sh installs it (apt-get install mosquitto)")
+    return found
+
+
+def start_broker(tmp: Path, port: int | None = None, config: Path | None = None) -> Broker:
+    """``mosquitto -p PORT`` (loopback only, no config file), or ``mosquitto -c CONFIG`` whose
+    listener is ``port``, once it accepts connections."""
     port = port or free_port()
     log_path = tmp / f"mosquitto-{port}.log"
+    args = ["-c", str(config)] if config is not None else ["-p", str(port)]
     with open(log_path, "ab") as log:
-        process = subprocess.Popen([binary, "-p", str(port), "-v"], stdout=log, stderr=subprocess.STDOUT)
+        process = subprocess.Popen([_mosquitto(), *args, "-v"], stdout=log, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:
         if process.poll() is not None:
@@ -77,3 +85,19 @@ def batches(run: dict[str, np.ndarray], size: int) -> list[dict[str, list[float]
     """``run`` as the parallel-array batches a rig publishes."""
     n = len(run["t"])
     return [{k: v[lo:lo + size].tolist() for k, v in run.items()} for lo in range(0, n, size)]
+
+
+def tls_broker_config(tmp: Path, port: int, user: str, password: str) -> tuple[Path, Path]:
+    """A Mosquitto config for a TLS listener on ``port`` with one user, and the self-signed
+    certificate (for ``localhost`` and 127.0.0.1) that clients must trust."""
+    cert, key, users = tmp / "broker-cert.pem", tmp / "broker-key.pem", tmp / "broker-passwd"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key),
+                    "-out", str(cert), "-days", "1", "-subj", "/CN=localhost",
+                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    subprocess.run([_mosquitto("mosquitto_passwd"), "-b", "-c", str(users), user, password], check=True,
+                   capture_output=True)
+    config = tmp / "mosquitto.conf"
+    # user: started as root, mosquitto would become "mosquitto", who cannot read the test's folder
+    config.write_text(f"user {getpass.getuser()}\nlistener {port} 127.0.0.1\ncertfile {cert}\nkeyfile {key}\n"
+                      f"allow_anonymous false\npassword_file {users}\n")
+    return config, cert

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import ssl
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,9 +13,17 @@ from pathlib import Path
 import aiomqtt
 import httpx
 import pytest
-from mqtt_support import SUPPLY_DROP_AT_S, Broker, batches, start_broker, stop_broker, supply_drop_run
+from mqtt_support import (
+    SUPPLY_DROP_AT_S,
+    Broker,
+    batches,
+    start_broker,
+    stop_broker,
+    supply_drop_run,
+    tls_broker_config,
+)
 from prometheus_client.parser import text_string_to_metric_families
-from server_process import Server, start_server, stop_server
+from server_process import Server, free_port, start_server, stop_server
 
 from hydrofdi.live.sources.mqtt import Broker as BrokerAddress
 from hydrofdi.live.sources.mqtt import redelivered, stream_id_of
@@ -216,3 +225,36 @@ def test_two_servers_share_the_rigs_by_topic_filter(tmp_path: Path, broker: Brok
     finally:
         stop_server(hall_a)
         stop_server(hall_b)
+
+
+def test_tls_and_a_login_from_the_environment(tmp_path: Path) -> None:
+    """mqtts:// with the user and password in HYDROFDI_MQTT_USERNAME/_PASSWORD; the broker's
+    certificate is trusted through SSL_CERT_FILE, as for any private CA."""
+    port = free_port()
+    config, cert = tls_broker_config(tmp_path, port, "rig-user", "s3cret")
+    broker = start_broker(tmp_path, port, config)
+    srv = start_server(tmp_path, {"HYDROFDI_STREAMS": "", "HYDROFDI_FOXGLOVE_PORT": "0",
+                                  "HYDROFDI_MQTT_URL": f"mqtts://localhost:{port}",
+                                  "HYDROFDI_MQTT_USERNAME": "rig-user", "HYDROFDI_MQTT_PASSWORD": "s3cret",
+                                  "SSL_CERT_FILE": str(cert)})
+    tls = ssl.create_default_context(cafile=str(cert))
+
+    async def scenario() -> dict:
+        async with aiomqtt.Client("localhost", port, username="rig-user", password="s3cret",
+                                  tls_context=tls) as client:
+            await client.subscribe("hydrofdi/rigs/+/state", qos=1)
+            await client.publish("hydrofdi/rigs/secure1/samples", json.dumps(
+                {"t": [0.0, 0.001], "u": [0.1, 0.1], "x": [0.3, 0.3]}), qos=1)
+            async with asyncio.timeout(TIMEOUT_S):
+                async for message in client.messages:
+                    state = json.loads(message.payload)
+                    if state["samples"] == 2:
+                        return state
+        raise AssertionError("no state")
+
+    try:
+        state = asyncio.run(scenario())
+    finally:
+        stop_server(srv)
+        stop_broker(broker)
+    assert state["state"] == "calibrating" and "s3cret" not in srv.log()
