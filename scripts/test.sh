@@ -13,12 +13,13 @@ if [ ! -x /usr/bin/chromium ]; then
     fi
 fi
 
-# Mosquitto for the MQTT tests (Debian's package; each test starts its own broker on a free port).
-if ! command -v mosquitto >/dev/null && [ ! -x /usr/sbin/mosquitto ]; then
+# Mosquitto for the MQTT tests (Debian's package; each test starts its own broker on a free port),
+# openssl for the certificate of the TLS test's broker.
+if { ! command -v mosquitto >/dev/null && [ ! -x /usr/sbin/mosquitto ]; } || ! command -v openssl >/dev/null; then
     if [ "$(id -u)" = "0" ]; then
-        apt-get update -qq && apt-get install -y -qq mosquitto >/dev/null
+        apt-get update -qq && apt-get install -y -qq mosquitto openssl >/dev/null
     else
-        sudo apt-get update -qq && sudo apt-get install -y -qq mosquitto >/dev/null
+        sudo apt-get update -qq && sudo apt-get install -y -qq mosquitto openssl >/dev/null
     fi
 fi
 export PATH="$PATH:/usr/sbin"
