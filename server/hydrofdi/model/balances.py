@@ -75,33 +75,45 @@ def _ssqrt(dp: float, dp_transition: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def _terms(k, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, out):
-    """The integrands of sample k: out = [force, sign(v), v, leak Δp, q_a⁺, q_a⁻, q_b⁺, q_b⁻, p_b, p_s]."""
-    a_a, a_b, grad, p_r, dp_t = c[1], c[2], c[5], c[6], c[7]
-    fwd = x_sp[k] >= 0.0
-    opening = grad * x_sp[k]
-    out[:] = 0.0
-    out[0] = a_a * p_a[k] - a_b * p_b[k]
-    out[1] = 0.0 if vel[k] == 0.0 else math.copysign(1.0, vel[k])
-    out[2] = v[k]
-    out[3] = p_a[k] - p_b[k] if (has_pa and has_pb) else 0.0
-    if has_pa:
-        s_a = _ssqrt(p_s[k] - p_a[k], dp_t) if fwd else _ssqrt(p_a[k] - p_r, dp_t)
-        out[4 if fwd else 5] = opening * s_a
-    if has_pb:
-        s_b = _ssqrt(p_b[k] - p_r, dp_t) if fwd else _ssqrt(p_s[k] - p_b[k], dp_t)
-        out[6 if fwd else 7] = opening * s_b
-    out[8] = p_b[k]
-    out[9] = p_s[k]
+def _read(values, k, which, signal, gain, bias):
+    """Sample k of signal ``which``, read as gain·s + bias if it is the perturbed ``signal``."""
+    return values[k] * gain + bias if which == signal else values[k]
 
 
 @njit(cache=True, error_model="numpy")
-def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c):
+def _terms(k, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, out, signal, gain, bias, vel_gain):
+    """The integrands of sample k: out = [force, sign(v), v, leak Δp, q_a⁺, q_a⁻, q_b⁺, q_b⁻, p_b, p_s]."""
+    a_a, a_b, grad, p_r, dp_t = c[1], c[2], c[5], c[6], c[7]
+    pa = _read(p_a, k, 2, signal, gain, bias)
+    pb = _read(p_b, k, 3, signal, gain, bias)
+    ps = _read(p_s, k, 4, signal, gain, bias)
+    fwd = x_sp[k] >= 0.0
+    opening = grad * x_sp[k]
+    out[:] = 0.0
+    out[0] = a_a * pa - a_b * pb
+    speed = vel[k] * vel_gain
+    out[1] = 0.0 if speed == 0.0 else math.copysign(1.0, speed)
+    out[2] = _read(v, k, 1, signal, gain, bias)
+    out[3] = pa - pb if (has_pa and has_pb) else 0.0
+    if has_pa:
+        s_a = _ssqrt(ps - pa, dp_t) if fwd else _ssqrt(pa - p_r, dp_t)
+        out[4 if fwd else 5] = opening * s_a
+    if has_pb:
+        s_b = _ssqrt(pb - p_r, dp_t) if fwd else _ssqrt(ps - pb, dp_t)
+        out[6 if fwd else 7] = opening * s_b
+    out[8] = pb
+    out[9] = ps
+
+
+@njit(cache=True, error_model="numpy")
+def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
+          signal=-1, gain=1.0, bias=0.0, vel_gain=1.0):
     """All five balances of every window; y (W, 5) and φ (W, 5, 5), unused entries 0.
 
     ``c`` = [m, A_a, A_b, V̄_a, V̄_b, w, p_r, Δp_t]. Trapezoid sums over each
     window's n steps (Σ V Δp with V at the step's middle); increments between its
-    end samples.
+    end samples. One signal (index into SIGNALS) may be read as ``gain·s + bias`` and the
+    velocity estimate scaled by ``vel_gain`` (see ``_rows_variants``).
     """
     m, a_a, a_b, v_a0, v_b0 = c[0], c[1], c[2], c[3], c[4]
     w_count = (len(t) - 1) // n
@@ -113,22 +125,24 @@ def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c)
     for w in range(w_count):
         lo, hi = w * n, (w + 1) * n
         total[:] = 0.0
-        _terms(lo, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, here)
+        _terms(lo, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, here, signal, gain, bias, vel_gain)
         for k in range(lo, hi):
-            _terms(k + 1, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, there)
+            _terms(k + 1, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, there, signal, gain, bias, vel_gain)
             dt = t[k + 1] - t[k]
             for j in range(10):
                 total[j] += 0.5 * (here[j] + there[j]) * dt
             here[:] = there
-            x_mid = 0.5 * (x[k] + x[k + 1])
+            x_mid = 0.5 * (_read(x, k, 0, signal, gain, bias) + _read(x, k + 1, 0, signal, gain, bias))
             if has_pa:
-                phi[w, 1, 3] -= (v_a0 + a_a * x_mid) * (p_a[k + 1] - p_a[k])
+                phi[w, 1, 3] -= (v_a0 + a_a * x_mid) * (_read(p_a, k + 1, 2, signal, gain, bias)
+                                                        - _read(p_a, k, 2, signal, gain, bias))
             if has_pb:
-                phi[w, 2, 0] += (v_b0 - a_b * x_mid) * (p_b[k + 1] - p_b[k])
+                phi[w, 2, 0] += (v_b0 - a_b * x_mid) * (_read(p_b, k + 1, 3, signal, gain, bias)
+                                                        - _read(p_b, k, 3, signal, gain, bias))
         span = t[hi] - t[lo]
         travel_v = total[2]
-        dx = x[hi] - x[lo] if has_x else travel_v
-        y[w, 0] = m * (vel[hi] - vel[lo]) - total[0]
+        dx = (_read(x, hi, 0, signal, gain, bias) - _read(x, lo, 0, signal, gain, bias)) if has_x else travel_v
+        y[w, 0] = m * vel_gain * (vel[hi] - vel[lo]) - total[0]
         phi[w, 0, 0] = -(travel_v if has_v else dx)
         phi[w, 0, 1] = -span
         phi[w, 0, 2] = -total[1]
@@ -164,12 +178,8 @@ def _rows_variants(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, h
     ys = np.zeros((count, w_count, 5))
     phis = np.zeros((count, w_count, 5, 5))
     for i in range(count):
-        arrays = [x, v, p_a, p_b, p_s]
-        if signal[i] >= 0:
-            arrays[signal[i]] = arrays[signal[i]] * gain[i] + bias[i]
-        vel_i = vel * gain[i] if scale_vel[i] else vel
-        y, phi = _rows(t, arrays[0], arrays[1], vel_i, arrays[2], arrays[3], arrays[4], x_sp, n,
-                       has_x, has_v, has_pa, has_pb, c)
+        y, phi = _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
+                       signal[i], gain[i], bias[i], gain[i] if scale_vel[i] else 1.0)
         ys[i] = y
         phis[i] = phi
     return ys, phis

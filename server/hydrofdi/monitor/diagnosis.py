@@ -155,7 +155,12 @@ class Diagnoser:
         self.history: deque = deque(maxlen=history)  # (t_end, a (H,), G (H, H))
         self.episode: Episode | None = None
         self._horizons = sorted({max(1, int(round(x / WINDOW_S))) for x in HORIZONS_S})
-        self._recent: deque = deque(maxlen=self._horizons[-1])  # (t_end, a, diag G) of the newest windows
+        # a and diag G of the newest windows, each written twice (at i and i + size) so that
+        # the newest ``count`` always lie contiguous in _ring[end - count:end]
+        self._ring_size = self._horizons[-1]
+        self._ring = np.zeros((2, 2 * self._ring_size, len(self.hypotheses)))
+        self._ring_next = 0
+        self._ring_filled = 0
         self._not_impulse = np.array([0.0 if hyp.impulse else 1.0 for hyp in self.hypotheses])
         self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._horizons))
         self.restart()
@@ -170,7 +175,7 @@ class Diagnoser:
         settles; what was learned stays."""
         self._buffer: dict[str, np.ndarray] | None = None
         self._x_sp = None
-        self._recent.clear()
+        self._ring_filled = 0
         self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
 
     def run(self, kept: dict[str, np.ndarray], v: np.ndarray,
@@ -268,7 +273,7 @@ class Diagnoser:
         alarms = []
         for k in range(len(t_end)):
             self.history.append((float(t_end[k]), a[k], gram[k]))
-            self._recent.append((float(t_end[k]), a[k], np.diag(gram[k])))
+            self._push(a[k], np.diag(gram[k]))
             if self.episode is not None:
                 self.episode.add(a[k], gram[k], float(t_end[k]))
             g = self._largest_g()
@@ -282,26 +287,33 @@ class Diagnoser:
         last ``RECENT_S`` still point the same way (g ≥ ``RECENT_G``), so that an alarm ends
         soon after the fault does instead of when it leaves the horizon: its own size
         within √``RECENT_AGREE`` standard errors of the horizon's."""
-        a = np.array([item[1] for item in self._recent])[::-1]  # newest first
-        d = np.array([item[2] for item in self._recent])[::-1]
-        sum_a, sum_d = np.cumsum(a, axis=0), np.cumsum(d, axis=0)
         kappa = self.healthy.kappa
-        recent = self._horizons[1] - 1
+        sums = {count: self._horizon_sums(count) for count in self._horizons if count <= self._ring_filled}
+        late, late_d = sums.get(self._horizons[1], (None, None))
         best = 0.0
-        for count in self._horizons:
-            if count > len(a):
-                break
-            h_a, h_d = sum_a[count - 1], sum_d[count - 1]
+        for count, (h_a, h_d) in sums.items():
             g = glr(h_a, h_d) / kappa
             if count > 1:
                 g = g * self._not_impulse
-            if count - 1 > recent:
-                late, late_d = sum_a[recent], sum_d[recent]
+            if count > self._horizons[1]:
                 holds = ((np.sign(late) == np.sign(h_a)) & (glr(late, late_d) / kappa >= RECENT_G)
                          & (glr(late * h_d - h_a * late_d, late_d * h_d * h_d) / kappa < RECENT_AGREE))
                 g = g * holds
             best = max(best, float(g.max()))
         return best
+
+    def _push(self, a: np.ndarray, d: np.ndarray) -> None:
+        i = self._ring_next
+        self._ring[0, i] = self._ring[0, i + self._ring_size] = a
+        self._ring[1, i] = self._ring[1, i + self._ring_size] = d
+        self._ring_next = (i + 1) % self._ring_size
+        self._ring_filled = min(self._ring_filled + 1, self._ring_size)
+
+    def _horizon_sums(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Σ a and Σ diag G over the newest ``count`` windows."""
+        end = self._ring_next + self._ring_size
+        block = self._ring[:, end - count:end].sum(axis=1)
+        return block[0], block[1]
 
     # --- episodes --------------------------------------------------------------------
     def open_episode(self, t_detect_s: float, until_s: float | None = None) -> None:

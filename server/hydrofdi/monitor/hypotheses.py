@@ -105,6 +105,15 @@ class Signatures:
                 self.plan.append(("variant", len(signal) - 1, step))
         self.variants = (np.array(signal), np.array(gain), np.array(bias), np.array(scale_vel))
         self.has_v = "v" in channels
+        # The plan as index arrays, so that run() gathers every signature in a few numpy calls.
+        self._variant_h = np.array([h for h, st in enumerate(self.plan) if st[0] == "variant"], int)
+        self._variant_p = np.array([st[1] for st in self.plan if st[0] == "variant"], int)
+        self._variant_step = np.array([st[2] for st in self.plan if st[0] == "variant"], float)
+        cells = [(h, k, self.eq_index[k], THETA_NAMES[e].index(st[1]))
+                 for h, st in enumerate(self.plan) if st[0] == "column"
+                 for k, e in enumerate(equations) if st[1] in THETA_NAMES[e]]
+        self._column = tuple(np.array(c, int) for c in zip(*cells)) if cells else None
+        self._impulse_h = [h for h, st in enumerate(self.plan) if st[0] == "impulse"]
 
     def run(self, s: dict[str, np.ndarray], x_sp: np.ndarray, v: np.ndarray, n: int,
             theta: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -116,15 +125,14 @@ class Signatures:
         r_all = (y - np.einsum("pwej,ej->pwe", phi, matrix))[:, :, self.eq_index]
         base = r_all[0]
         out = np.zeros((base.shape[0], len(self.hypotheses), len(self.equations)))
-        for h, step in enumerate(self.plan):
-            if step[0] == "variant":
-                out[:, h] = (r_all[step[1]] - base) / step[2]
-            elif step[0] == "column":
-                for k, e in enumerate(self.equations):
-                    if step[1] in THETA_NAMES[e]:
-                        out[:, h, k] = phi[0, :, self.eq_index[k], THETA_NAMES[e].index(step[1])]
-            else:
-                out[:, h] = _position_jump(self.equations, self.params, theta, self.has_v)
+        if len(self._variant_h):
+            out[:, self._variant_h] = ((r_all[self._variant_p] - base) / self._variant_step[:, None, None]
+                                       ).transpose(1, 0, 2)
+        if self._column is not None:
+            h, k, eq, col = self._column
+            out[:, h, k] = phi[0][:, eq, col]
+        for h in self._impulse_h:
+            out[:, h] = _position_jump(self.equations, self.params, theta, self.has_v)
         return base, out
 
 
