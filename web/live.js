@@ -1,8 +1,10 @@
 // Live view: stream picker, WebSocket with reconnect, ring buffers, fault
-// banner, detector settings, events, rolling charts redrawn ≤ ~12 times/s.
+// banner with the episode's diagnosis, detector settings, events, rolling
+// charts redrawn ≤ ~12 times/s.
 
 import { Ring } from "./ring.js";
 import { ChartSet, detectionLabel } from "./charts.js";
+import { diagnosisLine, renderDiagnosis, topCandidates } from "./diagnosis.js";
 import { api, errorText, $, setConn, channelName, fmtInt, fmtNum, fmtT, socketUrl } from "./util.js";
 
 const MAX_WINDOW_S = 60;
@@ -52,6 +54,8 @@ export class LiveView {
     this.detectors = {};
     this.bannerKey = "";
     this.stateBanner = null; // [state, head, text] the stream's state asks for
+    this.diagnosis = null; // {episode: since_t_s, d: diagnosis} of the fault under way, shown beside the banner
+    this.diagnosisKey = "";
     this.linkLost = false; // the socket closed unexpectedly; reconnecting
     this.lastFrameAt = null; // performance.now() of the last frame (or of the first hello)
     this.lastSample = null; // {t_s, at: Date.now()} of the last sample received
@@ -161,6 +165,7 @@ export class LiveView {
     if (this.ring) this.ring.clear();
     this.charts.reset(); // nothing of the previous stream stays, not even an axis
     this.state = null;
+    this.diagnosis = null;
     this.linkLost = false; this.lastFrameAt = null; this.lastSample = null; this.lastSamples = null;
     this.stateBanner = ["unknown", "CONNECTING", `Stream ${this.streamId}…`];
     this._renderBanner();
@@ -311,6 +316,7 @@ export class LiveView {
     // What the stream calibrated on, when it matters (a thesis scenario's one-loop healthy twin).
     if (st.calibration_note) text = [text, `note: ${st.calibration_note}`].filter(Boolean).join(" — ");
     this.stateBanner = [s, head, text];
+    this._stateDiagnosis(st);
     if (Number.isFinite(st.samples)) this.lastSamples = st.samples;
     this._renderBanner();
     this._fact("#fact-detector", st.detector || "–");
@@ -323,6 +329,38 @@ export class LiveView {
       $("#detector-select").dataset.synced = st.detector;
       this.renderOptions(st.detector);
     }
+  }
+
+  /**
+   * The diagnosis beside the banner follows the state: in `fault` the state's own
+   * (it grows with the evidence), else none. A state without one keeps what the
+   * episode's fault-detected event brought.
+   */
+  _stateDiagnosis(st) {
+    if (st.state !== "fault") this.diagnosis = null;
+    else if (st.diagnosis) this.diagnosis = { episode: st.since_t_s, d: st.diagnosis };
+    else if (this.diagnosis && this.diagnosis.episode !== st.since_t_s) this.diagnosis = null;
+  }
+
+  /** A fault-detected event's diagnosis (so far) opens the panel when the state has none for its episode yet. */
+  _eventDiagnosis(e) {
+    const st = this.state;
+    if (e.type !== "fault-detected" || !e.diagnosis || typeof e.diagnosis !== "object") return;
+    if (!st || st.state !== "fault" || st.since_t_s !== e.t_s) return; // an older episode's
+    if (this.diagnosis && this.diagnosis.episode === e.t_s) return; // the state's is newer
+    this.diagnosis = { episode: e.t_s, d: e.diagnosis };
+    this._renderDiagnosis();
+  }
+
+  _renderDiagnosis(down = this._linkDown()) {
+    const box = $("#diagnosis");
+    const d = !down && this.streamId && this.diagnosis ? this.diagnosis.d : null; // none stale while no data flows
+    const key = d ? `${d.summary}|${diagnosisLine(d)}|${topCandidates(d).map((c) => c.name + c.score).join()}` : "";
+    if (key !== this.diagnosisKey) {
+      this.diagnosisKey = key;
+      renderDiagnosis(box, d);
+    }
+    box.hidden = !d;
   }
 
   _fact(sel, text) { const el = $(sel); if (el.textContent !== text) el.textContent = text; }
@@ -354,6 +392,7 @@ export class LiveView {
   /** The banner: the stream's state while data flows, else DISCONNECTED with the last sample. */
   _renderBanner() {
     const down = this._linkDown();
+    this._renderDiagnosis(down);
     if (!down) {
       if (this.stateBanner) this._setBannerText(...this.stateBanner);
       if (this.ws && this.ws.readyState === WebSocket.OPEN) setConn("open", `live · stream ${this.streamId}`);
@@ -450,6 +489,7 @@ export class LiveView {
       this.events.sort((a, b) => a.t_s - b.t_s || a.sample - b.sample);
     }
     while (this.events.length > MAX_EVENTS) this.eventKeys.delete(eventKey(this.events.shift()));
+    this._eventDiagnosis(e);
     if (render) this._renderEvents();
     this.dirty = true;
   }
@@ -476,15 +516,32 @@ export class LiveView {
         ? `${detectionLabel(e).replace("fault detected · ", "")}${e.channel ? ` · ${channelName(e.channel)}` : ""}`
         : `cleared · t = ${fmtT(Number(e.t_s))} s · sample ${fmtInt(Number(e.sample))}`;
       li.append(tag, body);
-      if (typeof e.diagnosis === "string" && e.diagnosis) { // the server's words, when it diagnoses
-        const why = document.createElement("span");
-        why.className = "ev-why";
-        why.textContent = e.diagnosis;
-        li.append(why);
-      }
+      const why = this._eventWhy(e);
+      if (why) li.append(why);
       list.append(li);
     }
     $("#event-count").textContent = this.events.length ? `(${this.events.length}${this.events.length >= MAX_EVENTS ? ", latest" : ""})` : "";
+  }
+
+  /** The event's diagnosis: so far at a detection, the episode's final one at a clear. */
+  _eventWhy(e) {
+    const d = e.diagnosis;
+    if (!d) return null;
+    const why = document.createElement("span");
+    why.className = "ev-why";
+    if (typeof d === "string") { why.textContent = d; return why; } // the server's words
+    if (typeof d !== "object") return null;
+    const det = e.type === "fault-detected";
+    why.dataset.diagnosis = det ? "so-far" : "final";
+    why.textContent = `${det ? "diagnosis at detection" : "final diagnosis"}: ${diagnosisLine(d)}`;
+    if (d.summary) why.title = String(d.summary);
+    if (!det && d.fault && d.summary) {
+      const summary = document.createElement("span");
+      summary.className = "ev-summary";
+      summary.textContent = String(d.summary);
+      why.append(summary);
+    }
+    return why;
   }
 
   // ── pause / zoom ──────────────────────────────────────────────────────

@@ -3,11 +3,37 @@
 
 import { Ring } from "./ring.js";
 import { ChartSet, THESIS_SUB } from "./charts.js";
+import { diagnosisLine, topCandidates } from "./diagnosis.js";
 import { api, authHeaders, detailOf, errorText, $, channelName, fmtInt, fmtNum, fmtT, withTokenHint } from "./util.js";
 
 const POLL_MS = 300;
 
 function withUnit(text, unit) { return unit && text !== "–" ? `${text} ${unit}` : text; }
+
+/** A detection's diagnosis (`detections[].diagnosis`, the whole episode's) as a table cell. */
+function diagnosisCell(d) {
+  const td = document.createElement("td");
+  td.className = "det-diag";
+  if (!d || typeof d !== "object") { td.textContent = "–"; return td; } // an analysis without one
+  const line = document.createElement("div");
+  line.className = "diag-line";
+  line.textContent = diagnosisLine(d);
+  td.append(line);
+  if (d.fault && d.summary) {
+    const summary = document.createElement("div");
+    summary.className = "muted";
+    summary.textContent = String(d.summary);
+    td.append(summary);
+  }
+  const top = topCandidates(d);
+  if (top.length) {
+    const cands = document.createElement("div");
+    cands.className = "muted diag-cands";
+    cands.textContent = `candidates: ${top.map((c) => `${c.name} ${c.score}`).join(" · ")}`;
+    td.append(cands);
+  }
+  return td;
+}
 
 export class RecordedView {
   constructor() {
@@ -212,19 +238,22 @@ export class RecordedView {
     if (!detections.length) {
       const tr = document.createElement("tr");
       const td = document.createElement("td");
-      td.colSpan = 7; td.className = "muted"; td.textContent = "No detections.";
+      td.colSpan = 8; td.className = "muted"; td.textContent = "No detections.";
       tr.append(td); tbody.append(tr);
     }
     detections.forEach((d, i) => {
       const tr = document.createElement("tr");
       const cells = [String(i + 1), fmtT(d.t_s), fmtInt(d.sample), channelName(d.channel),
-        withUnit(fmtNum(d.residual), this.residualUnits[d.channel]), fmtNum(d.statistic), fmtNum(d.threshold)];
+        // A `balances` detection carries the velocity residual (monitor/fault_state.py).
+        withUnit(fmtNum(d.residual), this.residualUnits[d.channel] ?? (d.channel === "balances" ? this.residualUnits.v : undefined)),
+        fmtNum(d.statistic), fmtNum(d.threshold)];
       cells.forEach((c, j) => {
         const td = document.createElement("td");
         td.textContent = c;
         if (j !== 3) td.className = "num";
         tr.append(td);
       });
+      tr.append(diagnosisCell(d.diagnosis));
       tbody.append(tr);
     });
   }

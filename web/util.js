@@ -116,6 +116,7 @@ const CHANNEL_NAMES = {
   p_s: "supply pressure (p_s)",
   xv: "position / velocity (xv)",
   x: "position (x)",
+  balances: "balance equations (balances)", // the diagnosis's own alarms (monitor/diagnosis.py)
 };
 
 export function channelName(ch) { return CHANNEL_NAMES[ch] || String(ch); }
