@@ -5,7 +5,7 @@ law and spool model), so that the diagnosis study and its tests judge the
 monitor on data its own model did not make. It adds what a real rig has and
 the monitor's model lacks: parameters off the nominal (friction +6 %, bulk
 modulus −5 % by default), a valve whose two metering edges differ, Coulomb
-friction, a constant external load, pump ripple, sensor noise (v 5 mm/s,
+friction, a constant external load (and optionally one growing with position), pump ripple, sensor noise (v 5 mm/s,
 pressures 20 kPa) and a 0.066 mm encoder; a P controller on the *measured*
 position tracks a random multi-sine reference inside the stroke.
 
@@ -47,8 +47,9 @@ def _flow(coefficient, opening, dp):
 def _rates(state, u, c):
     x, v, p_a, p_b, x_sp = state[0], state[1], state[2], state[3], state[4]
     (p_s, p_r, f_v, f_c, load, beta, a_a, a_b, v_a0, v_b0, mass, tau, k_sp, kd_pa, kd_bt,
-     kd_pb, kd_at, w, c_i, c_o) = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9],
-                                    c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18], c[19])
+     kd_pb, kd_at, w, c_i, c_o, spring) = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9],
+                                            c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17],
+                                            c[18], c[19], c[20])
     if x_sp >= 0:
         q_in_a = _flow(kd_pa, w * x_sp, p_s - p_a)
         q_out_b = _flow(kd_bt, w * x_sp, p_b - p_r)
@@ -59,7 +60,7 @@ def _rates(state, u, c):
     friction = f_v * v + f_c * math.tanh(v / 1e-3)
     out = np.empty(5)
     out[0] = v
-    out[1] = (a_a * p_a - a_b * p_b - friction - load) / mass
+    out[1] = (a_a * p_a - a_b * p_b - friction - load - spring * x) / mass
     out[2] = beta / (v_a0 + a_a * x) * (q_in_a - leak - a_a * v)
     out[3] = beta / (v_b0 - a_b * x) * (a_b * v + leak - c_o * p_b - q_out_b)
     out[4] = (k_sp * u - x_sp) / tau
@@ -103,14 +104,14 @@ def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, se
     return out
 
 
-def _constants(p, mismatch, asymmetry, coulomb_n, load_n):
+def _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m):
     kd = p.discharge_coefficient
     return np.array([
         p.supply_pressure_pa, p.return_pressure_pa, p.viscous_friction_n_s_m * mismatch["friction"],
         coulomb_n, load_n, p.bulk_modulus_pa * mismatch["bulk_modulus"], p.area_a_m2, p.area_b_m2,
         p.dead_volume_a_m3, p.dead_volume_b_m3, p.mass_kg, p.spool_time_constant_s * 1.05,
         p.spool_gain_m_v, kd * (1 + asymmetry), kd * (1 - asymmetry), kd * (1 + asymmetry / 2), kd,
-        p.orifice_gradient_m, 0.0, 0.0])
+        p.orifice_gradient_m, 0.0, 0.0, spring_n_m])
 
 
 PLANT_INDEX = {"supply-pressure": 0, "friction": 2, "bulk-modulus": 5, "cross-port-leak": 18,
@@ -131,7 +132,8 @@ def reference(duration_s: float, rate_hz: float, rng: np.random.Generator, strok
 def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | None = None,
              channels: tuple[str, ...] | None = None, mismatch: dict | None = None,
              asymmetry: float = 0.03, coulomb_n: float = 30.0, load_n: float = 200.0,
-             ripple: float = 0.005, ripple_hz: float = 37.0) -> tuple[dict[str, np.ndarray], dict]:
+             ripple: float = 0.005, ripple_hz: float = 37.0,
+             spring_n_m: float = 0.0) -> tuple[dict[str, np.ndarray], dict]:
     """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring)."""
     p = preset(preset_name)
     rate = p.sample_rate_hz
@@ -141,7 +143,7 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * rate))
     ref = reference(duration_s, rate, rng, p.stroke_m)
-    healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n)
+    healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m)
     faulty = healthy.copy()
     mask, gains, biases = np.zeros(5, np.bool_), np.ones(5), np.zeros(5)
     onset = n + 1

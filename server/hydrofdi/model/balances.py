@@ -5,8 +5,9 @@ so that no signal is differentiated (measured pressures enter only through
 their increments Δp, which telescope, and through sums over the window):
 
 ``F`` force balance, eq. 6.10:
-    m Δv − Σ (A_a p_a − A_b p_b) dt = −f_d Σ v dt − F_0 Σ dt − F_c Σ sign(v) dt
-    (F_0 a constant load, F_c Coulomb friction: both learned, never assumed 0)
+    m Δv − Σ (A_a p_a − A_b p_b) dt = −f_d Σ v dt − F_0 Σ dt − F_c Σ sign(v) dt − k_x Σ x dt
+    (F_0 a constant load, F_c Coulomb friction, k_x a load that grows with position, a
+    spring or a lever arm: all learned, never assumed 0)
 ``A`` cap-side continuity, eq. 6.7:
     A_a Δx = k_a⁺ Φ_a⁺ + k_a⁻ Φ_a⁻ − C_i Σ (p_a − p_b) dt − b Σ V_a(x) Δp_a
 ``B`` rod-side continuity, eq. 6.8 (physical sign, see plant.py):
@@ -36,7 +37,7 @@ from hydrofdi.model.params import Params
 EQUATIONS = ("F", "A", "B", "K", "S")
 # Per equation, the names of θ's entries, in the order of φ's columns.
 THETA_NAMES: dict[str, tuple[str, ...]] = {
-    "F": ("f_d", "F_0", "F_c"),
+    "F": ("f_d", "F_0", "F_c", "k_x"),
     "A": ("k_a+", "k_a-", "C_i", "b"),
     "B": ("b", "C_i", "C_o", "k_b+", "k_b-"),
     "K": ("c_g", "c_b"),
@@ -82,7 +83,7 @@ def _read(values, k, which, signal, gain, bias):
 
 @njit(cache=True, error_model="numpy")
 def _terms(k, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, out, signal, gain, bias, vel_gain):
-    """The integrands of sample k: out = [force, sign(v), v, leak Δp, q_a⁺, q_a⁻, q_b⁺, q_b⁻, p_b, p_s]."""
+    """The integrands of sample k: out = [force, sign(v), v, leak Δp, q_a⁺, q_a⁻, q_b⁺, q_b⁻, p_b, p_s, x]."""
     a_a, a_b, grad, p_r, dp_t = c[1], c[2], c[5], c[6], c[7]
     pa = _read(p_a, k, 2, signal, gain, bias)
     pb = _read(p_b, k, 3, signal, gain, bias)
@@ -103,6 +104,7 @@ def _terms(k, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, out, signal, ga
         out[6 if fwd else 7] = opening * s_b
     out[8] = pb
     out[9] = ps
+    out[10] = _read(x, k, 0, signal, gain, bias)
 
 
 @njit(cache=True, error_model="numpy")
@@ -119,9 +121,9 @@ def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
     w_count = (len(t) - 1) // n
     y = np.zeros((w_count, 5))
     phi = np.zeros((w_count, 5, 5))
-    here = np.zeros(10)
-    there = np.zeros(10)
-    total = np.zeros(10)
+    here = np.zeros(11)
+    there = np.zeros(11)
+    total = np.zeros(11)
     for w in range(w_count):
         lo, hi = w * n, (w + 1) * n
         total[:] = 0.0
@@ -129,7 +131,7 @@ def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
         for k in range(lo, hi):
             _terms(k + 1, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, there, signal, gain, bias, vel_gain)
             dt = t[k + 1] - t[k]
-            for j in range(10):
+            for j in range(11):
                 total[j] += 0.5 * (here[j] + there[j]) * dt
             here[:] = there
             x_mid = 0.5 * (_read(x, k, 0, signal, gain, bias) + _read(x, k + 1, 0, signal, gain, bias))
@@ -146,6 +148,7 @@ def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
         phi[w, 0, 0] = -(travel_v if has_v else dx)
         phi[w, 0, 1] = -span
         phi[w, 0, 2] = -total[1]
+        phi[w, 0, 3] = -total[10]
         y[w, 1] = a_a * dx
         phi[w, 1, 0] = total[4]
         phi[w, 1, 1] = total[5]

@@ -50,7 +50,7 @@ HISTORY_S = 60.0  # how far back an episode's start is searched
 MIN_CAL_WINDOWS = 20
 # Typical size of each θ entry: the scale of the ridge that keeps a direction the
 # calibration data does not excite at its nominal value.
-THETA_SCALES = {"f_d": 1e3, "F_0": 1e2, "F_c": 1e2, "k_a+": 0.03, "k_a-": 0.03, "k_b+": 0.03,
+THETA_SCALES = {"f_d": 1e3, "F_0": 1e2, "F_c": 1e2, "k_x": 1e2, "k_a+": 0.03, "k_a-": 0.03, "k_b+": 0.03,
                 "k_b-": 0.03, "C_i": 1e-11, "C_o": 1e-11, "b": 2e-10, "c_g": 0.01, "c_b": 1e-3,
                 "p_s0": 1e7}
 RIDGE = 1e-4
@@ -78,7 +78,7 @@ class Healthy:
 
 def nominal_theta(params: Params, equations: tuple[str, ...]) -> dict[str, np.ndarray]:
     """θ of the nominal model (no load, no Coulomb friction, no leaks)."""
-    values = {"f_d": params.viscous_friction_n_s_m, "F_0": 0.0, "F_c": 0.0,
+    values = {"f_d": params.viscous_friction_n_s_m, "F_0": 0.0, "F_c": 0.0, "k_x": 0.0,
               "k_a+": params.discharge_coefficient, "k_a-": params.discharge_coefficient,
               "k_b+": params.discharge_coefficient, "k_b-": params.discharge_coefficient,
               "C_i": params.cross_port_leak_m3_s_pa, "C_o": params.external_leak_m3_s_pa,

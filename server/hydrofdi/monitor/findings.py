@@ -22,6 +22,7 @@ import numpy as np
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.diagnosis import Diagnoser, Episode, glr
 
+SAME_SIGNATURE = 0.98  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
 Z95 = 1.959964
 MAX_CANDIDATES = 6
@@ -73,8 +74,13 @@ def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict:
     order = np.argsort(-g)
     weights = np.exp((g - g.max()) / 2)
     scores = weights / weights.sum()
-    best = diagnoser.hypotheses[order[0]]
-    value, low, high, text = _size(best, float(delta[order[0]]), float(se[order[0]]), diagnoser)
+    first = _prefer_bias(diagnoser, episode, order, g)
+    best = diagnoser.hypotheses[first]
+    value, low, high, text = _size(best, float(delta[first]), float(se[first]), diagnoser)
+    if first != order[0]:
+        gain = _gain(float(delta[order[0]]))
+        text += (f" (or a gain of ×{gain:.3g}: the reading hardly varies, so the two look alike)"
+                 if gain is not None else "")
     ties = []
     for k in order[1:]:
         other = diagnoser.hypotheses[k]
@@ -90,8 +96,25 @@ def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict:
     unit = BIAS_UNITS[best.sensor] if best.parameter == "bias" else UNITS[best.parameter]
     return {"fault": best.fault, "sensor": best.sensor, "parameter": best.parameter,
             "estimate": value, "unit": unit, "interval": [low, high], "summary": text,
-            "evidence": round(float(g[order[0]]), 2), "window_s": [episode.t_first_s, episode.t_last_s],
+            "evidence": round(float(g[first]), 2), "window_s": [episode.t_first_s, episode.t_last_s],
             "candidates": candidates}
+
+
+def _prefer_bias(diagnoser: Diagnoser, episode: Episode, order: np.ndarray, g: np.ndarray) -> int:
+    """The hypothesis to report: the best, except that a sensor gain whose bias sibling has
+    the same signature (|cos| > ``SAME_SIGNATURE``: a reading that hardly varies, like p_s)
+    and nearly the same evidence is reported as that bias, the simpler reading."""
+    best = diagnoser.hypotheses[order[0]]
+    if best.parameter != "gain":
+        return int(order[0])
+    sibling = next((k for k, h in enumerate(diagnoser.hypotheses)
+                    if h.sensor == best.sensor and h.parameter == "bias" and not h.impulse), None)
+    if sibling is None or g[order[0]] - g[sibling] >= TIE_G:
+        return int(order[0])
+    gram = episode.gram
+    denominator = np.sqrt(gram[order[0], order[0]] * gram[sibling, sibling])
+    cosine = abs(gram[order[0], sibling]) / denominator if denominator > 0 else 0.0
+    return sibling if cosine > SAME_SIGNATURE else int(order[0])
 
 
 def _size(hyp, delta: float, se: float, diagnoser: Diagnoser) -> tuple:
