@@ -41,6 +41,7 @@ from prometheus_client.exposition import CONTENT_TYPE_PLAIN_0_0_4
 
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.stream import Stream
+from hydrofdi.monitor.frame import Frame
 
 router = APIRouter()
 LABELS = ["stream", "source", "preset"]
@@ -62,12 +63,12 @@ class DetectionCounter:
         self.counts[stream.id] = {}
         stream.listeners.append(self._on_frame)
 
-    def _on_frame(self, stream: Stream, frame: dict | None, samples: dict | None) -> None:
+    def _on_frame(self, stream: Stream, frame: Frame | None, samples: dict | None) -> None:
         if frame is None:
             self.counts.pop(stream.id, None)
             return
         counts = self.counts.setdefault(stream.id, {})
-        for event in frame["events"]:
+        for event in frame.events:
             if event["type"] == "fault-detected":
                 channel = event.get("channel") or ""
                 counts[channel] = counts.get(channel, 0) + 1

@@ -52,6 +52,7 @@ from hydrofdi.monitor.topics import (
 if TYPE_CHECKING:
     from hydrofdi.live.manager import StreamManager
     from hydrofdi.live.stream import Stream
+    from hydrofdi.monitor.frame import Frame
 
 log = logging.getLogger("hydrofdi.foxglove")
 SAMPLE_TOPIC = "/rig/sample"
@@ -111,27 +112,27 @@ class FoxgloveLive:
         stream.listeners.append(self._on_frame)
 
     # ---------------------------------------------------------------- per frame
-    def _on_frame(self, stream: Stream, frame: dict | None, samples: dict | None) -> None:
+    def _on_frame(self, stream: Stream, frame: Frame | None, samples: dict | None) -> None:
         if frame is None:
             self._remove(stream.id)
             return
-        if not frame["t"] or samples is None:
+        if not len(frame) or samples is None:
             return
         channels = self._streams.get(stream.id)
         if channels is None:
-            channels = self._streams[stream.id] = self._advertise(stream.id, samples, frame["t"][0])
+            channels = self._streams[stream.id] = self._advertise(stream.id, samples, float(frame.t_s[0]))
         self._log_samples(channels, samples)
-        for topic in FRAME_TOPICS:
-            channel = channels.by_topic[topic]
-            if channel.has_sinks():
-                self._log_rows(channel, channels, topic_columns(frame, topic))
+        wanted = [topic for topic in FRAME_TOPICS if channels.by_topic[topic].has_sinks()]
+        message = frame.to_json() if wanted else None  # the viewers' dict, only for a subscriber
+        for topic in wanted:
+            self._log_rows(channels.by_topic[topic], channels, topic_columns(message, topic))
         detection = channels.by_topic[DETECTION_TOPIC]
-        for event in frame["events"] if detection.has_sinks() else ():
+        for event in frame.events if detection.has_sinks() else ():
             if event["type"] == "fault-detected":
                 detection.log(orjson.dumps(detection_message(event)), log_time=channels.log_ns(event["t_s"]))
         state_channel = channels.by_topic[STATE_TOPIC]
         if state_channel.has_sinks():
-            t = frame["t"][-1]
+            t = float(frame.t_s[-1])
             state_channel.log(orjson.dumps({"t": t, **stream.state()}), log_time=channels.log_ns(t))
 
     def _advertise(self, stream_id: str, samples: dict, first_t_s: float) -> _Channels:

@@ -147,9 +147,10 @@ class Stream:
         self.stopped = False
         self.on_stop: Callable[[], None] | None = None  # set by the manager: ends the source
         # Integrations (MQTT, Foxglove, metrics): called on the event loop with every published
-        # frame (a dict as the viewers get it, events included) and the accepted samples it was
-        # made of; with (None, None) once the stream closed.
-        self.listeners: list[Callable[[Stream, dict | None, dict | None], None]] = []
+        # frame (the monitor's Frame, events with their diagnosis; a listener that needs the
+        # viewers' dict calls to_json() itself) and the accepted samples it was made of; with
+        # (None, None) once the stream closed.
+        self.listeners: list[Callable[[Stream, Frame | None, dict | None], None]] = []
         self._make_monitor = make_monitor
         self._executor = executor
         self._lock = threading.Lock()  # one processing call at a time
@@ -381,9 +382,9 @@ class Stream:
             for event in events:
                 viewer.offer(event, droppable=False)
         if self.listeners:
-            self._tell_listeners(outcome.message(), outcome.samples)
+            self._tell_listeners(outcome.frame, outcome.samples)
 
-    def _tell_listeners(self, frame: dict | None, samples: dict | None) -> None:
+    def _tell_listeners(self, frame: Frame | None, samples: dict | None) -> None:
         for listener in list(self.listeners):
             try:
                 listener(self, frame, samples)

@@ -55,6 +55,7 @@ from hydrofdi.live.sources.pacing import TICK_S
 if TYPE_CHECKING:
     from hydrofdi.live.manager import StreamManager
     from hydrofdi.live.stream import Stream
+    from hydrofdi.monitor.frame import Frame
 
 log = logging.getLogger("hydrofdi.mqtt")
 DEFAULT_PORTS = {"mqtt": 1883, "mqtts": 8883}
@@ -227,12 +228,12 @@ class MqttBridge:
         stream.listeners.append(self._on_frame)
         self._queue_state(stream)
 
-    def _on_frame(self, stream: Stream, frame: dict | None, samples: dict | None) -> None:
+    def _on_frame(self, stream: Stream, frame: Frame | None, samples: dict | None) -> None:
         if frame is None:  # the stream is gone: its retained state says so
             self._queue_state(stream, {**stream.state(), "state": "stopped",
                                        "error": stream.error or "the stream was removed from this server"})
             return
-        for event in frame["events"]:
+        for event in frame.events:
             if event["type"] in EVENT_TYPES:
                 self._events.append((f"{OUT_PREFIX}/{stream.id}/events", orjson.dumps(event)))
                 self._wake.set()
