@@ -5,7 +5,10 @@ server (subprocess, no default streams), pushes 1 kHz samples paced by the
 wall clock in batches of 1 and then 10 samples, with 10 viewers connected.
 Each sample's ``t`` is its send time (s since the bench started), so a
 viewer's latency is its clock minus ``t``. Prints median, p99 and max per
-batch size, over all viewers, after a 2 s warm-up. Goal: p99 < 100 ms.
+batch size, over all viewers, after a 2 s warm-up, with the machine's load
+average (1 minute / cores: a figure measured under a high load is worth
+repeating). Goal: p99 < 100 ms. ``PYTHONPATH=<other checkout>/server``
+measures the server of another checkout (the code before a change).
 """
 
 from __future__ import annotations
@@ -35,8 +38,9 @@ def start_server(data_dir: Path, env: dict[str, str] | None = None) -> tuple[sub
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     full_env = {**os.environ, "HYDROFDI_DATA_DIR": str(data_dir), "HYDROFDI_STREAMS": "", **(env or {})}
+    log = (data_dir / "server.log").open("wb")  # the server's own account, for when a run fails
     process = subprocess.Popen([sys.executable, "-c", f"from hydrofdi.api.serve import run; run(port={port})"],
-                               env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               env=full_env, stdout=log, stderr=subprocess.STDOUT)
     url = f"127.0.0.1:{port}"
     for _ in range(300):
         try:
@@ -55,7 +59,7 @@ def stop_server(process: subprocess.Popen) -> None:
 
 async def push(url: str, stream_id: str, batch: int, seconds: float, t0: float) -> int:
     """Send 1 kHz samples in batches of ``batch`` for ``seconds``; returns how many were acked."""
-    async with connect(f"ws://{url}/ws/ingest/{stream_id}") as ws:
+    async with connect(f"ws://{url}/ws/ingest/{stream_id}", open_timeout=60) as ws:
         await ws.send(orjson.dumps({"type": "hello", "preset": "thesis-sim", "sample_rate_hz": 1000}))
         acked = 0
 
@@ -83,10 +87,11 @@ async def push(url: str, stream_id: str, batch: int, seconds: float, t0: float) 
 
 async def view(url: str, stream_id: str, t0: float, until: float, out: list[float]) -> None:
     """Collect the latency of every sample in every frame until ``until`` (monotonic)."""
-    async with connect(f"ws://{url}/ws/streams/{stream_id}", max_size=None) as ws:
+    async with connect(f"ws://{url}/ws/streams/{stream_id}", max_size=None, open_timeout=60) as ws:
         while time.monotonic() < until:
             try:
-                message = orjson.loads(await asyncio.wait_for(ws.recv(), max(0.01, until - time.monotonic())))
+                raw = await asyncio.wait_for(ws.recv(decode=False), max(0.01, until - time.monotonic()))
+                message = orjson.loads(raw)
             except TimeoutError:
                 break
             now = time.monotonic() - t0
@@ -98,7 +103,9 @@ async def run(url: str, batch: int, seconds: float, viewers: int) -> tuple[list[
     stream_id = f"bench-{batch}"
     t0 = time.monotonic()
     pusher = asyncio.create_task(push(url, stream_id, batch, seconds, t0))
-    await asyncio.sleep(0.3)  # the stream exists once the hello arrived
+    async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
+        while (await client.get(f"/api/streams/{stream_id}/state")).status_code != 200:
+            await asyncio.sleep(0.05)  # the stream exists once the hello arrived (slow on a busy machine)
     latencies: list[float] = []
     until = time.monotonic() + seconds - 0.3
     await asyncio.gather(*(view(url, stream_id, t0, until, latencies) for _ in range(viewers)))
@@ -117,8 +124,13 @@ def main() -> None:
             for batch in (1, 10):
                 latencies, acked = asyncio.run(run(url, batch, args.seconds, args.viewers))
                 ms = np.array(latencies) * 1e3
+                if not len(ms):
+                    print(f"batch {batch:2d}: {acked} samples acked, no frame reached a viewer after the warm-up  "
+                          f"load {os.getloadavg()[0]:.2f}/{os.cpu_count()}", flush=True)
+                    continue
                 print(f"batch {batch:2d}: {acked} samples acked, {len(ms)} deliveries; latency ms "
-                      f"median {np.median(ms):.1f}  p99 {np.percentile(ms, 99):.1f}  max {ms.max():.1f}")
+                      f"median {np.median(ms):.1f}  p99 {np.percentile(ms, 99):.1f}  max {ms.max():.1f}  "
+                      f"load {os.getloadavg()[0]:.2f}/{os.cpu_count()}", flush=True)
         finally:
             stop_server(process)
 

@@ -1,29 +1,54 @@
 """How many simultaneous 1 kHz simulated streams one server keeps in real time.
 
-Run: ``python bench/bench_streams.py [--steps 5,10,20,30,40] [--seconds 8]``.
-Starts a server (subprocess, no default streams), then ramps the number of
-``demo`` streams (1 kHz, real time) up step by step, each with one viewer.
-Per step it prints, over the streams: the rate of stream time per wall
-second (1.00 = real time), the lag of the frames' last sample behind the
-wall clock growing during the step (ms), the frame gap p99, and the
-``/api/health`` answer time (event-loop responsiveness). A stream that
-keeps up has rate 1.00 and no growing lag. Goal: ≥ 20 streams.
+Run: ``python bench/bench_streams.py [--steps 25,50,100] [--seconds 10]
+[--ingest-batch 1] [--profile out.txt]``. Starts a server (subprocess, no
+default streams, the simulated-load limit raised for the bench), then ramps
+the number of ``demo`` streams (1 kHz, real time) up step by step, each with
+one viewer. Per step it prints, over the streams: the rate of stream time
+per wall second (1.00 = real time; slowest / median), how many fell below
+0.98, the lag of the frames' last sample behind the wall clock growing
+during the step (ms), the frame gap p99, the ``/api/health`` answer time
+(event-loop responsiveness), and the machine's load average (the machine may
+be shared: a figure measured under a high load is worth repeating).
+
+With ``--ingest-batch N`` one more stream is a rig pushing 1 kHz samples to
+``/ws/ingest`` in messages of N samples, with one viewer; the step then also
+prints that stream's ingest→viewer latency (median / p99 / max ms, after a
+2 s warm-up). ``--profile FILE`` records the server with py-spy during the
+last step and writes the functions' own and total share of the samples
+(every busy thread, 100 a second) to FILE.
+
+``server CPU ms/stream-s`` is the server process's CPU time (user + system)
+in the step per second of stream time its viewers received: what a stream
+costs, whatever else the machine runs; 1000 divided by it is how many
+streams one core would carry.
+
+Goal (issue 13): 100 streams, the slowest at ≥ 0.98 of real time, p99
+ingest→viewer latency < 100 ms. ``PYTHONPATH=<other checkout>/server`` runs
+the server of another checkout (the code before a change) with this bench.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import os
+import shutil
 import statistics
+import subprocess
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import httpx
 import numpy as np
 import orjson
-from bench_latency import start_server, stop_server
+from bench_latency import WARMUP_S, push, start_server, stop_server, view
 from websockets.asyncio.client import connect
+
+KEEPS_UP = 0.98  # of real time: the goal's bar per stream
+BENCH_ENV = {"HYDROFDI_MAX_SIM_LOAD": "10000000", "HYDROFDI_MAX_STREAMS": "1000"}
 
 
 class Watch:
@@ -33,10 +58,10 @@ class Watch:
         self.frames: list[tuple[float, float]] = []  # (wall clock, last t)
 
     async def run(self, url: str, stream_id: str, stop: asyncio.Event) -> None:
-        async with connect(f"ws://{url}/ws/streams/{stream_id}", max_size=None) as ws:
+        async with connect(f"ws://{url}/ws/streams/{stream_id}", max_size=None, open_timeout=60) as ws:
             while not stop.is_set():
                 try:
-                    message = orjson.loads(await asyncio.wait_for(ws.recv(), 0.5))
+                    message = orjson.loads(await asyncio.wait_for(ws.recv(decode=False), 0.5))
                 except TimeoutError:
                     continue
                 if message["type"] == "frame":
@@ -53,6 +78,17 @@ class Watch:
         return (t1 - t0) / (w1 - w0), max(lag) - min(lag[: max(1, len(lag) // 10)]), float(np.percentile(gaps, 99))
 
 
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def load() -> str:
+    """The 1-minute load average and the number of cores."""
+    return f"{os.getloadavg()[0]:.2f}/{os.cpu_count()}"
+
+
 async def health_ms(client: httpx.AsyncClient, n: int = 20) -> float:
     times = []
     for _ in range(n):
@@ -63,42 +99,119 @@ async def health_ms(client: httpx.AsyncClient, n: int = 20) -> float:
     return 1e3 * max(times)
 
 
-async def ramp(url: str, steps: list[int], seconds: float) -> None:
+def profile(pid: int, seconds: float, out: Path) -> subprocess.Popen | None:
+    """py-spy recording ``pid`` for ``seconds`` into ``out`` (raw stacks), or None without py-spy."""
+    spy = shutil.which("py-spy")
+    if spy is None:
+        print("py-spy not found (pip install py-spy): no profile")
+        return None
+    return subprocess.Popen([spy, "record", "-p", str(pid), "-d", str(int(seconds)), "-r", "100",
+                             "--nonblocking", "-f", "raw", "-o", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def summary(raw: Path, top: int = 30) -> str:
+    """Own and total share of the samples per function, from py-spy's raw (collapsed) stacks."""
+    own: Counter[str] = Counter()
+    total: Counter[str] = Counter()
+    samples = 0
+    for line in raw.read_text().splitlines():
+        stack, _, count = line.rpartition(" ")
+        if not stack:
+            continue
+        n = int(count)
+        frames = [f.rsplit(":", 1)[0] + ")" if ":" in f else f for f in stack.split(";")]
+        samples += n
+        own[frames[-1]] += n
+        for name in set(frames):
+            total[name] += n
+    lines = [f"{samples} samples (100 a second of every thread that is not idle)", "", "own %   function (file)"]
+    lines += [f"{100 * n / samples:5.1f}   {name}" for name, n in own.most_common(top)]
+    lines += ["", "total % function (file)"]
+    lines += [f"{100 * n / samples:5.1f}   {name}" for name, n in total.most_common(top)]
+    return "\n".join(lines)
+
+
+async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batch: int | None,
+               spy: Path | None) -> None:
     stop = asyncio.Event()
     watches: list[Watch] = []
     tasks = []
     async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
-        print("streams  rate min/median  lag growth ms max  frame gap p99 ms  /api/health max ms")
-        for count in steps:
+        print("streams  rate min/median  below 0.98  lag growth ms max  frame gap p99 ms  "
+              "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  load")
+        for step, count in enumerate(steps):
             while len(watches) < count:
-                info = (await client.post("/api/streams", json={"scenario": "demo", "speed": 1})).json()
+                response = await client.post("/api/streams", json={"scenario": "demo", "speed": 1})
+                response.raise_for_status()
                 watch = Watch()
                 watches.append(watch)
-                tasks.append(asyncio.create_task(watch.run(url, info["id"], stop)))
+                tasks.append(asyncio.create_task(watch.run(url, response.json()["id"], stop)))
             await asyncio.sleep(2.0)  # settle
-            start = time.monotonic()
+            latencies: list[float] = []
+            pusher = None
+            if ingest_batch:
+                t0 = time.monotonic()
+                pusher = asyncio.create_task(push(url, f"bench-{step}", ingest_batch, seconds + WARMUP_S, t0))
+                while (await client.get(f"/api/streams/bench-{step}/state")).status_code != 200:
+                    await asyncio.sleep(0.05)  # the stream exists once the hello arrived
+                viewer = asyncio.create_task(view(url, f"bench-{step}", t0, time.monotonic() + seconds + WARMUP_S - 0.3,
+                                                  latencies))
+                await asyncio.sleep(WARMUP_S - 0.3)
+            last = step == len(steps) - 1
+            recorder = profile(pid, seconds, spy) if spy and last else None
+            start, cpu0 = time.monotonic(), cpu_s(pid)
             health = await health_ms(client)
             await asyncio.sleep(max(0.0, seconds - (time.monotonic() - start)))
+            cpu = cpu_s(pid) - cpu0
+            wall = time.monotonic() - start
             stats = [w.window(start) for w in watches]
             rates = [s[0] for s in stats]
+            per_stream = 1e3 * cpu / max(1e-9, wall * sum(rates))
+            ingest = "-"
+            if pusher is not None:
+                await asyncio.gather(pusher, viewer)
+                ms = np.array(latencies) * 1e3
+                ingest = (f"{np.median(ms):.0f}/{np.percentile(ms, 99):.0f}/{ms.max():.0f}" if len(ms)
+                          else "no frames")
+                await client.delete(f"/api/streams/bench-{step}")
             print(f"{count:7d}  {min(rates):.3f} / {statistics.median(rates):.3f}  "
-                  f"{1e3 * max(s[1] for s in stats):17.0f}  {1e3 * max(s[2] for s in stats):16.0f}  "
-                  f"{health:18.1f}")
+                  f"{sum(r < KEEPS_UP for r in rates):10d}  {1e3 * max(s[1] for s in stats):17.0f}  "
+                  f"{1e3 * max(s[2] for s in stats):16.0f}  {health:18.1f}  {ingest:>31}  {per_stream:22.1f}  "
+                  f"{load()}", flush=True)
+            if recorder is not None:
+                recorder.wait(timeout=seconds + 30)
         stop.set()
         await asyncio.gather(*tasks, return_exceptions=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", default="5,10,20,30,40", help="stream counts, ascending")
-    parser.add_argument("--seconds", type=float, default=8.0, help="measured time per step")
+    parser.add_argument("--steps", default="25,50,100", help="stream counts, ascending")
+    parser.add_argument("--seconds", type=float, default=10.0, help="measured time per step")
+    parser.add_argument("--ingest-batch", type=int, default=None,
+                        help="also push a 1 kHz ingest stream in messages of this many samples")
+    parser.add_argument("--profile", type=Path, default=None, help="py-spy the server at the last step")
     args = parser.parse_args()
+    print(f"load before: {load()}  server code: {os.environ.get('PYTHONPATH') or 'this checkout'}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        process, url = start_server(Path(tmp))
+        process, url = start_server(Path(tmp), BENCH_ENV)
+        raw = Path(tmp) / "profile.raw"
         try:
-            asyncio.run(ramp(url, [int(s) for s in args.steps.split(",")], args.seconds))
+            asyncio.run(ramp(url, process.pid, [int(s) for s in args.steps.split(",")], args.seconds,
+                             args.ingest_batch, raw if args.profile else None))
+        except Exception:
+            print("server log, last lines:\n" + "\n".join(
+                (Path(tmp) / "server.log").read_text(errors="replace").splitlines()[-30:]))
+            raise
         finally:
-            stop_server(process)
+            try:
+                stop_server(process)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        if args.profile and raw.exists():
+            args.profile.write_text(summary(raw) + "\n")
+            print(f"profile: {args.profile}")
 
 
 if __name__ == "__main__":
