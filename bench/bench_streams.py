@@ -138,51 +138,53 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
     watches: list[Watch] = []
     tasks = []
     async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
-        print("streams  rate min/median  below 0.98  lag growth ms max  frame gap p99 ms  "
-              "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  load")
-        for step, count in enumerate(steps):
-            while len(watches) < count:
-                response = await client.post("/api/streams", json={"scenario": "demo", "speed": 1})
-                response.raise_for_status()
-                watch = Watch()
-                watches.append(watch)
-                tasks.append(asyncio.create_task(watch.run(url, response.json()["id"], stop)))
-            await asyncio.sleep(2.0)  # settle
-            latencies: list[float] = []
-            pusher = None
-            if ingest_batch:
-                t0 = time.monotonic()
-                pusher = asyncio.create_task(push(url, f"bench-{step}", ingest_batch, seconds + WARMUP_S, t0))
-                while (await client.get(f"/api/streams/bench-{step}/state")).status_code != 200:
-                    await asyncio.sleep(0.05)  # the stream exists once the hello arrived
-                viewer = asyncio.create_task(view(url, f"bench-{step}", t0, time.monotonic() + seconds + WARMUP_S - 0.3,
-                                                  latencies))
-                await asyncio.sleep(WARMUP_S - 0.3)
-            last = step == len(steps) - 1
-            recorder = profile(pid, seconds, spy) if spy and last else None
-            start, cpu0 = time.monotonic(), cpu_s(pid)
-            health = await health_ms(client)
-            await asyncio.sleep(max(0.0, seconds - (time.monotonic() - start)))
-            cpu = cpu_s(pid) - cpu0
-            wall = time.monotonic() - start
-            stats = [w.window(start) for w in watches]
-            rates = [s[0] for s in stats]
-            per_stream = 1e3 * cpu / max(1e-9, wall * sum(rates))
-            ingest = "-"
-            if pusher is not None:
-                await asyncio.gather(pusher, viewer)
-                ms = np.array(latencies) * 1e3
-                ingest = (f"{np.median(ms):.0f}/{np.percentile(ms, 99):.0f}/{ms.max():.0f}" if len(ms)
-                          else "no frames")
-                await client.delete(f"/api/streams/bench-{step}")
-            print(f"{count:7d}  {min(rates):.3f} / {statistics.median(rates):.3f}  "
-                  f"{sum(r < KEEPS_UP for r in rates):10d}  {1e3 * max(s[1] for s in stats):17.0f}  "
-                  f"{1e3 * max(s[2] for s in stats):16.0f}  {health:18.1f}  {ingest:>31}  {per_stream:22.1f}  "
-                  f"{load()}", flush=True)
-            if recorder is not None:
-                recorder.wait(timeout=seconds + 30)
-        stop.set()
-        await asyncio.gather(*tasks, return_exceptions=True)
+        try:
+            print("streams  rate min/median  below 0.98  lag growth ms max  frame gap p99 ms  "
+                  "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  load")
+            for step, count in enumerate(steps):
+                while len(watches) < count:
+                    response = await client.post("/api/streams", json={"scenario": "demo", "speed": 1})
+                    response.raise_for_status()
+                    watch = Watch()
+                    watches.append(watch)
+                    tasks.append(asyncio.create_task(watch.run(url, response.json()["id"], stop)))
+                await asyncio.sleep(2.0)  # settle
+                latencies: list[float] = []
+                pusher = None
+                if ingest_batch:
+                    t0 = time.monotonic()
+                    pusher = asyncio.create_task(push(url, f"bench-{step}", ingest_batch, seconds + WARMUP_S, t0))
+                    while (await client.get(f"/api/streams/bench-{step}/state")).status_code != 200:
+                        await asyncio.sleep(0.05)  # the stream exists once the hello arrived
+                    until = time.monotonic() + seconds + WARMUP_S - 0.3
+                    viewer = asyncio.create_task(view(url, f"bench-{step}", t0, until, latencies))
+                    await asyncio.sleep(WARMUP_S - 0.3)
+                last = step == len(steps) - 1
+                recorder = profile(pid, seconds, spy) if spy and last else None
+                start, cpu0 = time.monotonic(), cpu_s(pid)
+                health = await health_ms(client)
+                await asyncio.sleep(max(0.0, seconds - (time.monotonic() - start)))
+                cpu = cpu_s(pid) - cpu0
+                wall = time.monotonic() - start
+                stats = [w.window(start) for w in watches]
+                rates = [s[0] for s in stats]
+                per_stream = 1e3 * cpu / max(1e-9, wall * sum(rates))
+                ingest = "-"
+                if pusher is not None:
+                    await asyncio.gather(pusher, viewer)
+                    ms = np.array(latencies) * 1e3
+                    ingest = (f"{np.median(ms):.0f}/{np.percentile(ms, 99):.0f}/{ms.max():.0f}" if len(ms)
+                              else "no frames")
+                    await client.delete(f"/api/streams/bench-{step}")
+                print(f"{count:7d}  {min(rates):.3f} / {statistics.median(rates):.3f}  "
+                      f"{sum(r < KEEPS_UP for r in rates):10d}  {1e3 * max(s[1] for s in stats):17.0f}  "
+                      f"{1e3 * max(s[2] for s in stats):16.0f}  {health:18.1f}  {ingest:>31}  {per_stream:22.1f}  "
+                      f"{load()}", flush=True)
+                if recorder is not None:
+                    recorder.wait(timeout=seconds + 30)
+        finally:  # also when a step failed: the viewers must stop, or asyncio.run never returns
+            stop.set()
+            await asyncio.gather(*tasks, return_exceptions=True)
 
 
 def main() -> None:
