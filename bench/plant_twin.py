@@ -5,7 +5,8 @@ law and spool model), so that the diagnosis study and its tests judge the
 monitor on data its own model did not make. It adds what a real rig has and
 the monitor's model lacks: parameters off the nominal (friction +6 %, bulk
 modulus −5 % by default), a valve whose two metering edges differ, Coulomb
-friction, a constant external load (and optionally one growing with position), pump ripple, sensor noise (v 5 mm/s,
+friction, a constant external load (optionally one growing with position, or one that sways
+slowly in time: an unknown load), pump ripple, sensor noise (v 5 mm/s,
 pressures 20 kPa) and a 0.066 mm encoder; a P controller on the *measured*
 position tracks a random multi-sine reference inside the stroke.
 
@@ -69,7 +70,7 @@ def _rates(state, u, c):
 
 @njit(cache=True)
 def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, sensor_mask, gains,
-              biases, noise, encoder, ripple, ripple_hz, seed):
+              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, seed):
     np.random.seed(seed)
     out = np.empty((n, 7))  # t, u, x, v, p_a, p_b, p_s (measured)
     state = np.array([x0, 0.0, p0a, p0b, 0.0])
@@ -81,6 +82,7 @@ def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, se
         supply = c[0] * (1.0 + ripple * math.sin(2 * math.pi * ripple_hz * t))
         cc = c.copy()
         cc[0] = supply
+        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t)
         true = np.array([state[0], state[1], state[2], state[3], supply])
         meas = np.empty(5)
         for j in range(5):
@@ -133,7 +135,8 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
              channels: tuple[str, ...] | None = None, mismatch: dict | None = None,
              asymmetry: float = 0.03, coulomb_n: float = 30.0, load_n: float = 200.0,
              ripple: float = 0.005, ripple_hz: float = 37.0,
-             spring_n_m: float = 0.0) -> tuple[dict[str, np.ndarray], dict]:
+             spring_n_m: float = 0.0, sway_n: float = 0.0,
+             sway_hz: float = 0.05) -> tuple[dict[str, np.ndarray], dict]:
     """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring)."""
     p = preset(preset_name)
     rate = p.sample_rate_hz
@@ -170,7 +173,7 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
     p_mid = 0.5 * p.supply_pressure_pa
     kp = 4.0 if preset_name == "thesis-sim" else 3.0
     out = _simulate(n, 1.0 / rate, x0, p_mid, p_mid * p.area_a_m2 / p.area_b_m2 * 0.9, ref, kp,
-                    healthy, faulty, onset, mask, gains, biases, noise, encoder, ripple, ripple_hz, seed)
+                    healthy, faulty, onset, mask, gains, biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, seed)
     columns = {"t": 0, "u": 1, "x": 2, "v": 3, "p_a": 4, "p_b": 5, "p_s": 6}
     samples = {k: out[:, columns[k]].copy() for k in ("t", *channels)}
     truth["healthy"] = {"friction": healthy[2], "bulk-modulus": healthy[5], "supply-pressure": healthy[0]}

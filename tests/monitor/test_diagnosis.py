@@ -55,7 +55,7 @@ def test_threshold_is_the_bonferroni_quantile_times_the_margin():
 @pytest.mark.parametrize("kind,value,expected", [
     ("supply-pressure", 0.7, "supply-pressure"), ("cross-port-leak", 1e-11, "cross-port-leak"),
     ("external-leak", 1e-11, "external-leak"), ("bulk-modulus", 0.2, "bulk-modulus"),
-    ("friction", 3.0, "friction"), ("velocity-gain", 1.1, "velocity-sensor"),
+    ("friction", 5.0, "friction"), ("velocity-gain", 1.1, "velocity-sensor"),
     ("position-bias", 5e-3, "position-sensor")])
 def test_detections_carry_a_diagnosis_of_the_right_class(kind, value, expected):
     params = preset("thesis-sim", **NOISY)

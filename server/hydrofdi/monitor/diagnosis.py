@@ -17,7 +17,8 @@ generalised likelihood ratio are
 
 κ the long-run variance factor of the residuals (they are correlated from
 window to window). Detection: g_f over the last 0.1, 1, 5 and 10 s against a
-threshold from the false-alarm budget (:func:`threshold_for`). Diagnosis of an episode: the
+threshold from the false-alarm budget (:func:`threshold_for`), on the balances of
+``ALARM_EQUATIONS`` (all but the force balance, which an unknown load moves). Diagnosis of an episode: the
 hypotheses ranked by g_f, scores exp(g_f/2) normalised, a 95 % interval
 δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃). See :mod:`hydrofdi.monitor.findings` for the
 diagnosis object.
@@ -54,8 +55,17 @@ THETA_SCALES = {"f_d": 1e3, "F_0": 1e2, "F_c": 1e2, "k_x": 1e2, "k_a+": 0.03, "k
                 "k_b-": 0.03, "C_i": 1e-11, "C_o": 1e-11, "b": 2e-10, "c_g": 0.01, "c_b": 1e-3,
                 "p_s0": 1e7}
 RIDGE = 1e-4
+# The balances that raise alarms. The force balance only diagnoses: an external load that
+# changes after calibration (a road simulator's, a flight surface's) moves it exactly as a
+# chamber-pressure bias would, and a twin-plant load swaying by 100 N at 0.05 Hz false-
+# alarmed through it within 5 s; the continuities see pressure biases without a load's help.
+ALARM_EQUATIONS = ("A", "B", "K", "S")
 SPOOL_SETTLE = 5.0  # time constants of eq. 6.9 skipped after a restart
 NOISE_FLOOR = 1e-6  # least spread of a balance's residual, as a fraction of its size
+# Least relevant changes (relevant_change): fractions of p_s, b = 1/β and f_d; leaks in
+# m³/(s·Pa) (3e-13: 0.02 L/min at 1 MPa); gains; biases in the reading's unit.
+RELEVANT = {"p_s": 0.01, "beta": 0.1, "f_d": 0.1, "C_i": 3e-13, "C_o": 3e-13, "gain": 0.01,
+            "bias": {"v": 2e-3, "x": 0.5e-3, "p_a": 2e4, "p_b": 2e4, "p_s": 2e4}}
 # A window that comes this close to an end of the stroke (fraction of it) is not judged:
 # at an end stop the wall's force enters the force balance.
 END_STOP_FRACTION = 0.005
@@ -69,6 +79,8 @@ class Healthy:
     whitening: np.ndarray
     kappa: float
     windows: int
+    alarm_whitening: np.ndarray  # the same for the balances that raise alarms (ALARM_EQUATIONS)
+    alarm_kappa: float
 
     def value(self, name: str, default: float) -> float:
         """θ₀'s entry ``name`` averaged over the balances that hold it."""
@@ -107,10 +119,42 @@ def fit_healthy(rows: dict[str, tuple[np.ndarray, np.ndarray]], params: Params,
                      for e in equations])
     cov = cov + np.diag(np.maximum((NOISE_FLOOR * size) ** 2, 1e-300) + 1e-6 * np.diag(cov))
     whitening = np.linalg.inv(np.linalg.cholesky(cov))
-    z = r @ whitening.T
+    alarm = [k for k, e in enumerate(equations) if e in ALARM_EQUATIONS]
+    alarm_whitening = np.zeros_like(whitening)
+    if alarm:
+        alarm_whitening[np.ix_(alarm, alarm)] = np.linalg.inv(np.linalg.cholesky(cov[np.ix_(alarm, alarm)]))
+    return Healthy(theta, whitening, _kappa(r @ whitening.T), len(r), alarm_whitening,
+                   _kappa((r @ alarm_whitening.T)[:, alarm]) if alarm else 1.0)
+
+
+def _kappa(z: np.ndarray) -> float:
+    """Long-run variance factor (1+ρ)/(1−ρ) of whitened residuals, ρ their largest lag-1
+    correlation, clipped to [0, 0.9]."""
     rho = [np.corrcoef(z[:-1, j], z[1:, j])[0, 1] for j in range(z.shape[1])] if len(z) > 3 else [0.0]
     rho = float(np.clip(np.nanmax(rho), 0.0, 0.9))
-    return Healthy(theta, whitening, (1 + rho) / (1 - rho), len(r))
+    return (1 + rho) / (1 - rho)
+
+
+def relevant_change(hyp: Hypothesis, params: Params) -> float:
+    """The least change of a hypothesis's parameter that counts as a fault, in its own units.
+
+    Detection tests |δ| > this margin, not δ ≠ 0: the balances are so precise that a model
+    error of a few per cent is "significant" without mattering (on the model's own square-
+    wave runs, the learned bulk modulus was 2 % off at a g of 150). Each margin is well
+    below the smallest fault of issue 9's goals (see ``RELEVANT``).
+
+    >>> relevant_change(Hypothesis("cross-port-leak", None, "C_i"), Params())
+    3e-13
+    """
+    if hyp.parameter == "p_s":
+        return RELEVANT["p_s"] * params.supply_pressure_pa
+    if hyp.parameter == "beta":  # δ is on b = 1/β
+        return RELEVANT["beta"] / params.bulk_modulus_pa
+    if hyp.parameter == "f_d":
+        return RELEVANT["f_d"] * params.viscous_friction_n_s_m
+    if hyp.parameter == "bias":
+        return RELEVANT["bias"][hyp.sensor]
+    return RELEVANT[hyp.parameter]
 
 
 def threshold_for(false_alarms_per_hour: float, hypotheses: int, horizons: int) -> float:
@@ -163,6 +207,7 @@ class Diagnoser:
         self._ring_filled = 0
         self._not_impulse = np.array([0.0 if hyp.impulse else 1.0 for hyp in self.hypotheses])
         self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._horizons))
+        self._margin = np.array([relevant_change(h, params) for h in self.hypotheses])
         self.restart()
 
     @property
@@ -263,17 +308,18 @@ class Diagnoser:
     # --- judging ---------------------------------------------------------------------
     def _judge(self, s, x_sp, v_all, t_end, free) -> list[tuple[float, float]]:
         h = self.healthy
-        r, j = self._signatures.run(s, x_sp, v_all, self.n, h.theta)
-        r = r @ h.whitening.T  # (W, E)
-        j = j @ h.whitening.T  # (W, H, E)
-        r[~free] = 0.0  # windows at an end stop carry no evidence
-        j[~free] = 0.0
+        raw_r, raw_j = self._signatures.run(s, x_sp, v_all, self.n, h.theta)
+        raw_r[~free] = 0.0  # windows at an end stop carry no evidence
+        raw_j[~free] = 0.0
+        r, j = raw_r @ h.whitening.T, raw_j @ h.whitening.T  # (W, E), (W, H, E)
         a = np.einsum("whe,we->wh", j, r)
         gram = np.einsum("whe,wge->whg", j, j)
+        r, j = raw_r @ h.alarm_whitening.T, raw_j @ h.alarm_whitening.T
+        alarm_a, alarm_d = np.einsum("whe,we->wh", j, r), np.einsum("whe,whe->wh", j, j)
         alarms = []
         for k in range(len(t_end)):
             self.history.append((float(t_end[k]), a[k], gram[k]))
-            self._push(a[k], np.diag(gram[k]))
+            self._push(alarm_a[k], alarm_d[k])
             if self.episode is not None:
                 self.episode.add(a[k], gram[k], float(t_end[k]))
             g = self._largest_g()
@@ -287,12 +333,12 @@ class Diagnoser:
         last ``RECENT_S`` still point the same way (g ≥ ``RECENT_G``), so that an alarm ends
         soon after the fault does instead of when it leaves the horizon: its own size
         within √``RECENT_AGREE`` standard errors of the horizon's."""
-        kappa = self.healthy.kappa
+        kappa = self.healthy.alarm_kappa
         sums = {count: self._horizon_sums(count) for count in self._horizons if count <= self._ring_filled}
         late, late_d = sums.get(self._horizons[1], (None, None))
         best = 0.0
         for count, (h_a, h_d) in sums.items():
-            g = glr(h_a, h_d) / kappa
+            g = glr(np.maximum(np.abs(h_a) - self._margin * h_d, 0.0), h_d) / kappa
             if count > 1:
                 g = g * self._not_impulse
             if count > self._horizons[1]:
