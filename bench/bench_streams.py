@@ -99,6 +99,19 @@ async def health_ms(client: httpx.AsyncClient, n: int = 20) -> float:
     return 1e3 * max(times)
 
 
+async def start_stream(client: httpx.AsyncClient) -> httpx.Response:
+    """POST one demo stream; once more when the server had closed the idle keep-alive connection
+    (uvicorn closes it after 5 s, and a lagging server says so late)."""
+    for attempt in (1, 2):
+        try:
+            response = await client.post("/api/streams", json={"scenario": "demo", "speed": 1})
+            return response.raise_for_status()
+        except httpx.TransportError:
+            if attempt == 2:
+                raise
+    raise AssertionError("unreachable")
+
+
 def profile(pid: int, seconds: float, out: Path) -> subprocess.Popen | None:
     """py-spy recording ``pid`` for ``seconds`` into ``out`` (raw stacks), or None without py-spy."""
     spy = shutil.which("py-spy")
@@ -143,8 +156,7 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                   "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  load")
             for step, count in enumerate(steps):
                 while len(watches) < count:
-                    response = await client.post("/api/streams", json={"scenario": "demo", "speed": 1})
-                    response.raise_for_status()
+                    response = await start_stream(client)
                     watch = Watch()
                     watches.append(watch)
                     tasks.append(asyncio.create_task(watch.run(url, response.json()["id"], stop)))
