@@ -12,8 +12,9 @@ whose units it uses (``io`` may import only ``model``: layout rule 1).
 ``/fdi/thesis_sprt``  ``{t, sum, lower, upper}`` the thesis's cumulative sum and
                       the lines of eqs. 7.25/7.26
 ``/fdi/detector``     ``{t, statistic, threshold, alarm}`` the active detector
-``/fdi/detection``    ``{t, sample, channel, residual, statistic, threshold}``
-                      one message per detected fault episode
+``/fdi/detection``    ``{t, sample, channel, residual, statistic, threshold, diagnosis}``
+                      one message per detected fault episode (the diagnosis object of
+                      ``findings.py``: the episode's in results, the one so far live)
 ``/fdi/state``        the stream's state object (``GET /api/streams/{id}/state``),
                       live only
 """
@@ -42,7 +43,10 @@ DETECTION_FIELDS = ("t", "sample", "channel", "residual", "statistic", "threshol
 
 DETECTION_SCHEMA = {
     "title": DETECTION_TOPIC, "type": "object", "description": "one message per detected fault episode",
-    "properties": {k: {"type": "string" if k == "channel" else "number"} for k in DETECTION_FIELDS}}
+    "properties": {**{k: {"type": "string" if k == "channel" else "number"} for k in DETECTION_FIELDS},
+                   "diagnosis": {"type": ["object", "null"],
+                                 "description": "which fault and how large: fault, sensor, parameter, "
+                                                "estimate (SI), unit, interval (95 %), summary, candidates"}}}
 
 STATE_SCHEMA = {
     "title": STATE_TOPIC, "type": "object",
@@ -95,4 +99,5 @@ def frame_columns(frame: dict) -> Iterator[tuple[str, dict[str, list]]]:
 def detection_message(event: dict) -> dict:
     """The ``/fdi/detection`` message of a ``fault-detected`` event."""
     return {"t": event["t_s"], "sample": event["sample"], "channel": event["channel"],
-            "residual": event["residual"], "statistic": event["statistic"], "threshold": event["threshold"]}
+            "residual": event["residual"], "statistic": event["statistic"], "threshold": event["threshold"],
+            "diagnosis": event.get("diagnosis")}
