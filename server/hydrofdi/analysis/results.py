@@ -84,7 +84,7 @@ def write_results_mcap(analysis, path: str | Path) -> None:
     logs = traces.get("log_time_ns") if traces else None
     fields = [f for f in FIELDS if f in inputs] if logs is not None else []
     with RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces),
-                         fields=fields or None) as writer:
+                         fields=fields or None, compress_ahead=2) as writer:
         ids = {topic: writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(cols)))
                for topic, cols in topics.items()}
         n, done = len(traces.get("t", ())), 0

@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import os
 import zlib
+from collections import deque
 from collections.abc import Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from types import TracebackType
 
 import numpy as np
@@ -55,12 +57,15 @@ class RecordingWriter:
     ``sample_rate_hz``; ``start_time_ns`` (log time of t = 0 s);
     ``chunk_size`` in bytes of uncompressed records (1 MiB for files, ~64 KiB
     live); ``compression`` ``"zstd"``, ``"lz4"`` or ``""``; ``fields`` of the
-    samples, else taken from the first sample or batch.
+    samples, else taken from the first sample or batch; ``compress_ahead``: chunks
+    compressed on a background thread while the next ones are encoded (0: none, each
+    chunk is on disk when it is finished, as a live recording needs; 2 for files).
     """
 
     def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, str], *,
                  start_time_ns: int = 0, chunk_size: int = 1 << 20,
-                 compression: str = "zstd", fields: Iterable[str] | None = None) -> None:
+                 compression: str = "zstd", fields: Iterable[str] | None = None,
+                 compress_ahead: int = 0) -> None:
         meta = {str(k): str(v) for k, v in metadata.items()}
         for key in ("preset", "sample_rate_hz"):
             if key not in meta:
@@ -73,6 +78,10 @@ class RecordingWriter:
         if fields is not None:
             fields = _checked_fields(list(fields))
         self.start_time_ns, self.chunk_size, self.compression = int(start_time_ns), chunk_size, compression
+        self._compress_ahead = max(0, int(compress_ahead))
+        self._pool = (ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-zstd")
+                      if self._compress_ahead else None)
+        self._pending: deque = deque()
         try:
             self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as error:
@@ -175,6 +184,8 @@ class RecordingWriter:
     def flush(self) -> None:
         """Finish the chunk in progress and hand everything to the OS."""
         self._finish_chunk()
+        while self._pending:
+            self._write_pending()
         self._file.flush()
 
     def close(self) -> None:
@@ -184,9 +195,13 @@ class RecordingWriter:
         self.closed = True
         try:
             self._finish_chunk()
+            while self._pending:
+                self._write_pending()
             self._write(rec.record(rec.DATA_END, np.uint32(self._crc).tobytes()))
             self._write_summary()
         finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)
             self._file.close()
 
     def __enter__(self) -> RecordingWriter:
@@ -303,13 +318,27 @@ class RecordingWriter:
         if not self._index:
             return
         content = b"".join(self._parts)
-        compressed = rec.compress(content, self.compression)
-        start, end = self._chunk_span
+        if self._pool is None:
+            self._write_chunk(content, rec.compress(content, self.compression), self._chunk_span, self._index)
+        else:  # compress on the background thread (zstd releases the GIL) while rows are encoded
+            future = self._pool.submit(rec.compress, content, self.compression)
+            self._pending.append((future, content, self._chunk_span, self._index))
+            while len(self._pending) > self._compress_ahead:
+                self._write_pending()
+        self._new_chunk()
+
+    def _write_pending(self) -> None:
+        future, content, span, index = self._pending.popleft()
+        self._write_chunk(content, future.result(), span, index)
+
+    def _write_chunk(self, content: bytes, compressed: bytes, span: list[int],
+                     index: dict[int, tuple[list[int], list[int]]]) -> None:
+        start, end = span
         chunk_offset = self._offset
         record = rec.chunk(start, end, content, compressed, self.compression)
         self._write(record)
         index_offsets, index_start = {}, self._offset
-        for cid, (times, offsets) in sorted(self._index.items()):
+        for cid, (times, offsets) in sorted(index.items()):
             pairs = np.column_stack([np.array(times, np.int64), np.array(offsets, np.int64)])
             index_offsets[cid] = self._offset
             self._write(rec.message_index(cid, pairs.astype("<u8").tobytes()))
@@ -317,7 +346,6 @@ class RecordingWriter:
             start, end, chunk_offset, len(record), index_offsets, self._offset - index_start,
             self.compression, len(compressed), len(content)))
         self._file.flush()
-        self._new_chunk()
 
     def _write_summary(self) -> None:
         span = self._span or [0, 0]
@@ -354,7 +382,7 @@ def write_recording(path: str | os.PathLike[str], samples: Mapping[str, np.ndarr
                     start_time_ns: int = 0, chunk_size: int = 1 << 20) -> None:
     """Write a whole recording: parallel sample arrays (SI units), metadata, faults ``{t, kind, value}``."""
     with RecordingWriter(path, metadata, start_time_ns=start_time_ns,
-                         chunk_size=chunk_size) as writer:
+                         chunk_size=chunk_size, compress_ahead=2) as writer:
         writer.write_batch(samples)
         for fault in faults:
             writer.write_fault(float(fault["t"]), str(fault["kind"]), fault["value"])  # type: ignore[arg-type]
