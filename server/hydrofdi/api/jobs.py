@@ -32,6 +32,7 @@ import time
 import uuid
 import multiprocessing
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,14 +76,28 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
     return "done", analysis.result
 
 
+def warm_up() -> None:
+    """Import what an analysis needs, so the first upload does not wait for it."""
+    import hydrofdi.analysis  # noqa: F401
+
+
 class Engine:
-    """Where analyses run: a Dask cluster (``scheduler``) or one local worker process."""
+    """Where analyses run: a Dask cluster (``scheduler``) or one local worker process,
+    started (and warmed up) at once, and started again if it dies."""
 
     def __init__(self, scheduler: str | None) -> None:
         self.scheduler = scheduler
         self._pool: ProcessPoolExecutor | None = None
         self._client = None
         self._lock = threading.Lock()
+        if not scheduler:
+            with self._lock:
+                self._local().submit(warm_up)
+
+    def _local(self) -> ProcessPoolExecutor:
+        if self._pool is None:  # spawn: the server's threads must not be forked
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        return self._pool
 
     @property
     def slots(self) -> int:
@@ -97,9 +112,11 @@ class Engine:
 
                     self._client = Client(self.scheduler, timeout="10s")
                 return self._client.submit(analyze_upload, str(folder), options, pure=False)
-            if self._pool is None:  # spawn: the server's threads must not be forked
-                self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
-            return self._pool.submit(analyze_upload, str(folder), options)
+            try:
+                return self._local().submit(analyze_upload, str(folder), options)
+            except BrokenProcessPool:  # the worker died (killed, out of memory): a new one
+                self._pool = None
+                return self._local().submit(analyze_upload, str(folder), options)
 
     def close(self) -> None:
         with self._lock:
