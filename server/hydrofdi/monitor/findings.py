@@ -103,13 +103,14 @@ def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict:
 def _prefer_bias(diagnoser: Diagnoser, episode: Episode, order: np.ndarray, g: np.ndarray) -> int:
     """The hypothesis to report: the best, except that a sensor gain whose bias sibling has
     the same signature (|cos| > ``SAME_SIGNATURE``: a reading that hardly varies, like p_s)
-    and nearly the same evidence is reported as that bias, the simpler reading."""
+    is reported as that bias, the simpler reading; the summary names the gain as well. The
+    two then differ in g only by how far the linearisation reaches, not by evidence."""
     best = diagnoser.hypotheses[order[0]]
     if best.parameter != "gain":
         return int(order[0])
     sibling = next((k for k, h in enumerate(diagnoser.hypotheses)
                     if h.sensor == best.sensor and h.parameter == "bias" and not h.impulse), None)
-    if sibling is None or g[order[0]] - g[sibling] >= TIE_G:
+    if sibling is None:
         return int(order[0])
     gram = episode.gram
     denominator = np.sqrt(gram[order[0], order[0]] * gram[sibling, sibling])
