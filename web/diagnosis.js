@@ -44,10 +44,10 @@ function display(parameter, unit, sensor) {
   return { scale: 1, unit: SI_UNITS[unit] ?? unit ?? "" };
 }
 
-function shown(value, how) {
+function shown(value, how, digits = 3) {
   if (value === null || value === undefined || !Number.isFinite(value)) return null;
   const v = value * how.scale;
-  const text = fmtNum(v, 3);
+  const text = fmtNum(v, digits);
   return `${how.prefix || ""}${how.sign && v > 0 ? "+" : ""}${text}`;
 }
 
@@ -61,9 +61,12 @@ export function sized(d) {
   if (!d || !d.parameter) return { value: null, interval: null, si: null };
   const how = display(d.parameter, d.unit, d.sensor);
   const unit = how.unit ? ` ${how.unit}` : "";
-  const value = shown(d.estimate, how);
   const [lo, hi] = Array.isArray(d.interval) ? d.interval : [null, null];
-  const a = shown(lo, how), b = shown(hi, how);
+  // 3 significant digits, more (up to 6) when a narrow interval would read "9.13 – 9.13"
+  let digits = 3;
+  while (digits < 6 && shown(lo, how, digits) !== null && shown(lo, how, digits) === shown(hi, how, digits)) digits++;
+  const value = shown(d.estimate, how, digits);
+  const a = shown(lo, how, digits), b = shown(hi, how, digits);
   const interval = a !== null && b !== null ? `${a} – ${b}${unit}`
     : a !== null ? `≥ ${a}${unit}` : b !== null ? `≤ ${b}${unit}` : null;
   // A leak's coefficient itself beside its reading in L/min (the summary's wording).
