@@ -78,7 +78,7 @@ async def stream_state(request: Request, stream_id: str) -> dict:
 @router.get("/{stream_id}/events", responses={404: {"description": "no such stream"}})
 async def stream_events(request: Request, stream_id: str) -> list[dict]:
     """The stream's last 200 fault events, oldest first, each as the WebSocket ``event``
-    message carries it (with ``diagnosis``, ``null`` for now)."""
+    message carries it (with ``diagnosis``: a fault's, see ``monitor/findings.py``; else ``null``)."""
     return _stream(request, stream_id).events()
 
 
