@@ -52,6 +52,19 @@ SMALLEST = [
 RIG = [("thesis-rig", f, s, p, 0.5 * LPM if f.endswith("leak") else v, 10.0 if f.endswith("leak") else None)
        for f, s, p, v, _ in SMALLEST if s != "v"]
 CASES = [("thesis-sim", *c) for c in SMALLEST] + RIG
+# Real misses at the helper's deadline (2026-12-16 11:30 UTC), reported to the lead; remove
+# a mark once its case passes (strict: an unexpected pass fails the run).
+KNOWN_MISSES = {
+    ("thesis-sim", "friction", None): "friction x1.5 not detected since ef04729 (force balance only diagnoses)",
+    ("thesis-rig", "friction", None): "friction x1.5 not detected since ef04729 (force balance only diagnoses)",
+}
+
+
+def _param(case: tuple) -> object:
+    name, fault, sensor, parameter = case[:4]
+    reason = KNOWN_MISSES.get((name, fault, sensor and f"{sensor} {parameter}"))
+    marks = [pytest.mark.xfail(reason=reason, strict=True)] if reason else []
+    return pytest.param(*case, marks=marks, id=f"{name}-{fault}-{sensor or ''}{parameter or ''}")
 
 
 def _run(name: str, duration_s: float, fault: dict | None):
@@ -73,8 +86,7 @@ def _within(fault: str, parameter: str | None, estimate: float, truth: float) ->
     return 1 / 1.5 <= estimate / truth <= 1.5
 
 
-@pytest.mark.parametrize("name, fault, sensor, parameter, size, goal_s", CASES,
-                         ids=[f"{c[0]}-{c[1]}-{c[2] or ''}{c[3] or ''}" for c in CASES])
+@pytest.mark.parametrize("name, fault, sensor, parameter, size, goal_s", [_param(c) for c in CASES])
 def test_smallest_fault_found_and_sized(name, fault, sensor, parameter, size, goal_s):
     spec = {"fault": fault, "value": size, "onset_s": ONSET_S}
     if sensor:

@@ -198,6 +198,7 @@ class Diagnoser:
         history = int(HISTORY_S / WINDOW_S)
         self.history: deque = deque(maxlen=history)  # (t_end, a (H,), G (H, H))
         self.episode: Episode | None = None
+        self._closed_at_s = -np.inf  # the last alarm of the previous episode
         self._horizons = sorted({max(1, int(round(x / WINDOW_S))) for x in HORIZONS_S})
         # a and diag G of the newest windows, each written twice (at i and i + size) so that
         # the newest ``count`` always lie contiguous in _ring[end - count:end]
@@ -364,12 +365,13 @@ class Diagnoser:
     # --- episodes --------------------------------------------------------------------
     def open_episode(self, t_detect_s: float, until_s: float | None = None) -> None:
         """A fault was declared at ``t_detect_s``: start its episode where the evidence
-        begins (the start, within ``HISTORY_S``, that maximises g) and take the windows
-        from there up to now, or up to ``until_s`` (the fault cleared within the batch)."""
+        begins (the start, within ``HISTORY_S`` and after the previous episode, that
+        maximises g) and take the windows from there up to now, or up to ``until_s`` (the
+        fault's last alarm, when it cleared within the batch)."""
         if self.healthy is None or not self.history:
             self.episode = None
             return
-        items = list(self.history)
+        items = [item for item in self.history if item[0] > self._closed_at_s] or list(self.history)[-1:]
         past = [item for item in items if item[0] <= t_detect_s + 1e-9] or items[:1]
         a = np.array([item[1] for item in past])
         diag = np.array([np.diag(item[2]) for item in past])
@@ -394,6 +396,17 @@ class Diagnoser:
             return self.episode
         first = self.episode.t_first_s + WINDOW_S - 1e-9
         return self._episode([item for item in self.history if item[0] >= first], t_s)
+
+    def end_episode(self, last_alarm_s: float) -> None:
+        """The fault cleared: drop from the episode the windows after its last alarm (the
+        alarm-free wait before a clear is not fault evidence); the next episode starts after."""
+        episode = self.episode
+        if episode is not None and episode.t_last_s is not None and episode.t_last_s > last_alarm_s:
+            for t_end, a_w, gram in self.history:
+                if last_alarm_s < t_end <= episode.t_last_s and episode.windows > 1:
+                    episode.remove(a_w, gram)
+            episode.t_last_s = max(last_alarm_s, episode.t_first_s + WINDOW_S)
+        self._closed_at_s = last_alarm_s
 
     def close_episode(self) -> None:
         self.episode = None
@@ -428,6 +441,12 @@ class Episode:
             self.jump_a, self.jump_gram = a.copy(), gram.copy()
         self.peak_a = np.where(stronger, a, self.peak_a)
         self.peak_g = np.where(stronger, d, self.peak_g)
+
+    def remove(self, a: np.ndarray, gram: np.ndarray) -> None:
+        """Take a window's sums out again (its peak, if it was one, stays)."""
+        self.a -= a
+        self.gram -= gram
+        self.windows -= 1
 
     def without_jump(self) -> tuple[np.ndarray, np.ndarray]:
         """Σ J̃ᵀr̃ and diag Σ J̃ᵀJ̃ over the episode less its strongest impulse window."""

@@ -22,7 +22,7 @@ import numpy as np
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.diagnosis import Diagnoser, Episode, glr
 
-SAME_SIGNATURE = 0.98  # |cos| of two signatures over the episode above which they are one
+SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
 Z95 = 1.959964
 MAX_CANDIDATES = 6
@@ -104,7 +104,9 @@ def _prefer_bias(diagnoser: Diagnoser, episode: Episode, order: np.ndarray, g: n
     """The hypothesis to report: the best, except that a sensor gain whose bias sibling has
     the same signature (|cos| > ``SAME_SIGNATURE``: a reading that hardly varies, like p_s)
     is reported as that bias, the simpler reading; the summary names the gain as well. The
-    two then differ in g only by how far the linearisation reaches, not by evidence."""
+    two then differ in g only by how far the linearisation reaches, not by evidence. On the
+    twin plant a p_s bias gave |cos| ≥ 0.99999 and g apart by 3e-6 of g; a p_a gain (p_a
+    varies) |cos| 0.98 with g apart by 4 %."""
     best = diagnoser.hypotheses[order[0]]
     if best.parameter != "gain":
         return int(order[0])

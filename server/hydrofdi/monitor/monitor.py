@@ -95,6 +95,7 @@ class Monitor:
         self.diagnoser: Diagnoser | None = None
         self.diagnoses: dict[int, dict] = {}  # sample of each fault-detected -> its episode's diagnosis
         self._episode_sample: int | None = None
+        self._shown: tuple[int, int] | None = None  # (episode, windows) whose diagnosis is in diagnoses
         self._healthy: Healthy | None = None
         self._stage: DetectionStage | None = None
         self._t0: float | None = None
@@ -203,8 +204,8 @@ class Monitor:
         self.samples += len(t)
         chart = self.thesis_chart.run(t, res.residuals["v"], self._t0)
         balance_alarms = self._balances(kept, res)
-        detection = self._with_balance_alarms(self._detect(res, chart, settled), t, balance_alarms,
-                                              paused | (t < self._pause_until_t))
+        quiet = paused | (t < self._pause_until_t) | (t < self._t0 + self.startup_s)
+        detection = self._with_balance_alarms(self._detect(res, chart, settled), t, balance_alarms, quiet)
         if self.calibrations or not self.calibrated_detector:
             self.fault.calibrated()
         run = self.fault.advance(t, detection, first_index, res.residuals)
@@ -361,22 +362,29 @@ class Monitor:
         attach the final one to the fault-cleared event."""
         for event in events:
             if event["type"] == "fault-detected":
-                until = next((e["t_s"] for e in events if e["type"] == "fault-cleared"
-                              and e["t_s"] > event["t_s"]), None)
+                until = next((e["t_s"] - self.fault.clear_after_s for e in events
+                              if e["type"] == "fault-cleared" and e["t_s"] > event["t_s"]), None)
                 self.diagnoser.open_episode(event["t_s"], until)
                 self._episode_sample = event["sample"]
                 event["diagnosis"] = diagnose(self.diagnoser, self.diagnoser.episode_until(event["t_s"]))
                 self.diagnoses[event["sample"]] = diagnose(self.diagnoser)
             elif event["type"] == "fault-cleared" and self._episode_sample is not None:
+                self.diagnoser.end_episode(event["t_s"] - self.fault.clear_after_s)
                 event["diagnosis"] = self.diagnoses[self._episode_sample] = diagnose(self.diagnoser)
                 self.diagnoser.close_episode()
                 self._episode_sample = None
+                self._shown = None
 
     def diagnosis(self) -> dict | None:
-        """The diagnosis of the fault episode under way (None when there is none)."""
+        """The diagnosis of the fault episode under way (None when there is none); made
+        again only when the episode took in a window since the last call."""
         if self._episode_sample is None:
             return None
-        self.diagnoses[self._episode_sample] = diagnose(self.diagnoser)
+        episode = self.diagnoser.episode
+        key = (self._episode_sample, episode.windows if episode is not None else -1)
+        if self._shown != key:
+            self.diagnoses[self._episode_sample] = diagnose(self.diagnoser)
+            self._shown = key
         return self.diagnoses[self._episode_sample]
 
     def _adopt_balances(self, probe: "Monitor", alarms: bool) -> None:
