@@ -16,12 +16,13 @@ generalised likelihood ratio are
     δ̂_f = Σ J̃_fᵀ r̃ / Σ J̃_fᵀ J̃_f,      g_f = (Σ J̃_fᵀ r̃)² / (Σ J̃_fᵀ J̃_f) / κ,
 
 κ the long-run variance factor of the residuals (they are correlated from
-window to window). Detection: g_f over the last 0.1, 1, 5 and 10 s against a
-threshold from the false-alarm budget (:func:`threshold_for`), on the balances of
-``ALARM_EQUATIONS`` (all but the force balance, which an unknown load moves). Diagnosis of an episode: the
-hypotheses ranked by g_f, scores exp(g_f/2) normalised, a 95 % interval
-δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃). See :mod:`hydrofdi.monitor.findings` for the
-diagnosis object.
+window to window). Detection: g_f of a relevant change (|δ| beyond
+:func:`relevant_change`) over the last 0.1, 1, 5 and 10 s against a threshold
+from the false-alarm budget (:func:`threshold_for`), on the balances of
+``ALARM_EQUATIONS`` (all but the force balance, which an unknown load moves).
+Diagnosis of an episode: the hypotheses ranked by g_f, scores exp(g_f/2)
+normalised, a 95 % interval δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃). See
+:mod:`hydrofdi.monitor.findings` for the diagnosis object.
 """
 
 from __future__ import annotations
@@ -36,9 +37,6 @@ from hydrofdi.model.params import Params
 from hydrofdi.monitor.hypotheses import Hypothesis, Signatures, hypotheses_for, residuals
 
 WINDOW_S = 0.1
-# Windows judged together: one call's numpy overhead shared by 0.5 s of data. Balance
-# alarms come at most this much later than a window closes.
-CHUNK_WINDOWS = 1
 RECENT_S, RECENT_G, RECENT_AGREE = 1.0, 4.0, 9.0  # see Diagnoser._largest_g
 HORIZONS_S = (0.1, RECENT_S, 5.0, 10.0)
 FALSE_ALARMS_PER_HOUR = 0.1
@@ -284,7 +282,7 @@ class Diagnoser:
         else:
             buf = {k: np.concatenate((self._buffer[k], fresh[k])) for k in fresh}
         w = (len(buf["t"]) - 1) // self.n
-        if w < CHUNK_WINDOWS:
+        if w < 1:
             self._buffer = buf
             return None
         used = w * self.n + 1
