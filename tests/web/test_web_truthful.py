@@ -287,13 +287,16 @@ def check_numbers(text: str) -> None:
 def test_live_numbers_are_formatted_one_way(watched_page, server):
     page, _ = watched_page
     open_live(page, server, STREAM)
+    # After the newest event the stream has had (the list keeps the newest 50), with the
+    # float noise a time picks up on its way through JSON.
+    base = page.evaluate("() => Math.floor(Math.max(0, ...window.hydrofdi.live.events.map(e => e.t_s))) + 10")
     page.evaluate("(e) => window.hydrofdi.live.addEvent(e)",
-                  {"type": "fault-cleared", "t_s": 402.20599999999996, "sample": 42306})
+                  {"type": "fault-cleared", "t_s": base + 0.20599999999996, "sample": 42306})
     page.evaluate("(e) => window.hydrofdi.live.addEvent(e)",
-                  {"type": "fault-detected", "t_s": 399.1000000001, "sample": 39910, "channel": "v"})
+                  {"type": "fault-detected", "t_s": base - 3 + 0.1000000001, "sample": 39910, "channel": "v"})
     text = page.inner_text("#banner") + "\n" + page.inner_text("#event-list")
     check_numbers(text)
-    assert "402.206" in text and "sample 42\u2009306" in text, text
+    assert f"{base}.206" in text and "sample 42\u2009306" in text, text
     assert re.fullmatch(GROUPED, page.inner_text("#fact-samples")), page.inner_text("#fact-samples")
     assert re.fullmatch(r"\d+\.\d{3} s", page.inner_text("#fact-t")), page.inner_text("#fact-t")
 
