@@ -24,6 +24,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
+from eval_detection import within_tolerance  # noqa: E402  (the study's size rule, issue 9)
 from plant_twin import run_twin  # noqa: E402
 
 from hydrofdi.model.params import preset  # noqa: E402
@@ -76,16 +77,6 @@ def _run(name: str, duration_s: float, fault: dict | None):
     return monitor, [e for e in events if e["type"] == "fault-detected"], truth
 
 
-def _within(fault: str, parameter: str | None, estimate: float, truth: float) -> bool:
-    if parameter == "gain":
-        return abs(estimate - truth) <= 0.03
-    if parameter == "bias":
-        return abs(estimate / truth - 1) <= 0.3
-    if fault == "supply-pressure":
-        return abs(estimate / truth - 1) <= 0.05
-    return 1 / 1.5 <= estimate / truth <= 1.5
-
-
 @pytest.mark.parametrize("name, fault, sensor, parameter, size, goal_s", [_param(c) for c in CASES])
 def test_smallest_fault_found_and_sized(name, fault, sensor, parameter, size, goal_s):
     spec = {"fault": fault, "value": size, "onset_s": ONSET_S}
@@ -111,7 +102,7 @@ def test_smallest_fault_found_and_sized(name, fault, sensor, parameter, size, go
         estimate = 1 + estimate / level if parameter == "gain" else (estimate - 1) * level
     elif sensor:
         assert d["parameter"] == parameter, f"diagnosed {d['summary']}"
-    assert _within(fault, parameter, estimate, truth["value"]), (
+    assert within_tolerance(fault, parameter, estimate, truth["value"]), (
         f"estimate {d['estimate']:.4g} against the true {truth['value']:.4g}: {d['summary']}")
 
 
