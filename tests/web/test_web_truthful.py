@@ -85,13 +85,15 @@ def test_banner_says_disconnected_when_the_server_goes_and_recovers(watched_page
         taken = wait_banner(page, "s === 'disconnected'", 5)
         last_t = page.evaluate("() => window.hydrofdi.live.ring.lastT()")
         text = page.inner_text("#banner")
+        # Read while still frozen: once resumed, the stream's own state may come back at once.
+        banner_class = page.get_attribute("#banner", "class")
+        grey = page.evaluate("() => getComputedStyle(document.getElementById('banner')).backgroundColor")
         page.screenshot(path=str(SCREENSHOTS / "live-disconnected.png"))
     finally:
         os.kill(running.process.pid, signal.SIGCONT)
     assert taken < 5
     assert "DISCONNECTED" in text and f"last sample t = {last_t:.3f} s" in text, text
-    assert "state-disconnected" in page.get_attribute("#banner", "class")
-    grey = page.evaluate("() => getComputedStyle(document.getElementById('banner')).backgroundColor")
+    assert "state-disconnected" in banner_class
     r, g, b = (int(v) for v in re.findall(r"\d+", grey)[:3])
     assert max(r, g, b) - min(r, g, b) < 16, grey  # grey, neither green nor red
 
