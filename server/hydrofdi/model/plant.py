@@ -115,15 +115,3 @@ def derivative(y: np.ndarray, u: float, p: np.ndarray, clamped: bool) -> np.ndar
     dy[3] = dx_sp
     dy[4] = v
     return dy
-
-
-@njit(cache=True, error_model="numpy")
-def derivative_at(t: float, y: np.ndarray, u: float, p: np.ndarray, clamped: bool) -> np.ndarray:
-    """:func:`derivative` with the time first, as ``odeint(..., tfirst=True)`` calls it:
-    the integrator calls compiled code directly when u and the parameters are constant."""
-    return derivative(y, u, p, clamped)
-
-
-def piston_force_n(y: np.ndarray, p: np.ndarray) -> float:
-    """Net hydraulic force on the piston A_a p_a − A_b p_b (eq. 6.10), N."""
-    return float(p[A_A] * y[1] - p[A_B] * y[2])

@@ -1,11 +1,10 @@
 """Simulation of the plant, separate from the model (plant.py).
 
-The plant is integrated with LSODA (``scipy.integrate.odeint``), which
-switches between a non-stiff Adams and a stiff BDF method as the dynamics
-demand (a bulk modulus ×20 or a large leak make the pressures stiff). The
-integration is split at every breakpoint (command jumps, fault onsets, ramp
-ends and fault ends), so each of them is hit exactly, and stopped at end-stop
-contacts, which are located by bisection to 1e-10 s.
+The plant is integrated in compiled code by the Dormand-Prince 5(4) pair of
+integrate.py, to rtol 1e-9. The integration is split at every breakpoint
+(command jumps, fault onsets, ramp ends and fault ends), so each of them is hit
+exactly, and stopped at end-stop contacts, which are located by bisection to
+1e-10 s.
 
 End stops: when x reaches 0 or ``stroke_m`` the piston stops (v = 0) and stays
 clamped until the hydraulic force points away from the stop. The impact is
@@ -25,6 +24,7 @@ import numpy as np
 from hydrofdi.model import plant
 from hydrofdi.model.commands import Command
 from hydrofdi.model.faults import PLANT_FAULTS, SENSOR_FAULTS, Fault
+from hydrofdi.model.integrate import REACHED_END, integrate_segment
 from hydrofdi.model.params import Params
 
 STATE_NAMES = ("v", "p_a", "p_b", "x_sp", "x")
@@ -32,6 +32,7 @@ _RTOL = 1e-9
 _ATOL = np.array([1e-10, 1e-2, 1e-2, 1e-13, 1e-12])
 _EVENT_TOLERANCE_S = 1e-10
 _TIME_RESOLUTION_S = 1e-12
+_FIRST_STEP_S = 1e-5
 _RELEASE_FORCE_N = 1e-3  # hysteresis so a piston resting at F ≈ 0 does not chatter
 
 
@@ -88,67 +89,42 @@ class _Segments:
         self.faults = faults
         self.base = plant.pack(params)
         self.contacts = 0
+        self.step_s = _FIRST_STEP_S
 
-    def _rhs(self, t: float, y: np.ndarray, u: float | None, vector: np.ndarray | None,
-             clamped: bool) -> np.ndarray:
-        p = vector if vector is not None else plant_vector(self.base, self.params, self.faults, t)
-        return plant.derivative(y, self.command.value(t) if u is None else u, p, clamped)
+    def _inputs(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The segment's command shape and parameters, as integrate_segment takes them.
 
-    def _solve(self, y0: np.ndarray, times: list[float], mode: int, t_mid: float) -> np.ndarray:
-        """odeint over ``times`` inside one segment; constants are evaluated at ``t_mid``
-        so a jump at the segment's end never leaks into it (tcrit stops LSODA there)."""
+        Inside a segment u is constant or a sine, and a ramping fault moves its parameter
+        linearly in t, so p(t) = p_mid + p_rate (t - t_mid) holds exactly. Both are taken
+        inside the segment, so a jump at either end never leaks into it.
+        """
+        t_mid = 0.5 * (t0 + t1)
+        p_mid = plant_vector(self.base, self.params, self.faults, t_mid)
         ramping = any(0.0 < f.strength(t_mid) < 1.0 for f in self.faults if not f.is_sensor_fault)
-        vector = None if ramping else plant_vector(self.base, self.params, self.faults, t_mid)
-        u = self.command.value(t_mid) if self.command.piecewise_constant else None
-        from scipy.integrate import odeint  # here: the analysis imports this module, not scipy's
-
-        rhs = plant.derivative_at if u is not None and vector is not None else self._rhs
-        return odeint(rhs, y0, times, args=(u, vector, mode != 0), tfirst=True,
-                      rtol=_RTOL, atol=_ATOL, mxstep=50000, tcrit=[times[-1]])
-
-    def _event(self, y: np.ndarray, mode: int) -> bool:
-        stroke = self.params.stroke_m
-        if mode == 0:
-            return y[4] < 0.0 or y[4] > stroke
-        force = plant.piston_force_n(y, self.base)
-        return force > _RELEASE_FORCE_N if mode < 0 else force < -_RELEASE_FORCE_N
+        p_rate = np.zeros_like(p_mid)
+        if ramping:
+            t_q1, t_q3 = t0 + 0.25 * (t1 - t0), t0 + 0.75 * (t1 - t0)
+            p_rate = (plant_vector(self.base, self.params, self.faults, t_q3)
+                      - plant_vector(self.base, self.params, self.faults, t_q1)) / (t_q3 - t_q1)
+        if self.command.piecewise_constant:
+            shape = [self.command.value(t_mid), 0.0]
+        else:
+            shape = [self.command.amplitude_v, self.command.frequency_hz]
+        return np.array([*shape, t_mid, float(ramping)]), p_mid, p_rate
 
     def run(self, y0: np.ndarray, t0: float, t1: float, sample_times: np.ndarray,
             mode: int) -> tuple[np.ndarray, np.ndarray, int]:
         """States at ``sample_times`` (all in (t0, t1]), the state at t1, and the mode."""
         out = np.empty((len(sample_times), 5))
-        filled = 0
-        t, y = t0, y0
-        middle = 0.5 * (t0 + t1)
+        shape, p_mid, p_rate = self._inputs(t0, t1)
+        filled, t, y = 0, t0, np.asarray(y0, float)
         while True:
-            pending = sample_times[filled:]
-            times = [t, *pending.tolist()]
-            # LSODA refuses output times closer than its resolution: a sample a
-            # rounding error before the segment end counts as the end itself.
-            if times[-1] < t1 - _TIME_RESOLUTION_S:
-                times.append(t1)
-            elif len(times) > 1 and times[1] - t < _TIME_RESOLUTION_S:
-                # the first sample sits on the segment start: it is the start state
-                out[filled] = y
-                filled += 1
-                continue
-            states = self._solve(y, times, mode, middle)
-            hit = next((j for j in range(1, len(times)) if self._event(states[j], mode)), None)
-            if hit is None:
-                out[filled:] = states[1:1 + len(pending)]
-                return out, states[-1], mode
-            t_lo, y_lo, t_hi = times[hit - 1], states[hit - 1], times[hit]
-            while t_hi - t_lo > _EVENT_TOLERANCE_S:
-                t_half = 0.5 * (t_lo + t_hi)
-                y_half = self._solve(y_lo, [t_lo, t_half], mode, middle)[-1]
-                if self._event(y_half, mode):
-                    t_hi = t_half
-                else:
-                    t_lo, y_lo = t_half, y_half
-            done = hit - 1  # samples strictly before the event interval
-            out[filled:filled + done] = states[1:1 + done]
-            filled += done
-            t, y = t_lo, y_lo.copy()
+            filled, t, y, status, self.step_s = integrate_segment(
+                y, t, t1, sample_times, out, filled, shape, p_mid, p_rate, mode,
+                self.params.stroke_m, _RELEASE_FORCE_N, _RTOL, _ATOL, self.step_s,
+                _TIME_RESOLUTION_S, _EVENT_TOLERANCE_S)
+            if status == REACHED_END:
+                return out, y, mode
             if mode == 0:
                 mode = -1 if y[4] < 0.5 * self.params.stroke_m else 1
                 y[0], y[4] = 0.0, 0.0 if mode < 0 else self.params.stroke_m
