@@ -32,6 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
+from hydrofdi.model.filters import first_order
 from hydrofdi.model.params import Params
 
 EQUATIONS = ("F", "A", "B", "K", "S")
@@ -238,9 +239,7 @@ def spool_positions(u_v: np.ndarray, params: Params, x_sp0: float) -> np.ndarray
     >>> float(spool_positions(np.ones(400), p, 0.0)[-1]) / 0.00161 > 0.99
     True
     """
-    from scipy.signal import lfilter
-
     a = float(np.exp(-params.sample_period_s / params.spool_time_constant_s))
     drive = (1 - a) * params.spool_gain_m_v * u_v[:-1]
-    rest, _ = lfilter([1.0], [1.0, -a], drive, zi=[a * x_sp0])
+    rest = first_order(drive, 1.0, a, x_sp0)
     return np.concatenate(([x_sp0], rest))

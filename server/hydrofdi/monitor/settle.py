@@ -17,7 +17,8 @@ leaves most samples settled; if calibration finds fewer than
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter
+
+from hydrofdi.model.filters import first_order
 
 MIN_SETTLED_FRACTION = 0.25
 STOP_TOLERANCE = 1e-3  # fraction of the stroke
@@ -51,8 +52,7 @@ class SettleTracker:
         previous = u_v[0] if self._last_u is None else self._last_u
         change = np.abs(np.diff(np.concatenate(([previous], u_v))))
         before = float(self._usual[0])
-        usual, self._usual = lfilter([self._alpha], [1.0, self._alpha - 1.0], change,
-                                     zi=self._usual * (1.0 - self._alpha))
+        usual = first_order(change, self._alpha, 1.0 - self._alpha, before)
         self._usual = np.array([usual[-1]])
         usual_before = np.concatenate(([before], usual[:-1]))  # excluding the sample itself
         events = change > np.maximum(self.jump_v, JUMP_FACTOR * usual_before)
