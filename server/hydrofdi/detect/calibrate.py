@@ -29,14 +29,13 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy.optimize import brentq
-from scipy.stats import chi2
 
 from hydrofdi.errors import ParameterError
 
 from .base import Detector, check_positive
 from .cusum import Cusum, VarianceCusum
 from .sprt import WaldSPRT
+from .tails import bracketed_root, chi2_sf
 from .theory import sprt_false_alarm_rate
 
 MIN_SAMPLES = 50
@@ -203,7 +202,7 @@ def ljung_box(e: np.ndarray, lags: int, fitted: int = 0) -> tuple[float, float]:
         r = float(np.dot(d[k:], d[:-k])) / c0
         q += r * r / (n - k)
     q *= n * (n + 2)
-    return q, float(chi2.sf(q, max(lags - fitted, 1)))
+    return q, chi2_sf(q, max(lags - fitted, 1))
 
 
 def calibrate(residuals: np.ndarray, sample_rate_hz: float, sigma_floor: float,
@@ -329,7 +328,7 @@ def calibrated_detector(name: str, calibration: Calibration, sample_rate_hz: flo
         if excess(hi) < 0 or excess(lo) > 0:
             raise ParameterError("false_alarms_per_hour", fa,
                                  "a rate reachable by an SPRT with alpha in (0, 0.5)")
-        alpha = math.exp(brentq(excess, lo, hi, xtol=1e-12))
+        alpha = math.exp(bracketed_root(excess, lo, hi, xtol=1e-12))
         return WaldSPRT(mu0=0.0, mu1=s * sigma_e, sigma=sigma_e, alpha=alpha, beta=beta,
                         two_sided=True)
     raise ParameterError("name", name, "one of cusum, variance-cusum, sprt (thesis-sprt uses "

@@ -19,12 +19,11 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
-from scipy.special import erf
 
 from hydrofdi.errors import ParameterError
 
 from .base import check_positive
+from .tails import bracketed_root
 
 #: Siegmund's boundary correction for a Gaussian random walk: b* = h + 1.166
 #: (2 × 0.583, the expected overshoot in σ units, Siegmund 1985).
@@ -98,7 +97,7 @@ def _solve_increasing(arl: Any, arl0: float, what: str) -> float:
         hi *= 2.0
         if hi > 1e6:
             raise ParameterError("arl0", arl0, "a run length reachable with h < 1e6")
-    return float(brentq(lambda h: math.log(arl(h)) - math.log(arl0), 0.0, hi, xtol=1e-10))
+    return bracketed_root(lambda h: math.log(arl(h)) - math.log(arl0), 0.0, hi, xtol=1e-10)
 
 
 def arl0_from_rate(false_alarms_per_hour: float, sample_rate_hz: float) -> float:
@@ -117,6 +116,8 @@ def variance_llr_coefficients(variance_ratio: float) -> tuple[float, float]:
 def _markov_arl(variance_ratio: float, h: float, states: int, z_scale: float) -> float:
     c, l = variance_llr_coefficients(variance_ratio)
     w = h / (states - 0.5)
+
+    from scipy.special import erf  # here: only the variance CUSUM needs it
 
     def cdf(t: np.ndarray) -> np.ndarray:  # P(c·z_scale²·χ²₁ − l ≤ t)
         x = np.maximum((t + l) / (c * z_scale * z_scale), 0.0)
@@ -157,7 +158,7 @@ def variance_cusum_arl(variance_ratio: float, h: float, actual_ratio: float = 1.
     """
     if h <= 0.0:
         c, l = variance_llr_coefficients(variance_ratio)
-        p = 1.0 - float(erf(math.sqrt(l / c / actual_ratio / 2.0)))
+        p = math.erfc(math.sqrt(l / c / actual_ratio / 2.0))
         return 1.0 / p
     return _markov_arl(float(variance_ratio), float(h), int(states), math.sqrt(actual_ratio))
 
