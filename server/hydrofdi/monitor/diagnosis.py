@@ -32,12 +32,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydrofdi.detect.tails import chi2_isf_1dof
 from hydrofdi.model.balances import THETA_NAMES, equations_for, spool_positions, window_rows
 from hydrofdi.model.params import Params
+from hydrofdi.monitor.horizons import largest_g_each
 from hydrofdi.monitor.hypotheses import Hypothesis, Signatures, hypotheses_for, residuals
 
 WINDOW_S = 0.1
-RECENT_S, RECENT_G, RECENT_AGREE = 1.0, 4.0, 9.0  # see Diagnoser._largest_g
+RECENT_S, RECENT_G, RECENT_AGREE = 1.0, 4.0, 9.0  # see monitor/horizons.py
 HORIZONS_S = (0.1, RECENT_S, 5.0, 10.0)
 FALSE_ALARMS_PER_HOUR = 0.1
 # Threshold on g_f: the χ²₁ quantile that keeps the false alarms of all tests of an hour
@@ -161,10 +163,8 @@ def threshold_for(false_alarms_per_hour: float, hypotheses: int, horizons: int) 
     >>> round(threshold_for(0.1, 18, 4), 1)
     60.4
     """
-    from scipy.stats import chi2
-
     tests_per_hour = 3600.0 / WINDOW_S * max(1, hypotheses) * horizons
-    return THRESHOLD_MARGIN * float(chi2.isf(min(0.5, false_alarms_per_hour / tests_per_hour), 1))
+    return THRESHOLD_MARGIN * chi2_isf_1dof(min(0.5, false_alarms_per_hour / tests_per_hour))
 
 
 def glr(a: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -201,6 +201,7 @@ class Diagnoser:
         # a and diag G of the newest windows, each written twice (at i and i + size) so that
         # the newest ``count`` always lie contiguous in _ring[end - count:end]
         self._ring_size = self._horizons[-1]
+        self._horizon_counts = np.array(self._horizons, np.int64)
         self._ring = np.zeros((2, 2 * self._ring_size, len(self.hypotheses)))
         self._ring_next = 0
         self._ring_filled = 0
@@ -315,50 +316,19 @@ class Diagnoser:
         gram = np.einsum("whe,wge->whg", j, j)
         r, j = raw_r @ h.alarm_whitening.T, raw_j @ h.alarm_whitening.T
         alarm_a, alarm_d = np.einsum("whe,we->wh", j, r), np.einsum("whe,whe->wh", j, j)
+        g_each = np.empty(len(t_end))
+        self._ring_next, self._ring_filled = largest_g_each(
+            self._ring, self._ring_next, self._ring_filled, np.ascontiguousarray(alarm_a),
+            np.ascontiguousarray(alarm_d), self._horizon_counts, self._margin, self._not_impulse,
+            float(self.healthy.alarm_kappa), RECENT_G, RECENT_AGREE, g_each)
         alarms = []
         for k in range(len(t_end)):
             self.history.append((float(t_end[k]), a[k], gram[k]))
-            self._push(alarm_a[k], alarm_d[k])
             if self.episode is not None:
                 self.episode.add(a[k], gram[k], float(t_end[k]))
-            g = self._largest_g()
-            if g > self.threshold and self.alarms_enabled:
-                alarms.append((float(t_end[k]), g))
+            if g_each[k] > self.threshold and self.alarms_enabled:
+                alarms.append((float(t_end[k]), float(g_each[k])))
         return alarms
-
-    def _largest_g(self) -> float:
-        """Largest g_f over the horizons, ending at the newest window (impulse hypotheses:
-        the newest window only). A horizon longer than ``RECENT_S`` counts only while the
-        last ``RECENT_S`` still point the same way (g ≥ ``RECENT_G``), so that an alarm ends
-        soon after the fault does instead of when it leaves the horizon: its own size
-        within √``RECENT_AGREE`` standard errors of the horizon's."""
-        kappa = self.healthy.alarm_kappa
-        sums = {count: self._horizon_sums(count) for count in self._horizons if count <= self._ring_filled}
-        late, late_d = sums.get(self._horizons[1], (None, None))
-        best = 0.0
-        for count, (h_a, h_d) in sums.items():
-            g = glr(np.maximum(np.abs(h_a) - self._margin * h_d, 0.0), h_d) / kappa
-            if count > 1:
-                g = g * self._not_impulse
-            if count > self._horizons[1]:
-                holds = ((np.sign(late) == np.sign(h_a)) & (glr(late, late_d) / kappa >= RECENT_G)
-                         & (glr(late * h_d - h_a * late_d, late_d * h_d * h_d) / kappa < RECENT_AGREE))
-                g = g * holds
-            best = max(best, float(g.max()))
-        return best
-
-    def _push(self, a: np.ndarray, d: np.ndarray) -> None:
-        i = self._ring_next
-        self._ring[0, i] = self._ring[0, i + self._ring_size] = a
-        self._ring[1, i] = self._ring[1, i + self._ring_size] = d
-        self._ring_next = (i + 1) % self._ring_size
-        self._ring_filled = min(self._ring_filled + 1, self._ring_size)
-
-    def _horizon_sums(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """Σ a and Σ diag G over the newest ``count`` windows."""
-        end = self._ring_next + self._ring_size
-        block = self._ring[:, end - count:end].sum(axis=1)
-        return block[0], block[1]
 
     # --- episodes --------------------------------------------------------------------
     def open_episode(self, t_detect_s: float, until_s: float | None = None) -> None:
