@@ -9,8 +9,10 @@ Infinity, an escape in a key, a wanted key missing or repeated, a number that
 overflows, bytes outside the JSON grammar. The caller then takes the general
 path (``decode.py``), so the columns are the same either way.
 
-Numbers are converted with the Eisel-Lemire algorithm (as Go's ``strconv``
-and ``fast_float`` do): the decimal significand times a 128-bit power of ten,
+Numbers are converted, as Go's ``strconv`` and ``fast_float`` do, first by
+Clinger's fast path (a significand below 2**53 and a power of ten up to 22: one
+exact multiplication or division, so correctly rounded), else by the
+Eisel-Lemire algorithm: the decimal significand times a 128-bit power of ten,
 which is exact to the double's last bit unless the product is too close to a
 halfway point; those rare values, and significands longer than 19 digits,
 are converted by Python's ``float`` afterwards (correctly rounded as well).
@@ -45,6 +47,8 @@ def _powers_of_ten() -> np.ndarray:
 
 
 _POW10 = _powers_of_ten()
+_EXACT_POW10 = np.array([float(10 ** k) for k in range(23)])  # 10**k is exact in a double up to k = 22
+_EXACT_SIGNIFICAND = np.uint64(1 << 53)
 _M32 = np.uint64(0xFFFFFFFF)
 
 
@@ -173,6 +177,10 @@ def _number(buf, i, end, pow10, bits, as_float):
     if integer:
         value = float(man)  # rounded to nearest, as Python's float(int); -0 is +0.0
         return (-value if neg and man != np.uint64(0) else value), i, 0
+    if man <= _EXACT_SIGNIFICAND and -22 <= exp10 <= 22:
+        # Clinger's fast path: both factors exact, so the one operation rounds correctly.
+        value = float(man) * _EXACT_POW10[exp10] if exp10 >= 0 else float(man) / _EXACT_POW10[-exp10]
+        return (-value if neg else value), i, 0
     value, ok = _eisel_lemire(man, exp10, neg, pow10, bits, as_float)
     return value, i, (0 if ok else _SLOW)
 
