@@ -9,6 +9,7 @@ object (see :func:`analyze_file`); :func:`write_results_mcap` and
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -63,8 +64,36 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
         params = params_for(recording.metadata, preset, warnings)
     except ParameterError as error:
         raise RecordingError(path, f"its {METADATA_NAME} metadata record is not usable: {error}") from None
-    params = _checked_rate(params, recording, "sample_rate_hz" in recording.metadata, warnings)
-    monitor = _new_monitor(params, detector, options, calibration_s)
+    # One read of the file: its first batch tells the rate, then goes to the monitor.
+    batches = recording.iter_batches(BATCH_SAMPLES, log_times=keep_traces)
+    with contextlib.closing(batches):
+        first = next(batches, None)
+        params = _checked_rate(params, first, "sample_rate_hz" in recording.metadata, warnings)
+        monitor = _new_monitor(params, detector, options, calibration_s)
+        _calibrate(monitor, path, recording, first, calibration_path, channel_map)
+        inputs: list[dict[str, np.ndarray]] | None = [] if keep_traces else None
+        rest = itertools.chain([first] if first is not None else [], batches)
+        frames = _run(monitor, rest, recording, progress, inputs)
+    if not monitor.calibrations and monitor.calibrated_detector and frames:
+        # Too short to calibrate, and the file did not say so up front: rerun on priors.
+        monitor = _new_monitor(params, detector, options, calibration_s)
+        _calibrate_on_prior(monitor, recording, first)
+        inputs = [] if keep_traces else None
+        frames = _run(monitor, recording.iter_batches(BATCH_SAMPLES, log_times=keep_traces),
+                      recording, progress, inputs)
+    warnings = recording.warnings + warnings + monitor.warnings
+    result = json_safe(_summary(monitor, frames, params, recording, warnings))
+    traces = concatenate(frames) if keep_traces else {}
+    samples = with_log_times(traces, inputs) if keep_traces else {}
+    if progress:
+        progress(1.0)
+    return Analysis(result, traces, samples)
+
+
+def _calibrate(monitor: Monitor, path: str, recording, first: dict | None,
+               calibration_path: str | None, channel_map: dict | None) -> None:
+    """Calibrate on the healthy recording named, or on priors when the file is known to
+    be too short; otherwise the monitor calibrates on the file's own first seconds."""
     if calibration_path is not None:
         healthy_recording = open_recording(calibration_path, channel_map=channel_map)
         if healthy_recording.channels != recording.channels:
@@ -74,23 +103,8 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
                                  f"{', '.join(healthy_recording.channels)}")
         monitor.calibrate_from(healthy_recording.read_all())
     elif recording.message_count is not None and monitor.calibrated_detector:
-        if recording.message_count / params.sample_rate_hz < monitor.startup_s + calibration_s:
-            _calibrate_on_prior(monitor, recording)
-    inputs: list[dict[str, np.ndarray]] | None = [] if keep_traces else None
-    frames = _run(monitor, recording, progress, inputs)
-    if not monitor.calibrations and monitor.calibrated_detector and frames:
-        # Too short to calibrate, and the file did not say so up front: rerun on priors.
-        monitor = _new_monitor(params, detector, options, calibration_s)
-        _calibrate_on_prior(monitor, recording)
-        inputs = [] if keep_traces else None
-        frames = _run(monitor, recording, progress, inputs)
-    warnings = recording.warnings + warnings + monitor.warnings
-    result = json_safe(_summary(monitor, frames, params, recording, warnings))
-    traces = concatenate(frames) if keep_traces else {}
-    samples = with_log_times(traces, inputs) if keep_traces else {}
-    if progress:
-        progress(1.0)
-    return Analysis(result, traces, samples)
+        if recording.message_count / monitor.params.sample_rate_hz < monitor.startup_s + monitor.calibration_s:
+            _calibrate_on_prior(monitor, recording, first)
 
 
 def json_safe(value):
@@ -110,14 +124,14 @@ RATE_TOLERANCE = 0.05  # a stated rate more than 5 % off the measured one is not
 RATE_PROBE_SAMPLES = 4096
 
 
-def _checked_rate(params: Params, recording, stated: bool, warnings: list[str]) -> Params:
+def _checked_rate(params: Params, first: dict | None, stated: bool, warnings: list[str]) -> Params:
     """The rate to analyse at: the file's stated rate if its samples bear it out, else the
-    median sample interval of its first samples (warned). A rate beyond what the monitor
-    takes (see ``model/params.py``) is a ParameterError, before any work is done."""
-    with contextlib.closing(recording.iter_batches(RATE_PROBE_SAMPLES)) as batches:
-        first = next(batches, None)
+    median sample interval of its first samples (warned). ``first`` is the file's first
+    batch. A rate beyond what the monitor takes (see ``model/params.py``) is a
+    ParameterError, before any work is done."""
     if first is None or len(first["t"]) < 3:
         return params
+    first = {"t": first["t"][:RATE_PROBE_SAMPLES]}
     rate = float(f"{1.0 / float(np.median(np.diff(first['t']))):.6g}")  # 200 Hz, not 199.99999999999983
     if not stated:
         warnings.append(f"the file does not state sample_rate_hz; measured {rate:.6g} Hz from its first "
@@ -136,20 +150,19 @@ def _new_monitor(params: Params, detector: str | None, options: dict | None,
                    restart_thesis_chart=False, prior=reference_samples)
 
 
-def _calibrate_on_prior(monitor: Monitor, recording) -> None:
+def _calibrate_on_prior(monitor: Monitor, recording, first: dict | None) -> None:
     """A recording too short to calibrate on: calibrate on a reference run of its preset,
-    as noisy as the recording (``priors.py``)."""
-    with contextlib.closing(recording.iter_batches(BATCH_SAMPLES)) as batches:
-        head = next(batches, {})
+    as noisy as the recording (``priors.py``); ``first`` is its first batch."""
+    head = {k: v for k, v in (first or {}).items() if k != "log_time_ns"}
     duration_s = monitor.startup_s + monitor.calibration_s
     samples, noise = prior_samples(monitor.params, head, tuple(recording.channels), duration_s)
     monitor.calibrate_from(samples, prior=True, prior_noise=noise)
 
 
-def _run(monitor: Monitor, recording, progress, inputs: list | None = None) -> list[Frame]:
+def _run(monitor: Monitor, batches, recording, progress, inputs: list | None = None) -> list[Frame]:
     """Frames of every batch; the batches as read (with log times) go to ``inputs`` if given."""
     frames = []
-    for batch in recording.iter_batches(BATCH_SAMPLES, log_times=inputs is not None):
+    for batch in batches:
         if inputs is not None:
             inputs.append(batch)
             batch = {k: v for k, v in batch.items() if k != "log_time_ns"}
