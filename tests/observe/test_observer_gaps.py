@@ -37,19 +37,21 @@ def test_kernels_release_the_gil_and_stay_cached(kernel):
 def test_numbers_on_gap_free_data_are_those_before_the_gap_guard(healthy):
     """Values printed by the observer before nogil and the guard (thesis start, with x).
     Compared to 1e-9, not bitwise, because a CPU without FMA may round differently;
-    bitwise equality with the guard out of reach is the next test."""
+    bitwise equality with the guard out of reach is the next test. The plant run they
+    observe comes from the compiled integrator (model/integrate.py) since it replaced
+    odeint; odeint's run differed by up to 6e-9 m/s, so the values were printed again."""
     params, s = healthy
     trace = run(Observer(params), s)
     idx = [0, 1, 2, 10, 100, 999, 1000, 1001, 2500, 3999]
-    v = [0.3, 0.19810265712038969, 0.1695515856795818, 0.24813589906357023, 0.36769424877566154,
-         0.3980537907711974, 0.3980537907712611, 0.39763116062632264, 0.39805408496440015,
-         -0.34384555253845256]
-    p_a = [200000.0, 631163.721280192, 1016785.9397416072, 1353002.0939121398, 2801896.036891965,
-           3187017.3321239427, 3187017.3321272335, 3179738.717500292, 3187072.538376361,
-           5083712.136731902]
+    v = [0.3, 0.19810265709126457, 0.1695515856167294, 0.2481358997181502, 0.36769424287600877,
+         0.3980537907723181, 0.39805379077236064, 0.3976311608410109, 0.3980540846202938,
+         -0.343845552538325]
+    p_a = [200000.0, 631163.7212792889, 1016785.9397360692, 1353002.0937385203, 2801896.053249157,
+           3187017.332124135, 3187017.332127425, 3179738.7174991504, 3187072.537866492,
+           5083712.136731946]
     np.testing.assert_allclose(trace.z[idx, 0], v, rtol=1e-9)
     np.testing.assert_allclose(trace.z[idx, 1], p_a, rtol=1e-9)
-    assert trace.velocity_residual_m_s[1001] == pytest.approx(1.9824338888474458e-05, rel=1e-6)
+    assert trace.velocity_residual_m_s[1001] == pytest.approx(1.9825447412413766e-05, rel=1e-6)
     assert trace.gap_indices.size == 0
 
 
