@@ -87,3 +87,25 @@ def test_set_and_initial_position_override_parameters(tmp_path):
 def test_observer_check_says_whether_the_condition_holds():
     proc = cli("observer-check", "--preset", "thesis-rig")
     assert proc.returncode == 0 and "DOES NOT HOLD" in proc.stdout and "Lipschitz" in proc.stdout
+
+
+@pytest.mark.parametrize("flag", ["--out", "--csv"])
+def test_an_output_that_cannot_be_written_is_refused_before_the_analysis(tmp_path, flag):
+    recording = tmp_path / "run.mcap"
+    assert cli("simulate", "--duration", "1", "--out", str(recording)).returncode == 0
+    for target, words in ((tmp_path / "missing" / "x", "does not"), (tmp_path, "not of a folder")):
+        proc = cli("analyze", str(recording), flag, str(target))
+        assert proc.returncode == 2, proc.stderr
+        assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_out_and_csv_together_write_what_each_alone_writes(tmp_path):
+    """Asked for both, the CSV comes from a forked child (results.write_results): the same bytes."""
+    recording = tmp_path / "run.mcap"
+    assert cli("simulate", "--scenario", "fig8.8a", "--out", str(recording)).returncode == 0
+    both = cli("analyze", str(recording), "--out", str(tmp_path / "both.mcap"), "--csv", str(tmp_path / "both.csv"))
+    alone = cli("analyze", str(recording), "--csv", str(tmp_path / "alone.csv"))
+    only = cli("analyze", str(recording), "--out", str(tmp_path / "alone.mcap"))
+    assert both.returncode == alone.returncode == only.returncode == 0, both.stderr
+    assert (tmp_path / "both.csv").read_bytes() == (tmp_path / "alone.csv").read_bytes()
+    assert (tmp_path / "both.mcap").read_bytes() == (tmp_path / "alone.mcap").read_bytes()

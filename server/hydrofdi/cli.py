@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
-from hydrofdi.errors import HydroFDIError
+from hydrofdi.errors import HydroFDIError, ParameterError
 
 EPILOG = "Units are SI (s, m, m/s, Pa, V). See README.md for the data contract."
 
@@ -92,11 +93,13 @@ def _observer_check(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
+    from hydrofdi.analysis import analyze_file, write_results
     from hydrofdi.io import parse_channel_map
     from hydrofdi.progress import ProgressBar
 
     options = json.loads(args.options) if args.options else None
+    for flag, path in (("--out", args.out), ("--csv", args.csv)):
+        _check_writable(flag, path)  # before the analysis, not after it
     bar = ProgressBar(sys.stderr, label=f"analysing {args.file}", enabled=not args.quiet)
     analysis = analyze_file(
         args.file, preset=args.preset, detector=args.detector, options=options,
@@ -104,10 +107,7 @@ def _analyze(args: argparse.Namespace) -> int:
         channel_map=parse_channel_map(args.map) if args.map else None, progress=bar.update,
         keep_traces=bool(args.out or args.csv))
     bar.close()
-    if args.out:
-        write_results_mcap(analysis, args.out)
-    if args.csv:
-        write_results_csv(analysis, args.csv)
+    write_results(analysis, args.out, args.csv)
     result = analysis.result
     if args.json:
         print(json.dumps(result, allow_nan=False, default=str))
@@ -130,6 +130,19 @@ def _analyze(args: argparse.Namespace) -> int:
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def _check_writable(flag: str, path: str | None) -> None:
+    """A file can be made at ``path``: its folder exists and is writable."""
+    if not path:
+        return
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ParameterError(flag, path, f"a path in a folder that exists ({folder} does not)")
+    if os.path.isdir(path):
+        raise ParameterError(flag, path, "the name of a file, not of a folder")
+    if not os.access(folder, os.W_OK):
+        raise ParameterError(flag, path, f"a file in a folder this user can write ({folder} is not)")
 
 
 def _batch(args: argparse.Namespace) -> int:
@@ -279,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `hydrofdi scenarios | head`
         sys.stderr.close()
         return 0
+    except OSError as error:  # a disk full or a file gone while writing: say so, no traceback
+        print(f"hydrofdi {args.command_name}: {error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -6,6 +6,6 @@
 """
 
 from hydrofdi.analysis.analyze import Analysis, analyze_file
-from hydrofdi.analysis.results import write_results_csv, write_results_mcap
+from hydrofdi.analysis.results import write_results, write_results_csv, write_results_mcap
 
-__all__ = ["Analysis", "analyze_file", "write_results_csv", "write_results_mcap"]
+__all__ = ["Analysis", "analyze_file", "write_results", "write_results_csv", "write_results_mcap"]

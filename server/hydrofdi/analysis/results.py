@@ -22,6 +22,8 @@ written in blocks of samples, one encode per block and topic, not per message.
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -115,25 +117,58 @@ def _write_detections(writer: RecordingWriter, result: dict, traces: dict[str, n
                                                    "threshold": d["threshold"]}, log_time_ns=log)
 
 
+def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path | None) -> None:
+    """Write the results MCAP and/or CSV. Asked for both, the CSV is written by a forked
+    child process while this one writes the MCAP, so both cores work (issue 13 goal 2);
+    the CSV file is opened here first, so a path that cannot be written fails as usual."""
+    if not (mcap_path and csv_path and hasattr(os, "fork")):
+        if mcap_path:
+            write_results_mcap(analysis, mcap_path)
+        if csv_path:
+            write_results_csv(analysis, csv_path)
+        return
+    with open(csv_path, "wb") as handle:
+        pid = os.fork()
+        if pid == 0:  # the child: write the CSV, never return into the caller's code
+            code = 0
+            try:
+                _write_csv(analysis, handle)
+                handle.flush()
+            except BaseException as error:  # noqa: BLE001 - reported through the exit code
+                print(f"hydrofdi: writing {csv_path} failed: {error}", file=sys.stderr)
+                code = 1
+            os._exit(code)
+        try:
+            write_results_mcap(analysis, mcap_path)
+        finally:
+            _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise OSError(f"writing {csv_path} failed (the reason is printed above)")
+
+
 def write_results_csv(analysis, path: str | Path) -> None:
     """One row per sample: time, measured/observed states, residuals, lines, detector, state.
 
     Numbers as the shortest text that reads back to the same double; NaN as ``nan``."""
+    with open(path, "wb") as handle:
+        _write_csv(analysis, handle)
+
+
+def _write_csv(analysis, handle) -> None:
     traces = analysis.traces
     head = _CSV_KEYS[:_CSV_KEYS.index("residual")]
     tail = _CSV_KEYS[_CSV_KEYS.index("residual_sum"):] + ["alarm", "state"]
     columns = [k for k in head if k in traces] + sorted(k for k in traces if k.startswith("r_"))
     columns += [c for c in tail if c in traces]
     numeric = [c for c in columns if c != "state"]
-    with open(path, "wb") as handle:
-        handle.write(",".join(columns).encode() + b"\r\n")
-        n = len(traces.get("t", ()))
-        for lo in range(0, n, _CSV_SLICE):
-            block = np.column_stack([np.asarray(traces[c][lo:lo + _CSV_SLICE], np.float64)
-                                     for c in numeric])
-            text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
-            lines = text.replace(b"null", b"nan").split(b"],[")
-            if "state" in columns:
-                states = [s.encode() for s in traces["state"][lo:lo + _CSV_SLICE]]
-                lines = [line + b"," + state for line, state in zip(lines, states)]
-            handle.write(b"\r\n".join(lines) + b"\r\n")
+    handle.write(",".join(columns).encode() + b"\r\n")
+    n = len(traces.get("t", ()))
+    for lo in range(0, n, _CSV_SLICE):
+        block = np.column_stack([np.asarray(traces[c][lo:lo + _CSV_SLICE], np.float64)
+                                 for c in numeric])
+        text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+        lines = text.replace(b"null", b"nan").split(b"],[")
+        if "state" in columns:
+            states = [s.encode() for s in traces["state"][lo:lo + _CSV_SLICE]]
+            lines = [line + b"," + state for line, state in zip(lines, states)]
+        handle.write(b"\r\n".join(lines) + b"\r\n")
