@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hydrofdi.config import Settings
@@ -52,3 +53,37 @@ def test_the_demo_keeps_learning_from_its_own_start(tmp_path: Path) -> None:
 
     state = asyncio.run(run())
     assert state["state"] == "calibrating" and state["calibration_note"] == ""
+
+
+def test_a_thesis_run_restarts_from_rest_each_pass_and_its_fault_is_seen_every_pass(tmp_path: Path) -> None:
+    """fig8.8b (supply +30 % for 0.15-0.18 s, observer started at the plant's state): every
+    pass starts from rest, so the observer restarts at the plant's state with no pause. The
+    thesis sum stays inside its lines before the onset (it jumped past the upper line at
+    each seam when the observer restarted from the seam's first sample) and crosses the
+    upper line after it, in every pass."""
+    frames = []
+
+    async def run() -> None:
+        manager = StreamManager(Settings(data_dir=tmp_path / "data", streams=(), record=False))
+        await manager.start(())
+        try:
+            stream = await manager.add_simulation("fig8.8b", SPEED)
+            stream.listeners.append(lambda _stream, frame, _samples: frame is not None and frames.append(frame))
+            await asyncio.sleep(4 * 2.0 / SPEED + 0.5)
+            await manager.remove(stream.id)
+        finally:
+            await manager.close()
+
+    asyncio.run(run())
+    t = np.concatenate([f.t_s for f in frames])
+    total = np.concatenate([f.residual_sum for f in frames])
+    upper = np.maximum(np.concatenate([f.line_lower for f in frames]),
+                       np.concatenate([f.line_upper for f in frames]))
+    period = 2.0 + 1e-3  # the run's span plus one sample
+    for k in range(1, 4):
+        start = k * period
+        before = (t >= start) & (t < start + 0.145)
+        after = (t >= start + 0.15) & (t < start + 0.3)
+        assert before.sum() > 100 and after.sum() > 100, k
+        assert np.all(total[before] <= upper[before]), (k, total[before].max())
+        assert np.any(total[after] > upper[after]), k

@@ -106,11 +106,11 @@ class ExclusiveMonitor(Monitor):
             self.calls.append("set_detector")
         super().set_detector(name, options)
 
-    def restart_observer(self, from_first_sample=False):
+    def restart_observer(self, from_first_sample=False, pause=True):
         if self.busy.is_set():
             self.overlaps.append("restart_observer")
         self.calls.append("restart_observer")
-        super().restart_observer(from_first_sample)
+        super().restart_observer(from_first_sample, pause)
 
 
 def test_detector_switch_and_observer_restart_never_run_beside_a_threaded_tick() -> None:

@@ -228,11 +228,14 @@ class Stream:
         outcome = await (self._call(self._process) if self._light() else self._offload(self._process))
         self._publish(outcome)
 
-    async def restart_observer(self) -> None:
+    async def restart_observer(self, from_rest: bool = False) -> None:
         """The rig jumped (a loop starts over): see ``Monitor.restart_observer``. The
         observer starts again from the first sample after the seam, not from the
-        stream's initial estimate (that is the plant at rest, not where it is now)."""
-        await self._call(self._restart_observer)
+        stream's initial estimate (that is the plant at rest, not where it is now),
+        unless ``from_rest``: the plant starts over from rest (a thesis run), so the
+        observer does too, from the stream's initial estimate where it has one, and
+        detection goes on at once (a fault 0.15 s into the run is seen every pass)."""
+        await self._call(self._restart_observer, from_rest)
 
     async def set_detector(self, name: str, options: dict | None = None) -> dict:
         """Switch the detector (ParameterError for a bad name or option); returns the new state,
@@ -261,8 +264,9 @@ class Stream:
             await self._offload(self._close_recorder)
 
     # ---------------------------------------------------------------- in the lock
-    def _restart_observer(self) -> None:
-        self.monitor.restart_observer(from_first_sample=True)
+    def _restart_observer(self, from_rest: bool) -> None:
+        at_estimate = from_rest and self.monitor.initial_estimate is not None
+        self.monitor.restart_observer(from_first_sample=not at_estimate, pause=not at_estimate)
 
     def _set_detector(self, name: str, options: dict | None) -> None:
         self.monitor.set_detector(name, options)

@@ -150,18 +150,21 @@ class Monitor:
         for cal in self.calibrations.values():
             cal.source = "recording"
 
-    def restart_observer(self, from_first_sample: bool = False) -> None:
+    def restart_observer(self, from_first_sample: bool = False, pause: bool = True) -> None:
         """The rig jumped (a looped simulation or replay starting over): restart the
         observer and pause detection for ``startup_s``; calibration is kept. With
         ``from_first_sample`` the observer starts from the next sample (as after a gap)
-        instead of ``initial_estimate``, now and at later restarts."""
+        instead of ``initial_estimate``, now and at later restarts. ``pause=False`` is for
+        a plant that starts over from the very state ``initial_estimate`` holds (a thesis
+        run from rest): the observer starts there, so it has no transient to wait out."""
         if from_first_sample:
             self.initial_estimate = None
         if self.generator is None:
             return
         self.diagnoser.restart()
         self.generator = self._new_generator()
-        self._pause_until_t = self._last_t + self.startup_s
+        if pause or self.initial_estimate is None:
+            self._pause_until_t = self._last_t + self.startup_s
         if self._stage is not None:
             self._stage.restart()
 

@@ -60,8 +60,9 @@ class Player:
             if i < len(t):
                 await asyncio.sleep(TICK_S)
 
-    async def loop_done(self, period_s: float) -> None:
+    async def loop_done(self, period_s: float, from_rest: bool = False) -> None:
         """One pass is over: shift ``t`` by ``period_s`` and restart the observer
-        (the plant or recording starts over, which is not a fault)."""
+        (the plant or recording starts over, which is not a fault; ``from_rest``: from
+        the state it started from, see ``Stream.restart_observer``)."""
         self.offset_s += period_s
-        await self.stream.restart_observer()
+        await self.stream.restart_observer(from_rest)

@@ -118,7 +118,7 @@ class SimulationSource:
         if self._scenario.figure:  # a thesis run: every pass from rest, as the thesis's runs
             await player.play(first)
             while True:
-                await player.loop_done(period)
+                await player.loop_done(period, from_rest=True)
                 await player.play(first)
         later = asyncio.ensure_future(self._later_pass())
         try:
