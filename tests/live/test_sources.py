@@ -59,7 +59,7 @@ class FakeStream:
     async def tick(self):
         self.ticks += 1
 
-    async def restart_observer(self):
+    async def restart_observer(self, from_rest=False):
         self.restarts += 1
 
 

@@ -18,7 +18,26 @@ if TYPE_CHECKING:
     from hydrofdi.live.stream import Stream
 
 TICK_S = 0.04  # 25 frames a second
+MAX_TICK_S = 0.25
+STREAMS_AT_BASE_TICK = 10
 MAX_CATCH_UP_S = 1.0  # at most this much stream time per tick when behind
+
+_playing = 0  # players feeding a stream now, in this process
+
+
+def tick_s(playing: int) -> float:
+    """The wait between feeds when ``playing`` streams play stored samples: ``TICK_S`` for up
+    to ``STREAMS_AT_BASE_TICK`` of them, longer in proportion beyond, at most ``MAX_TICK_S``.
+
+    A monitor call costs about 2 ms whatever its size plus 6 µs a sample (bench_streams.py),
+    so 100 streams fed 25 times a second would need 5 s of CPU a second for the calls alone;
+    fed 4 times a second, 0.8 s. Rigs pushing their own samples (ingest, MQTT) are not paced
+    here and keep their latency.
+
+    >>> tick_s(1), tick_s(30), tick_s(100)
+    (0.04, 0.12, 0.25)
+    """
+    return round(min(MAX_TICK_S, TICK_S * max(1.0, playing / STREAMS_AT_BASE_TICK)), 6)
 
 
 def loop_period_s(t: np.ndarray, sample_rate_hz: float) -> float:
@@ -43,22 +62,27 @@ class Player:
 
     async def play(self, block: dict[str, np.ndarray]) -> None:
         """Feed ``block`` (parallel arrays, ``t`` increasing) in real time; returns when all is fed."""
+        global _playing
         t = block["t"] + self.offset_s
         if not len(t):
             return
         if self._origin is None:
             self._origin = (float(t[0]), time.monotonic())
         i = 0
-        while i < len(t):
-            j = min(int(np.searchsorted(t, self._due(), side="right")), i + self._max_per_tick)
-            if j > i:
-                batch = {k: v[i:j] for k, v in block.items()}
-                batch["t"] = t[i:j]
-                await self.stream.accept(batch)
-                await self.stream.tick()
-                i = j
-            if i < len(t):
-                await asyncio.sleep(TICK_S)
+        _playing += 1
+        try:
+            while i < len(t):
+                j = min(int(np.searchsorted(t, self._due(), side="right")), i + self._max_per_tick)
+                if j > i:
+                    batch = {k: v[i:j] for k, v in block.items()}
+                    batch["t"] = t[i:j]
+                    await self.stream.accept(batch)
+                    await self.stream.tick()
+                    i = j
+                if i < len(t):
+                    await asyncio.sleep(tick_s(_playing))
+        finally:
+            _playing -= 1
 
     async def loop_done(self, period_s: float, from_rest: bool = False) -> None:
         """One pass is over: shift ``t`` by ``period_s`` and restart the observer
