@@ -72,12 +72,12 @@ def test_banner_turns_to_fault_and_matches_rest_state(watched_page, server):
         named = page.evaluate("(ch) => (window.hydrofdi.channelName || (c => c))(ch)", rest["channel"])
         assert f"residual fired: {named}" in text, (text, rest["channel"])
     # The detection is marked on the charts: a vertical line plus an annotation with time and sample.
-    page.wait_for_function("""() => {
-        const gd = document.getElementById('live-residual_sum');
-        return (gd.layout.annotations || []).some(a => a.text.includes('fault detected'));
-    }""", timeout=10000)
-    notes = page.evaluate("() => document.getElementById('live-residual_sum').layout.annotations.map(a => a.text)")
-    assert any("sample" in n and " s " in n for n in notes), notes
+    # Read in the same call that sees the mark: a redraw may scroll it away just after.
+    notes = page.wait_for_function("""() => {
+        const notes = (document.getElementById('live-residual_sum').layout.annotations || []).map(a => a.text);
+        return notes.some(text => text.includes('fault detected')) && notes;
+    }""", timeout=10000).json_value()
+    assert any("fault detected" in n and "sample" in n and " s " in n for n in notes), notes
     assert page.locator("#event-list li .tag.det").count() >= 1
     page.screenshot(path=str(SCREENSHOTS / "live-fault.png"), full_page=True)
 
