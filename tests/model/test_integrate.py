@@ -50,3 +50,11 @@ def test_default_tolerance_agrees_with_a_thousandfold_tighter_one(monkeypatch):
     assert np.max(np.abs(run.true("v") - tight.true("v"))) < 1e-7
     assert np.max(np.abs(run.true("p_a") - tight.true("p_a"))) < 1e3
     assert np.max(np.abs(run.true("x") - tight.true("x"))) < 1e-8
+
+
+def test_a_state_that_is_not_finite_stops_the_integration_with_a_message():
+    """A NaN error estimate is a rejected step, not an accepted one: the run stops and says why
+    instead of filling the rest with NaN."""
+    start = np.array([0.0, np.nan, 1e6, 0.0, 0.5])
+    with pytest.raises(FloatingPointError, match="not finite"):
+        simulate(preset("thesis-sim"), parse_command("step:0.3"), [], 0.1, noise=False, initial_state=start)

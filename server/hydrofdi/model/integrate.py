@@ -49,6 +49,7 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339
                                 22 / 525, -1 / 40)
 
 REACHED_END, HIT_EVENT = 0, 1
+_SMALLEST_STEP_S = 1e-14
 
 
 @njit(cache=True, error_model="numpy")
@@ -159,10 +160,13 @@ def integrate_segment(y0: np.ndarray, t0: float, t1: float, sample_times: np.nda
             target = t1
         step = min(h, target - t)
         error = _step(t, y, step, k, shape, p, p_mid, p_rate, clamped, y_new, atol, rtol)
-        factor = 10.0 if error == 0.0 else min(10.0, max(0.2, 0.9 * error ** -0.2))
-        if error > 1.0:
-            h = step * min(1.0, factor)
+        if not error <= 1.0:  # too large, or not a number: try again with a shorter step
+            if step < _SMALLEST_STEP_S:
+                raise FloatingPointError("the plant's integration step fell below 1e-14 s "
+                                         "(its state is not finite, or it jumps)")
+            h = step * (0.2 if not math.isfinite(error) else max(0.2, 0.9 * error ** -0.2))
             continue
+        factor = 10.0 if error == 0.0 else min(10.0, max(0.2, 0.9 * error ** -0.2))
         if _event(y_new, mode, stroke_m, area_a, area_b, release_force_n):
             lo, hi = 0.0, step
             y_lo = y.copy()
