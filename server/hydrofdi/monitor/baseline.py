@@ -66,8 +66,14 @@ class RegimeBaseline:
         return cls((0.0,) * 3)
 
     def predict(self, v_m_s: np.ndarray) -> np.ndarray:
-        """r̄(v) at each velocity."""
-        return features(v_m_s) @ np.asarray(self.coefficients)
+        """r̄(v) at each velocity (the three terms written out: no feature matrix per call).
+
+        >>> RegimeBaseline((1.0, 2.0, 3.0)).predict(np.array([0.5, -0.5, 0.0])).tolist()
+        [2.0, -0.5, 1.0]
+        """
+        b0, b_extend, b_retract = self.coefficients
+        v = np.asarray(v_m_s, float)
+        return b0 + b_extend * np.maximum(v, 0.0) + b_retract * np.minimum(v, 0.0)
 
     def to_dict(self) -> dict:
         names = ("b0", "per_v_extend", "per_v_retract")
