@@ -67,8 +67,7 @@ class BlockDetection:
     def run(self, res: ResidualBatch, idx: np.ndarray, start: int, offset: int) -> Detection:
         n = len(res.t_s)
         alarm = np.zeros(n, bool)
-        fired = [""] * n
-        best = np.zeros(n)
+        alarmed: dict[int, tuple[float, str]] = {}  # sample -> (statistic, channel) of alarms
         rows, names = [], []
         for name, channel in self.channels.items():
             cal = self.calibrations[name]
@@ -78,8 +77,8 @@ class BlockDetection:
             s = s / channel.calibration.h
             for j, value in zip(ends[a].tolist(), s[a].tolist()):
                 alarm[j] = True
-                if value > best[j]:  # several channels at once: name the strongest
-                    best[j], fired[j] = value, name
+                if value > alarmed.get(j, (0.0, ""))[0]:  # several channels at once: the strongest
+                    alarmed[j] = (value, name)
             rows.append(held(s, ends, n, self._last.get(name, 0.0)))
             if len(s):
                 self._last[name] = float(s[-1])
@@ -87,9 +86,11 @@ class BlockDetection:
         per_channel = np.vstack(rows)
         lead = np.argmax(per_channel, axis=0)
         stat = per_channel[lead, np.arange(n)]
-        for j in range(start, n):
-            if not fired[j]:
-                fired[j] = names[lead[j]]
+        # Who leads, per sample: "" before ``start``, the alarming channel where one alarmed.
+        fired_names = np.full(n, "", dtype=np.array(names).dtype)
+        fired_names[start:] = np.array(names)[lead[start:]]
+        for j, (_, name) in alarmed.items():
+            fired_names[j] = name
         threshold = np.full(n, np.nan)
         threshold[start:] = 1.0
-        return Detection(stat, threshold, alarm, fired)
+        return Detection(stat, threshold, alarm, fired_names.tolist())
