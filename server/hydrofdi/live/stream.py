@@ -234,7 +234,8 @@ class Stream:
         stream's initial estimate (that is the plant at rest, not where it is now),
         unless ``from_rest``: the plant starts over from rest (a thesis run), so the
         observer does too, from the stream's initial estimate where it has one, and
-        detection goes on at once (a fault 0.15 s into the run is seen every pass)."""
+        detection goes on at once where the velocity is measured (a fault 0.15 s into the
+        run is judged every pass); a fitted velocity starts over and keeps the pause."""
         await self._call(self._restart_observer, from_rest)
 
     async def set_detector(self, name: str, options: dict | None = None) -> dict:
@@ -266,7 +267,11 @@ class Stream:
     # ---------------------------------------------------------------- in the lock
     def _restart_observer(self, from_rest: bool) -> None:
         at_estimate = from_rest and self.monitor.initial_estimate is not None
-        self.monitor.restart_observer(from_first_sample=not at_estimate, pause=not at_estimate)
+        # Without a velocity sensor the velocity fit starts over at the seam too, and its own
+        # start-up is a transient (fig8.16 false-alarmed without the pause).
+        measured_v = "v" in (self.monitor.channels or ())
+        self.monitor.restart_observer(from_first_sample=not at_estimate,
+                                      pause=not (at_estimate and measured_v))
 
     def _set_detector(self, name: str, options: dict | None) -> None:
         self.monitor.set_detector(name, options)
