@@ -81,6 +81,22 @@ def warm_up() -> None:
     import hydrofdi.analysis  # noqa: F401
 
 
+PARENT_CHECK_S = 1.0
+
+
+def leave_with_parent(parent_pid: int) -> None:
+    """Run in the worker process as it starts: exit when the server that started it is
+    gone. A server killed outright (SIGKILL, out of memory) cannot shut its pool down,
+    and its worker, 120-280 MB each, stayed behind for good (35 of them after a day of
+    test runs)."""
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="hydrofdi-parent-watch", daemon=True).start()
+
+
 class Engine:
     """Where analyses run: a Dask cluster (``scheduler``) or one local worker process,
     started (and warmed up) at once, and started again if it dies."""
@@ -96,7 +112,8 @@ class Engine:
 
     def _local(self) -> ProcessPoolExecutor:
         if self._pool is None:  # spawn: the server's threads must not be forked
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=leave_with_parent, initargs=(os.getpid(),))
         return self._pool
 
     @property
