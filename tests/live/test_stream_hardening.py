@@ -156,7 +156,14 @@ def test_a_looped_simulation_keeps_its_pressures_at_the_seam(tmp_path: Path, mon
         viewer = ListViewer()
         stream.viewers.add(viewer)
         task = asyncio.ensure_future(source.run(stream))
-        while stream.state()["last_t_s"] is None or stream.state()["last_t_s"] < 3 * 3.001 + 0.5:
+
+        def shown_until() -> float:  # the newest sample the viewer got a frame of
+            frames = [m for m in viewer.messages if m["type"] == "frame" and m["t"]]
+            return frames[-1]["t"][-1] if frames else -1.0
+
+        # Wait on the viewer, not the stream's state: the state moves on when a batch is
+        # accepted, its frame comes at the tick after, and a cancel in between lost it.
+        while shown_until() < 3 * 3.001 + 0.5:
             await asyncio.sleep(0.02)
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
