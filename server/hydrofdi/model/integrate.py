@@ -49,6 +49,7 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339
                                 22 / 525, -1 / 40)
 
 REACHED_END, HIT_EVENT = 0, 1
+END_STOP, SPOOL_NULL = 0, 1  # what _bisect looks for
 _SMALLEST_STEP_S = 1e-14
 
 
@@ -64,13 +65,7 @@ def _rhs(t: float, y: np.ndarray, dy: np.ndarray, shape: np.ndarray, p: np.ndarr
     if shape[3] != 0.0:
         for i in range(p.shape[0]):
             p[i] = p_mid[i] + p_rate[i] * (t - shape[2])
-    v = 0.0 if clamped else y[0]
-    dv, dp_a, dp_b, dx_sp = plant.derivative_terms(v, y[1], y[2], y[3], y[4], u, p)
-    dy[0] = 0.0 if clamped else dv
-    dy[1] = dp_a
-    dy[2] = dp_b
-    dy[3] = dx_sp
-    dy[4] = v
+    plant.derivative_into(y, u, p, clamped, dy)
 
 
 @njit(cache=True, error_model="numpy")
@@ -125,6 +120,35 @@ def _event(y: np.ndarray, mode: int, stroke_m: float, area_a_m2: float, area_b_m
 
 
 @njit(cache=True, error_model="numpy")
+def _bisect(kind: int, t: float, y: np.ndarray, step: float, k: np.ndarray, shape: np.ndarray,
+            p: np.ndarray, p_mid: np.ndarray, p_rate: np.ndarray, mode: int, stroke_m: float,
+            area_a_m2: float, area_b_m2: float, release_force_n: float, atol: np.ndarray,
+            rtol: float, tolerance_s: float) -> tuple[float, float, np.ndarray]:
+    """(lo, hi, y(t + lo)): where within the accepted step of size ``step`` from (t, y) the
+    crossing of ``kind`` happens, bracketed to ``tolerance_s``. END_STOP: the event of
+    :func:`_event`; SPOOL_NULL: x_sp changing sign. Each trial is one step from (t, y)."""
+    clamped = mode != 0
+    k_try = np.empty((7, 5))
+    y_try = np.empty(5)
+    lo, hi = 0.0, step
+    y_lo = y.copy()
+    while hi - lo > tolerance_s:
+        half = 0.5 * (lo + hi)
+        k_try[0] = k[0]
+        _step(t, y, half, k_try, shape, p, p_mid, p_rate, clamped, y_try, atol, rtol)
+        if kind == END_STOP:
+            crossed = _event(y_try, mode, stroke_m, area_a_m2, area_b_m2, release_force_n)
+        else:
+            crossed = (y_try[3] > 0.0) != (y[3] > 0.0)
+        if crossed:
+            hi = half
+        else:
+            lo = half
+            y_lo[:] = y_try
+    return lo, hi, y_lo
+
+
+@njit(cache=True, error_model="numpy")
 def integrate_segment(y0: np.ndarray, t0: float, t1: float, sample_times: np.ndarray,
                       out: np.ndarray, filled: int, shape: np.ndarray, p_mid: np.ndarray,
                       p_rate: np.ndarray, mode: int, stroke_m: float, release_force_n: float,
@@ -143,8 +167,6 @@ def integrate_segment(y0: np.ndarray, t0: float, t1: float, sample_times: np.nda
     k = np.empty((7, 5))
     y = y0.copy()
     y_new = np.empty(5)
-    y_try = np.empty(5)
-    k_try = np.empty((7, 5))
     t = t0
     h = h_start
     _rhs(t, y, k[0], shape, p, p_mid, p_rate, clamped)
@@ -168,30 +190,14 @@ def integrate_segment(y0: np.ndarray, t0: float, t1: float, sample_times: np.nda
             continue
         factor = 10.0 if error == 0.0 else min(10.0, max(0.2, 0.9 * error ** -0.2))
         if _event(y_new, mode, stroke_m, area_a, area_b, release_force_n):
-            lo, hi = 0.0, step
-            y_lo = y.copy()
-            while hi - lo > event_tolerance_s:
-                half = 0.5 * (lo + hi)
-                k_try[0] = k[0]
-                _step(t, y, half, k_try, shape, p, p_mid, p_rate, clamped, y_try, atol, rtol)
-                if _event(y_try, mode, stroke_m, area_a, area_b, release_force_n):
-                    hi = half
-                else:
-                    lo = half
-                    y_lo[:] = y_try
+            lo, hi, y_lo = _bisect(END_STOP, t, y, step, k, shape, p, p_mid, p_rate, mode, stroke_m,
+                                   area_a, area_b, release_force_n, atol, rtol, event_tolerance_s)
             return filled, t + lo, y_lo, HIT_EVENT, max(step, time_resolution_s)
         if (y_new[3] > 0.0) != (y[3] > 0.0) and step > event_tolerance_s:
             # The spool crossed its null: the valve law switches ports there (eqs. 6.1/6.2),
             # a kink the error estimate does not see. Step to just past it instead.
-            lo, hi = 0.0, step
-            while hi - lo > event_tolerance_s:
-                half = 0.5 * (lo + hi)
-                k_try[0] = k[0]
-                _step(t, y, half, k_try, shape, p, p_mid, p_rate, clamped, y_try, atol, rtol)
-                if (y_try[3] > 0.0) != (y[3] > 0.0):
-                    hi = half
-                else:
-                    lo = half
+            lo, hi, _ = _bisect(SPOOL_NULL, t, y, step, k, shape, p, p_mid, p_rate, mode, stroke_m,
+                                area_a, area_b, release_force_n, atol, rtol, event_tolerance_s)
             _step(t, y, hi, k, shape, p, p_mid, p_rate, clamped, y_new, atol, rtol)
             step = hi
         if step == h:  # a step cut short to land on a sample says nothing about h

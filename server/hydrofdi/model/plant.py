@@ -100,18 +100,24 @@ def derivative_terms(v: float, p_a: float, p_b: float, x_sp: float, x: float, u:
 
 
 @njit(cache=True, error_model="numpy")
-def derivative(y: np.ndarray, u: float, p: np.ndarray, clamped: bool) -> np.ndarray:
-    """dy/dt of the plant (eqs. 6.7-6.10, 6.14), y = [v, p_a, p_b, x_sp, x].
+def derivative_into(y: np.ndarray, u: float, p: np.ndarray, clamped: bool, dy: np.ndarray) -> None:
+    """dy/dt of the plant (eqs. 6.7-6.10, 6.14) written into ``dy``, y = [v, p_a, p_b, x_sp, x].
 
     ``u`` is the valve command (V). ``clamped`` holds the piston at an end
     stop: v stays 0 and x does not move, the pressures and spool still evolve.
     """
     v = 0.0 if clamped else y[0]
     dv, dp_a, dp_b, dx_sp = derivative_terms(v, y[1], y[2], y[3], y[4], u, p)
-    dy = np.empty(5)
     dy[0] = 0.0 if clamped else dv
     dy[1] = dp_a
     dy[2] = dp_b
     dy[3] = dx_sp
     dy[4] = v
+
+
+@njit(cache=True, error_model="numpy")
+def derivative(y: np.ndarray, u: float, p: np.ndarray, clamped: bool) -> np.ndarray:
+    """dy/dt of the plant as a new array (see :func:`derivative_into`)."""
+    dy = np.empty(5)
+    derivative_into(y, u, p, clamped, dy)
     return dy
