@@ -131,14 +131,14 @@ def _checked_rate(params: Params, first: dict | None, stated: bool, warnings: li
     ParameterError, before any work is done."""
     if first is None or len(first["t"]) < 3:
         return params
-    first = {"t": first["t"][:RATE_PROBE_SAMPLES]}
-    rate = float(f"{1.0 / float(np.median(np.diff(first['t']))):.6g}")  # 200 Hz, not 199.99999999999983
+    t = first["t"][:RATE_PROBE_SAMPLES]
+    rate = float(f"{1.0 / float(np.median(np.diff(t))):.6g}")  # 200 Hz, not 199.99999999999983
     if not stated:
         warnings.append(f"the file does not state sample_rate_hz; measured {rate:.6g} Hz from its first "
-                        f"{len(first['t'])} samples (the {params.name} preset says {params.sample_rate_hz:g})")
+                        f"{len(t)} samples (the {params.name} preset says {params.sample_rate_hz:g})")
     elif abs(rate / params.sample_rate_hz - 1.0) > RATE_TOLERANCE:
         warnings.append(f"the file states sample_rate_hz = {params.sample_rate_hz:g}, but its first "
-                        f"{len(first['t'])} samples come at {rate:.6g} Hz; analysed at {rate:.6g} Hz")
+                        f"{len(t)} samples come at {rate:.6g} Hz; analysed at {rate:.6g} Hz")
     else:
         return params
     return params.replace(sample_rate_hz=rate)
