@@ -8,7 +8,22 @@ from __future__ import annotations
 
 
 class HydroFDIError(Exception):
-    """Root of every error hydrofdi raises on purpose."""
+    """Root of every error hydrofdi raises on purpose.
+
+    Every subclass pickles (to and from a monitor process or a Dask worker) with its
+    fields and message, although its ``__init__`` takes other arguments than ``args``.
+    """
+
+    def __reduce__(self):
+        return _rebuilt, (type(self), self.args, self.__dict__)
+
+
+def _rebuilt(cls: type, args: tuple, fields: dict) -> HydroFDIError:
+    """An error of class ``cls`` with ``args`` and ``fields``, without calling its ``__init__``."""
+    error = cls.__new__(cls)
+    Exception.__init__(error, *args)
+    error.__dict__.update(fields)
+    return error
 
 
 class ParameterError(HydroFDIError, ValueError):

@@ -13,6 +13,7 @@ stroke, a speed no cylinder reaches) is dropped and counted under
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,3 +127,45 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
         block = block[:, keep]
     kept = dict(zip(carried, block))
     return kept, counts
+
+
+class Intake:
+    """One stream's side of the contract: its fields (fixed for good by the first batch that
+    carries every required one), the last accepted ``t``, how many samples were accepted and
+    how many dropped, by reason. A :class:`~hydrofdi.monitor.monitor.Monitor` keeps one; a
+    server whose monitor runs in another process keeps its own, so that validating a batch
+    (the ingest ack) needs no round trip."""
+
+    def __init__(self, limits: PhysicalLimits | None = None) -> None:
+        self.limits = limits
+        self.channels: tuple[str, ...] | None = None
+        self.last_t_s = -math.inf
+        self.accepted = 0
+        self.dropped = dict.fromkeys(DROP_REASONS, 0)
+
+    def accept(self, batch: dict) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+        """The kept samples of ``batch`` and the drop counts (:func:`clean`), counted here."""
+        arrays, n = as_arrays(batch)
+        if self.channels is None and n and has_required_fields(arrays):
+            self.channels = tuple(k for k in FIELDS if k in arrays)
+        kept, counts = clean(arrays, n, self.last_t_s, self.channels, self.limits)
+        for key, value in counts.items():
+            self.dropped[key] += value
+        if len(kept.get("t", ())):
+            self.last_t_s = float(kept["t"][-1])
+            self.accepted += len(kept["t"])
+        return kept, counts
+
+    def take_kept(self, kept: dict[str, np.ndarray]) -> None:
+        """Count samples that another intake of this stream kept (a monitor in another
+        process: the server validated them) as :meth:`accept` would have, without the checks."""
+        if self.channels is None and has_required_fields(kept):
+            self.channels = tuple(k for k in FIELDS if k in kept)
+        if len(kept.get("t", ())):
+            self.last_t_s = float(kept["t"][-1])
+            self.accepted += len(kept["t"])
+
+    def summary(self) -> dict:
+        """``last_t_s`` (None before any sample), ``samples`` accepted and ``dropped``, as the state has them."""
+        return {"last_t_s": None if self.last_t_s == -math.inf else self.last_t_s,
+                "samples": self.accepted, "dropped": dict(self.dropped)}

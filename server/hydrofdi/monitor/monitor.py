@@ -26,9 +26,7 @@ from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import (
     CalibrationWindow, ChannelCalibration, Healthy, as_prior, enough_to_fit, fit_channels,
 )
-from hydrofdi.monitor.contract import (
-    DROP_REASONS, FIELDS, PhysicalLimits, as_arrays, clean, has_required_fields,
-)
+from hydrofdi.monitor.contract import DROP_REASONS, FIELDS, Intake, PhysicalLimits
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR, detector_options, detector_spec, thesis_options
 from hydrofdi.monitor.diagnosis import FALSE_ALARMS_PER_HOUR, Diagnoser
 from hydrofdi.monitor.fault_state import FaultState
@@ -83,10 +81,8 @@ class Monitor:
         self.gaps = 0  # jumps in t that restarted the observer
         self._first_gap = ""
         self.warnings: list[str] = []
-        self.dropped = dict.fromkeys(DROP_REASONS, 0)
+        self.intake = Intake(self.limits)  # the stream's fields, last accepted t, drop counts
         self.samples = 0  # processed (the index of the next sample in results)
-        self.accepted = 0  # passed validation (processed or waiting for the next tick)
-        self.channels: tuple[str, ...] | None = None
         self.generator: ResidualGenerator | None = None
         self.settle: SettleTracker | None = None
         self.calibrations: dict[str, ChannelCalibration] = {}
@@ -99,10 +95,32 @@ class Monitor:
         self._healthy: Healthy | None = None
         self._stage: DetectionStage | None = None
         self._t0: float | None = None
-        self._last_t = -math.inf  # of the last accepted sample
         self._last_processed_t = -math.inf
         self._pause_until_t = -math.inf
         self.set_detector(detector, options)
+
+    # --- the contract's state (kept by the intake) ----------------------------------
+    @property
+    def channels(self) -> tuple[str, ...] | None:
+        """The stream's fields, fixed by its first complete batch (or a calibration's samples)."""
+        return self.intake.channels
+
+    @channels.setter
+    def channels(self, value: tuple[str, ...] | None) -> None:
+        self.intake.channels = value
+
+    @property
+    def dropped(self) -> dict[str, int]:
+        return self.intake.dropped
+
+    @property
+    def accepted(self) -> int:
+        """Samples that passed validation (processed or waiting for the next tick)."""
+        return self.intake.accepted
+
+    @property
+    def _last_t(self) -> float:
+        return self.intake.last_t_s
 
     # --- configuration ---------------------------------------------------------
     @property
@@ -181,17 +199,19 @@ class Monitor:
         (a live ingest acknowledges at once and processes once a frame tick). The
         first batch with every required field fixes the stream's fields.
         """
-        arrays, n = as_arrays(batch)
-        if self.channels is None and n and has_required_fields(arrays):
-            self.channels = tuple(k for k in FIELDS if k in arrays)  # the stream's fields, for good
+        had_channels = self.channels is not None
+        kept, counts = self.intake.accept(batch)
+        if not had_channels and self.channels is not None:
             self._start_stream()
-        kept, counts = clean(arrays, n, self._last_t, self.channels, self.limits)
-        for key, value in counts.items():
-            self.dropped[key] += value
-        if len(kept.get("t", ())):
-            self._last_t = float(kept["t"][-1])
-            self.accepted += len(kept["t"])
         return kept, counts
+
+    def accept_kept(self, kept: dict[str, np.ndarray]) -> None:
+        """Take samples that another intake of this stream validated (the server's, for a
+        monitor in another process) as :meth:`accept` would have; then :meth:`process_accepted`."""
+        had_channels = self.channels is not None
+        self.intake.take_kept(kept)
+        if not had_channels and self.channels is not None:
+            self._start_stream()
 
     def process_accepted(self, kept: dict[str, np.ndarray], counts: dict[str, int] | None = None) -> Frame:
         """Residuals and detection for samples that :meth:`accept` kept."""
@@ -436,8 +456,7 @@ class Monitor:
                 "statistic": fault["statistic"], "threshold": fault["threshold"],
                 "channel": fault["channel"],
                 "diagnosis": self.diagnosis() if fault["state"] == "fault" else None,
-                "last_t_s": None if self._last_t == -math.inf else self._last_t,
-                "samples": self.accepted, "dropped": dict(self.dropped)}
+                **self.intake.summary()}
 
     def detector_summary(self) -> dict:
         """The active detector's name and options; for ``thesis-sprt`` also its lines."""
