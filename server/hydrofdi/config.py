@@ -49,6 +49,12 @@ variable                        meaning (default)
                                 turns it off; a port in use is logged and skipped)
 ``HYDROFDI_FOXGLOVE_HOST``      address it listens on (``127.0.0.1``; ``0.0.0.0`` in the
                                 container); it only sends, like the viewer sockets
+``HYDROFDI_MONITOR_PROCESSES``  processes of their own for the monitors of the
+                                streams beyond ``HYDROFDI_STREAMS_IN_SERVER``
+                                (``auto``: one per core, none on one core; ``0``:
+                                every monitor in the server process)
+``HYDROFDI_STREAMS_IN_SERVER``  streams whose monitors run in the server process
+                                before the monitor processes take the next (``8``)
 ``HYDROFDI_CONFIG``             a TOML file with the same settings in lower case
                                 without the prefix (``data_dir = "/data"``,
                                 ``streams = ["sim:demo"]``, ``record = true``, ...);
@@ -75,7 +81,8 @@ STREAM_KINDS = ("sim", "replay", "replay-once")
 MAX_SPEED = 100.0  # x real time, for simulated and replayed streams (the total is HYDROFDI_MAX_SIM_LOAD)
 _KEYS = ("data_dir", "max_upload_mb", "streams", "record", "ingest_token", "web_dir", "api_token",
          "allowed_origins", "allow_open", "max_streams", "max_sim_load", "ingest_idle_s", "analyses_max_gb",
-         "mqtt_url", "mqtt_username", "mqtt_password", "mqtt_topics", "foxglove_port", "foxglove_host")
+         "mqtt_url", "mqtt_username", "mqtt_password", "mqtt_topics", "foxglove_port", "foxglove_host",
+         "monitor_processes", "streams_in_server")
 DEFAULT_MQTT_TOPICS = ("hydrofdi/rigs/+/samples",)
 DEFAULT_FOXGLOVE_PORT = 8765
 
@@ -147,6 +154,8 @@ class Settings:
     mqtt_topics: tuple[str, ...] = DEFAULT_MQTT_TOPICS
     foxglove_port: int = DEFAULT_FOXGLOVE_PORT  # 0: no Foxglove server
     foxglove_host: str = "127.0.0.1"
+    monitor_processes: int = field(default_factory=lambda: auto_monitor_processes())
+    streams_in_server: int = 8
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
@@ -199,6 +208,10 @@ class Settings:
             out["mqtt_topics"] = _topics(values["mqtt_topics"])
         if "foxglove_port" in values:
             out["foxglove_port"] = _port("foxglove_port", values["foxglove_port"])
+        if "monitor_processes" in values:
+            out["monitor_processes"] = _processes(values["monitor_processes"])
+        if "streams_in_server" in values:
+            out["streams_in_server"] = _count("streams_in_server", values["streams_in_server"])
         return cls(**out)  # type: ignore[arg-type]
 
 
@@ -254,6 +267,30 @@ def _port(name: str, value: object) -> int:
     if isinstance(value, bool) or not 0 <= port <= 65535:
         raise ParameterError(f"HYDROFDI_{name.upper()}", value, "a port number 1-65535, or 0 for off")
     return port
+
+
+def auto_monitor_processes() -> int:
+    """One monitor process per core, none on a single core (it would only add round trips)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores if cores > 1 else 0
+
+
+def _processes(value: object) -> int:
+    if str(value).strip().lower() == "auto":
+        return auto_monitor_processes()
+    return _count("monitor_processes", value, "or auto for one per core")
+
+
+def _count(name: str, value: object, also: str = "") -> int:
+    """``value`` as a whole number >= 0, else ParameterError naming the variable."""
+    allowed = "a whole number >= 0" + (f", {also}" if also else "")
+    try:
+        number = int(str(value).strip())
+    except ValueError:
+        raise ParameterError(f"HYDROFDI_{name.upper()}", value, allowed) from None
+    if isinstance(value, bool) or number < 0:
+        raise ParameterError(f"HYDROFDI_{name.upper()}", value, allowed)
+    return number
 
 
 def _origins(value: object) -> tuple[str, ...]:

@@ -41,6 +41,7 @@ import orjson
 
 from hydrofdi.api.errors import AnalysisBusy
 from hydrofdi.errors import HydroFDIError, NotFoundError
+from hydrofdi.live.monitor_hosts import leave_with_parent
 
 log = logging.getLogger("hydrofdi.api")
 UPLOAD_NAME = "upload.mcap"
@@ -79,22 +80,6 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
 def warm_up() -> None:
     """Import what an analysis needs, so the first upload does not wait for it."""
     import hydrofdi.analysis  # noqa: F401
-
-
-PARENT_CHECK_S = 1.0
-
-
-def leave_with_parent(parent_pid: int) -> None:
-    """Run in the worker process as it starts: exit when the server that started it is
-    gone. A server killed outright (SIGKILL, out of memory) cannot shut its pool down,
-    and its worker, 120-280 MB each, stayed behind for good (35 of them after a day of
-    test runs)."""
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_CHECK_S)
-        os._exit(0)
-
-    threading.Thread(target=watch, name="hydrofdi-parent-watch", daemon=True).start()
 
 
 class Engine:

@@ -38,6 +38,14 @@ def encode(frame: Frame) -> bytes:
     return orjson.dumps(out, option=orjson.OPT_SERIALIZE_NUMPY, default=_as_list)
 
 
+def frame_body(frame: Frame) -> bytes:
+    """The JSON that viewers get of a frame with samples (:func:`encode`); each of its events
+    carries ``diagnosis`` (``None`` until the monitor diagnoses), set here when absent."""
+    for event in frame.events:
+        event.setdefault("diagnosis", None)
+    return encode(frame)
+
+
 def _as_list(value: object) -> list:
     """What orjson cannot write from memory as it is (an array that is a strided view): a list."""
     if isinstance(value, np.ndarray):

@@ -3,7 +3,12 @@
 Every stream runs one asyncio task, its source's ``run``
 (:mod:`hydrofdi.live.sources`); which source a ``HYDROFDI_STREAMS`` spec
 means is the table :data:`~hydrofdi.live.sources.SOURCES`. The monitors of
-all streams run in one pool of worker threads, off the event loop.
+the first ``streams_in_server`` streams run in the server process; those of
+the streams beyond, in ``monitor_processes`` processes of their own
+(:mod:`hydrofdi.live.monitor_hosts`), so that many streams use every core.
+Either way a stream's heavy ticks, and every tick of a monitor in another
+process, run in one pool of worker threads, off the event loop; a new
+stream's monitor is built there too.
 
 A source that fails is logged and its stream stopped, with the reason in its
 state; a stopped ingest stream is started afresh by its rig's next connection.
@@ -25,10 +30,13 @@ from hydrofdi.config import MAX_SPEED, Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.io.recover import recover_folder
 from hydrofdi.live.limits import check_load, check_room
+from hydrofdi.live.monitor_hosts import MonitorHosts
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
 from hydrofdi.live.sources.ingest import check_same
-from hydrofdi.live.stream import Stream, check_stream_id, stream_id_base
+from hydrofdi.live.stream import (
+    DEFAULT_DETECTOR, AnyMonitor, Stream, check_stream_id, release, stream_id_base,
+)
 from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
@@ -47,6 +55,7 @@ class StreamManager:
         self._played_hz: dict[str, float] = {}  # speed x sample rate of simulated and replayed streams
         self._context = SourceContext()
         self._executor = ThreadPoolExecutor(MONITOR_THREADS, thread_name_prefix="hydrofdi-monitor")
+        self.hosts = MonitorHosts(settings.monitor_processes, settings.streams_in_server)
         self._sweeper: asyncio.Task | None = None
         self.on_new_stream: list[Callable[[Stream], None]] = []  # integrations: attach their listeners
 
@@ -86,7 +95,7 @@ class StreamManager:
         played_hz = 0.0 if speed is None else speed * info.params.sample_rate_hz
         if played_hz:
             check_load(self.played_hz(), played_hz, self.settings.max_sim_load)
-        stream = self._new_stream(info)
+        stream = await self._new_stream(info, urgent=speed is None)
         self._played_hz[stream.id] = played_hz
         self.sources[stream.id] = source
         task = asyncio.create_task(self._run(source, stream), name=f"stream {stream.id}")
@@ -141,6 +150,7 @@ class StreamManager:
         for stream_id in list(self.streams):
             await self.remove(stream_id)
         self._executor.shutdown(wait=False, cancel_futures=True)
+        await asyncio.to_thread(self.hosts.close)
 
     async def recover_recordings(self) -> None:
         """Recover the unfinished live recordings of ``DATA_DIR/live/`` (a crash left them), logged."""
@@ -179,26 +189,38 @@ class StreamManager:
                 log.error("removing idle ingest streams failed", exc_info=error)
 
     # ---------------------------------------------------------------- helpers
-    def _new_stream(self, info: SourceInfo) -> Stream:
+    async def _new_stream(self, info: SourceInfo, urgent: bool) -> Stream:
+        """The stream of ``info``; ``urgent`` for a rig's own samples (not played by a source
+        here): in a monitor process its ticks go before those of played streams."""
+        def make_monitor(detector: str, options: dict | None) -> AnyMonitor:
+            host = self.hosts.host_for(len(self.streams))
+            if host is not None:
+                return self.hosts.new_monitor(host, info.params, detector, options, info.initial_estimate,
+                                              info.healthy, urgent)
+            monitor = Monitor(info.params, detector, options, initial_estimate=info.initial_estimate)
+            if info.healthy is not None:  # a thesis scenario: its healthy twin (sources/simulation.py)
+                monitor.calibrate_from(info.healthy)
+            return monitor
+
+        # Built in a worker thread: a thesis scenario's calibration, or the start of a monitor
+        # process, takes a while. The id is chosen afterwards, when no await can come between.
+        loop = asyncio.get_running_loop()
+        monitor = await loop.run_in_executor(self._executor, make_monitor, DEFAULT_DETECTOR, None)
         if info.exact_id:
             stream_id = check_stream_id(info.id_base)
+            if stream_id in self.streams:
+                await loop.run_in_executor(self._executor, release, monitor)
+                raise ParameterError("stream", stream_id, "an id no other stream has (it started meanwhile)")
         else:
             base = stream_id_base(info.id_base)
             stream_id, n = base, 1
             while stream_id in self.streams:
                 n += 1
                 stream_id = f"{base}-{n}"
-
-        def make_monitor(detector: str, options: dict | None) -> Monitor:
-            monitor = Monitor(info.params, detector, options, initial_estimate=info.initial_estimate)
-            if info.healthy is not None:  # a thesis scenario: its healthy twin (sources/simulation.py)
-                monitor.calibrate_from(info.healthy)
-            return monitor
-
         recorder = None
         if self.settings.record:
             recorder = Recorder.in_folder(self.settings.data_dir / "live", stream_id, info.params, info.label)
-        stream = Stream(stream_id, info.label, make_monitor, recorder, executor=self._executor)
+        stream = Stream(stream_id, info.label, make_monitor, recorder, executor=self._executor, monitor=monitor)
         stream.calibration_note = info.calibration_note
         self.streams[stream_id] = stream
         for hook in self.on_new_stream:

@@ -29,6 +29,10 @@ A loop of a simulation or replay restarts the observer from the first sample
 after the seam, as after a jump in ``t`` (the monitor's initial estimate is
 for the stream's start only).
 
+The monitor may run in another process (:mod:`hydrofdi.live.monitor_hosts`,
+for streams beyond the first few): then a tick sends the samples there and
+awaits the frame, and the event loop goes on meanwhile (no thread waits).
+
 A stream survives its monitor: an exception while processing is logged,
 the batch is discarded, the stream gets a fresh monitor (same detector,
 calibrating again), and ``error`` in its state says what happened. After
@@ -54,7 +58,8 @@ import numpy as np
 import orjson
 
 from hydrofdi.errors import HydroFDIError, ParameterError
-from hydrofdi.live.frames import History, empty_frame, encode
+from hydrofdi.live.frames import History, empty_frame, frame_body
+from hydrofdi.live.monitor_hosts import RemoteMonitor
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.monitor.contract import DROP_REASONS, FIELDS
 from hydrofdi.monitor.frame import Frame
@@ -74,7 +79,8 @@ DEFAULT_DETECTOR = "monitor"
 EVENTS_KEPT = 200  # the last fault events a stream keeps for the events endpoint and the hello
 
 T = TypeVar("T")
-MonitorFactory = Callable[[str, "dict | None"], Monitor]  # (detector, options) -> a fresh Monitor
+AnyMonitor = Monitor | RemoteMonitor
+MonitorFactory = Callable[[str, "dict | None"], AnyMonitor]  # (detector, options) -> a fresh monitor
 
 
 def check_stream_id(value: object) -> str:
@@ -127,17 +133,19 @@ class Stream:
     """A live stream ``stream_id`` from ``source`` (``simulator:<name>``, ``replay:<file>``, ``ingest``).
 
     ``make_monitor(detector, options)`` builds its monitor (again after a
-    failure); ``recorder``, when given, keeps the accepted samples;
+    failure; ``monitor`` is the first one when already built); ``recorder``,
+    when given, keeps the accepted samples;
     ``history_s`` is how much a new viewer gets first; ``executor`` runs the
     monitor (the event loop's default executor when ``None``).
     """
 
     def __init__(self, stream_id: str, source: str, make_monitor: MonitorFactory,
                  recorder: Recorder | None = None, history_s: float = 10.0,
-                 executor: Executor | None = None, max_pending_s: float = MAX_PENDING_S) -> None:
+                 executor: Executor | None = None, max_pending_s: float = MAX_PENDING_S,
+                 monitor: AnyMonitor | None = None) -> None:
         self.id = stream_id
         self.source = source
-        self.monitor = make_monitor(DEFAULT_DETECTOR, None)
+        self.monitor = monitor if monitor is not None else make_monitor(DEFAULT_DETECTOR, None)
         self.params = self.monitor.params
         self.recorder = recorder
         self.history = History(history_s, max_samples=int(2 * history_s * self.params.sample_rate_hz))
@@ -154,6 +162,7 @@ class Stream:
         self._make_monitor = make_monitor
         self._executor = executor
         self._lock = threading.Lock()  # one processing call at a time
+        self._remote_turn = asyncio.Lock()  # one tick at a time of a monitor in another process
         self._queue = threading.Lock()  # the accepted samples and the monitor reference; held briefly
         self._accepted: list[tuple[dict[str, np.ndarray], dict[str, int]]] = []
         self._pending = 0
@@ -225,7 +234,11 @@ class Stream:
         """Process what was accepted (in a worker thread) and send it to every viewer."""
         if self.stopped or not self._accepted:
             return
-        outcome = await (self._call(self._process) if self._light() else self._offload(self._process))
+        monitor = self.monitor
+        if isinstance(monitor, RemoteMonitor):
+            outcome = await self._process_remotely(monitor)
+        else:
+            outcome = await (self._call(self._process) if self._light() else self._offload(self._process))
         self._publish(outcome)
 
     async def restart_observer(self, from_rest: bool = False) -> None:
@@ -263,6 +276,7 @@ class Stream:
         self._tell_listeners(None, None)
         if self.recorder is not None:
             await self._offload(self._close_recorder)
+        await self._offload(release, self.monitor)
 
     # ---------------------------------------------------------------- in the lock
     def _restart_observer(self, from_rest: bool) -> None:
@@ -307,27 +321,53 @@ class Stream:
             self._last_cost_s = time.perf_counter() - start
 
     def _process_accepted(self) -> _Tick:
+        taken = self._take_accepted()
+        if taken is None:
+            return _Tick()
+        kept, counts = taken
+        try:
+            tick = self._tick_of(kept, self.monitor.process_accepted(kept, counts))
+        except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
+            return self._failed(error, kept["t"])
+        return self._succeeded(kept, tick)
+
+    async def _process_remotely(self, monitor: RemoteMonitor) -> _Tick:
+        """:meth:`_process_accepted` for a monitor in another process, awaited on the event loop."""
+        async with self._remote_turn:
+            taken = self._take_accepted()
+            if taken is None:
+                return _Tick()
+            kept, counts = taken
+            try:
+                tick = self._tick_of(kept, *await monitor.process_soon(kept, counts))
+            except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
+                return await self._offload(self._failed, error, kept["t"])
+            return self._succeeded(kept, tick)
+
+    def _take_accepted(self) -> tuple[dict[str, np.ndarray], dict[str, int]] | None:
+        """The samples accepted since the last tick, as one batch, and their drop counts."""
         with self._queue:
             parts, self._accepted, self._pending = self._accepted, [], 0
         if not parts:
-            return _Tick()
+            return None
         self._processed_t = float(parts[-1][0]["t"][-1])
         kept = {k: np.concatenate([p[k] for p, _ in parts]) for k in parts[0][0]}
         counts = {reason: sum(c.get(reason, 0) for _, c in parts) for reason in DROP_REASONS}
-        try:
-            frame: Frame | None = self.monitor.process_accepted(kept, counts)
-            if not len(frame):
-                frame = None
-            for event in frame.events if frame is not None else ():
-                event.setdefault("diagnosis", None)
-            tick = _Tick(frame, encode(frame), samples=kept) if frame is not None else _Tick()
-        except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
-            return self._failed(error, kept["t"])
+        return kept, counts
+
+    @staticmethod
+    def _tick_of(kept: dict[str, np.ndarray], frame: Frame, body: bytes | None = None) -> _Tick:
+        """The tick of ``frame``, whose viewers' JSON is ``body`` (made here when None)."""
+        if not len(frame):
+            return _Tick()
+        return _Tick(frame, frame_body(frame) if body is None else body, samples=kept)
+
+    def _succeeded(self, kept: dict[str, np.ndarray], tick: _Tick) -> _Tick:
         self._failures = 0
-        if frame is not None:
+        if tick.frame is not None:
             self._new_detector = False
-        if frame is not None and self.recorder is not None:
-            self._record(self.recorder, kept, tick.message())
+            if self.recorder is not None:
+                self._record(self.recorder, kept, tick.message())
         self._state = self.monitor.state()
         return tick
 
@@ -348,7 +388,8 @@ class Stream:
         except HydroFDIError:
             fresh = self._make_monitor(DEFAULT_DETECTOR, None)
         with self._queue:  # what the old monitor accepted meanwhile goes with it
-            self.monitor, self._accepted, self._pending = fresh, [], 0
+            old, self.monitor, self._accepted, self._pending = self.monitor, fresh, [], 0
+        release(old)
         self._restarts += 1
         self.error = (f"{what}; those samples were discarded and the stream restarted with a fresh monitor, "
                       f"calibrating again (restart {self._restarts})")
@@ -417,6 +458,12 @@ class Stream:
             return fn(*args)
 
 
+def release(monitor: AnyMonitor) -> None:
+    """Let ``monitor`` go: one in another process is dropped there."""
+    if isinstance(monitor, RemoteMonitor):
+        monitor.close()
+
+
 def _shape_problem(batch: dict) -> str | None:
     """Why ``batch`` is not a sample or a batch of flat parallel arrays (None if it is)."""
     for key in FIELDS:
@@ -432,4 +479,5 @@ def _text(message: dict) -> str:
     return orjson.dumps(message).decode()
 
 
-__all__ = ["Accepted", "MonitorFactory", "Stream", "Viewer", "check_stream_id", "stream_id_base"]
+__all__ = ["Accepted", "AnyMonitor", "MonitorFactory", "Stream", "Viewer", "check_stream_id", "release",
+           "stream_id_base"]

@@ -1,0 +1,175 @@
+"""Monitors in processes of their own (live/monitor_hosts.py): the same frames as in the
+server, errors that cross, a host that dies, urgent requests first, and a real server."""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import orjson
+import pytest
+from server_process import alive, spawned_children, start_server, stop_server, write_short_scenario
+from websockets.asyncio.client import connect
+
+from hydrofdi.errors import ParameterError
+from hydrofdi.live.monitor_hosts import MonitorHostDied, MonitorHosts, serve
+from hydrofdi.live.sources.simulation import simulate_scenario
+from hydrofdi.model.scenarios import load_scenario
+from hydrofdi.monitor.monitor import Monitor
+
+BATCH = 250
+
+
+@pytest.fixture(scope="module")
+def demo() -> tuple:
+    scenario = load_scenario("demo")
+    return scenario.params, simulate_scenario(scenario)
+
+
+@pytest.fixture
+def hosts():
+    hosts = MonitorHosts(1, in_server=0)
+    yield hosts
+    hosts.close()
+
+
+def _batches(samples: dict[str, np.ndarray], stop_s: float):
+    n = int(np.searchsorted(samples["t"], stop_s))
+    for i in range(0, n, BATCH):
+        yield {k: v[i:i + BATCH] for k, v in samples.items()}
+
+
+def test_a_monitor_in_a_host_makes_the_frames_and_states_of_one_in_the_server(demo, hosts) -> None:
+    params, samples = demo
+    here = Monitor(params)
+    there = hosts.new_monitor(hosts.host_for(0), params, "monitor", None)
+    events = 0
+    for batch in _batches(samples, 40.0):
+        mine = here.process_accepted(*here.accept(batch))
+        theirs = there.process_accepted(*there.accept(batch))
+        for key, column in mine.columns().items():
+            other = theirs.columns()[key]
+            if isinstance(column, np.ndarray):
+                assert column.dtype == other.dtype and np.array_equal(column, other, equal_nan=True), key
+            else:
+                assert column == other, key
+        assert theirs.events == mine.events
+        assert there.state() == here.state()
+        events += len(mine.events)
+    assert events >= 1 and here.state()["state"] == "fault"  # the demo's supply drop, judged in both
+
+
+def test_the_hosts_errors_arrive_as_the_monitors_own(demo, hosts) -> None:
+    params, _ = demo
+    there = hosts.new_monitor(hosts.host_for(0), params, "monitor", None)
+    with pytest.raises(ParameterError) as in_server:
+        Monitor(params).set_detector("no-such-detector")
+    with pytest.raises(ParameterError) as in_host:
+        there.set_detector("no-such-detector")
+    assert str(in_host.value) == str(in_server.value)
+    assert there.detector == "monitor"  # unchanged
+
+
+def test_a_killed_host_fails_its_monitors_and_the_next_monitor_starts_it_again(demo, hosts) -> None:
+    params, samples = demo
+    host = hosts.host_for(0)
+    there = hosts.new_monitor(host, params, "monitor", None)
+    batch = next(_batches(samples, 1.0))
+    there.process_accepted(*there.accept(batch))
+    first_pid = host._process.pid
+    os.kill(first_pid, signal.SIGKILL)
+    with pytest.raises(MonitorHostDied, match="monitor process 0 ended"):
+        for _ in range(50):  # the reader may see the end a moment after the kill
+            there.process_accepted(*there.accept(batch))
+            time.sleep(0.1)
+    again = hosts.new_monitor(host, params, "monitor", None)
+    assert host._process.pid != first_pid
+    frame = again.process_accepted(*again.accept(batch))
+    assert len(frame) == len(batch["t"])
+    with pytest.raises(MonitorHostDied):  # the old monitor is gone for good
+        there.process_accepted(*there.accept(batch))
+
+
+def test_urgent_requests_are_answered_before_those_that_came_earlier() -> None:
+    ours, theirs = multiprocessing.Pipe()
+    for number in range(5):  # five played streams' requests, then a rig's
+        ours.send((number, False, "drop", number, ()))
+    ours.send((5, True, "drop", 5, ()))
+    # serve() here in a thread: its parent watch must see this process's parent, or it exits
+    server = threading.Thread(target=serve, args=(theirs, os.getppid()), daemon=True)
+    server.start()
+    order = [ours.recv()[0] for _ in range(6)]
+    ours.close()
+    server.join(5)
+    assert order == [5, 0, 1, 2, 3, 4]
+
+
+def test_a_server_runs_streams_in_a_monitor_process_and_survives_its_death(tmp_path: Path) -> None:
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("needs /proc")
+    write_short_scenario(tmp_path)
+    server = start_server(tmp_path, {"HYDROFDI_STREAMS": "", "HYDROFDI_STREAMS_IN_SERVER": "0",
+                                     "HYDROFDI_MONITOR_PROCESSES": "1"})
+    hosts: list[int] = []
+    try:
+        before = _settled_children(server.process.pid)  # the analysis worker
+        with httpx.Client(base_url=server.url, timeout=30) as client:
+            stream_id = client.post("/api/streams", json={"scenario": "short"}).raise_for_status().json()["id"]
+            hosts = [pid for pid in spawned_children(server.process.pid) if pid not in before]
+            assert len(hosts) == 1, f"expected one monitor process, found {hosts}"
+            frames = asyncio.run(_frames(f"{server.ws_url}/ws/streams/{stream_id}", 3))
+            assert all(len(f["t"]) and len(f["residual"]) == len(f["t"]) for f in frames)
+
+            os.kill(hosts[0], signal.SIGKILL)
+            state = _wait(client, stream_id, lambda s: "monitor process 0 ended" in (s["error"] or ""))
+            assert "restarted with a fresh monitor" in state["error"]
+            samples = state["samples"]
+            state = _wait(client, stream_id, lambda s: s["samples"] > samples + 500 and s["state"] != "stopped")
+            restarted = [pid for pid in spawned_children(server.process.pid) if pid not in before]
+            assert len(restarted) == 1 and restarted != hosts
+            hosts += restarted
+    finally:
+        stop_server(server)
+    deadline = time.monotonic() + 10
+    while any(alive(pid) for pid in hosts) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(pid) for pid in hosts), "a monitor process outlived its server"
+
+
+def _settled_children(pid: int) -> list[int]:
+    """The spawn children of ``pid`` once their number has stayed the same for a second."""
+    seen, since = spawned_children(pid), time.monotonic()
+    deadline = since + 30
+    while time.monotonic() - since < 1.0 and time.monotonic() < deadline:
+        time.sleep(0.2)
+        now = spawned_children(pid)
+        if now != seen:
+            seen, since = now, time.monotonic()
+    return seen
+
+
+async def _frames(url: str, count: int) -> list[dict]:
+    frames = []
+    async with connect(url, max_size=None) as ws:
+        while len(frames) < count:
+            message = orjson.loads(await asyncio.wait_for(ws.recv(), 30))
+            if message["type"] == "frame":
+                frames.append(message)
+    return frames
+
+
+def _wait(client: httpx.Client, stream_id: str, done, timeout_s: float = 30.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        state = client.get(f"/api/streams/{stream_id}/state").raise_for_status().json()
+        if done(state) or time.monotonic() > deadline:
+            assert done(state), f"gave up waiting; last state {state}"
+            return state
+        time.sleep(0.2)
