@@ -18,8 +18,9 @@ prints that stream's ingest→viewer latency (median / p99 / max ms, after a
 last step and writes the functions' own and total share of the samples
 (every busy thread, 100 a second) to FILE.
 
-``server CPU ms/stream-s`` is the server process's CPU time (user + system)
-in the step per second of stream time its viewers received: what a stream
+``server CPU ms/stream-s`` is the CPU time (user + system) of the server
+process and its monitor processes in the step per second of stream time its
+viewers received: what a stream
 costs, whatever else the machine runs; 1000 divided by it is how many
 streams one core would carry.
 
@@ -79,9 +80,16 @@ class Watch:
 
 
 def cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """User + system CPU seconds so far of process ``pid`` and its children, the monitor
+    processes (Linux ``/proc``; a child that ended is no longer counted)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    except OSError:
+        return 0.0
+    own = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    children = [int(c) for task in Path(f"/proc/{pid}/task").glob("*")
+                for c in (task / "children").read_text().split()] if Path(f"/proc/{pid}/task").exists() else []
+    return own + sum(cpu_s(child) for child in children)
 
 
 def load() -> str:
