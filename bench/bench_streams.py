@@ -14,7 +14,9 @@ be shared: a figure measured under a high load is worth repeating).
 With ``--ingest-batch N`` one more stream is a rig pushing 1 kHz samples to
 ``/ws/ingest`` in messages of N samples, with one viewer; the step then also
 prints that stream's ingest→viewer latency (median / p99 / max ms, after a
-2 s warm-up). ``--profile FILE`` records the server with py-spy during the
+2 s warm-up). The rig and its viewer run in a process of their own: in the
+process of the 100 other viewers, their own event loop's delays (parsing
+400 frames a second) were counted as the server's latency. ``--profile FILE`` records the server with py-spy during the
 last step and writes the functions' own and total share of the samples
 (every busy thread, 100 a second) to FILE.
 
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import multiprocessing
 import os
 import shutil
 import statistics
@@ -40,6 +43,7 @@ import subprocess
 import tempfile
 import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import httpx
@@ -153,9 +157,27 @@ def summary(raw: Path, top: int = 30) -> str:
     return "\n".join(lines)
 
 
+def rig_latencies(url: str, stream_id: str, batch: int, seconds: float) -> list[float]:
+    """In a process of its own: push ``seconds`` + warm-up of 1 kHz samples to ingest stream
+    ``stream_id`` and watch it; the ingest→viewer latencies after the warm-up, s."""
+    async def push_and_view() -> list[float]:
+        t0 = time.monotonic()
+        pusher = asyncio.create_task(push(url, stream_id, batch, seconds + WARMUP_S, t0))
+        async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
+            while (await client.get(f"/api/streams/{stream_id}/state")).status_code != 200:
+                await asyncio.sleep(0.05)  # the stream exists once the hello arrived
+        latencies: list[float] = []
+        await view(url, stream_id, t0, t0 + seconds + WARMUP_S - 0.3, latencies)
+        await pusher
+        return latencies
+
+    return asyncio.run(push_and_view())
+
+
 async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batch: int | None,
                spy: Path | None) -> None:
     stop = asyncio.Event()
+    rig_pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if ingest_batch else None
     watches: list[Watch] = []
     tasks = []
     async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
@@ -169,15 +191,12 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                     watches.append(watch)
                     tasks.append(asyncio.create_task(watch.run(url, response.json()["id"], stop)))
                 await asyncio.sleep(2.0)  # settle
-                latencies: list[float] = []
-                pusher = None
+                rig = None
                 if ingest_batch:
-                    t0 = time.monotonic()
-                    pusher = asyncio.create_task(push(url, f"bench-{step}", ingest_batch, seconds + WARMUP_S, t0))
+                    rig = asyncio.get_running_loop().run_in_executor(
+                        rig_pool, rig_latencies, url, f"bench-{step}", ingest_batch, seconds)
                     while (await client.get(f"/api/streams/bench-{step}/state")).status_code != 200:
                         await asyncio.sleep(0.05)  # the stream exists once the hello arrived
-                    until = time.monotonic() + seconds + WARMUP_S - 0.3
-                    viewer = asyncio.create_task(view(url, f"bench-{step}", t0, until, latencies))
                     await asyncio.sleep(WARMUP_S - 0.3)
                 last = step == len(steps) - 1
                 recorder = profile(pid, seconds, spy) if spy and last else None
@@ -190,9 +209,8 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                 rates = [s[0] for s in stats]
                 per_stream = 1e3 * cpu / max(1e-9, wall * sum(rates))
                 ingest = "-"
-                if pusher is not None:
-                    await asyncio.gather(pusher, viewer)
-                    ms = np.array(latencies) * 1e3
+                if rig is not None:
+                    ms = np.array(await rig) * 1e3
                     ingest = (f"{np.median(ms):.0f}/{np.percentile(ms, 99):.0f}/{ms.max():.0f}" if len(ms)
                               else "no frames")
                     await client.delete(f"/api/streams/bench-{step}")
@@ -205,6 +223,8 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
         finally:  # also when a step failed: the viewers must stop, or asyncio.run never returns
             stop.set()
             await asyncio.gather(*tasks, return_exceptions=True)
+            if rig_pool is not None:
+                rig_pool.shutdown(cancel_futures=True)
 
 
 def main() -> None:
