@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -78,3 +79,16 @@ def test_hardening_settings(tmp_path: Path) -> None:
             Settings.from_env({name: bad})
     with pytest.raises(SpecError, match="<= 100"):
         parse_stream("sim:demo@1000")
+
+
+def test_monitor_process_settings() -> None:
+    cores = len(os.sched_getaffinity(0))
+    defaults = Settings.from_env({})
+    assert defaults.monitor_processes == (cores if cores > 1 else 0) and defaults.streams_in_server == 8
+    assert Settings.from_env({"HYDROFDI_MONITOR_PROCESSES": "auto"}).monitor_processes == defaults.monitor_processes
+    settings = Settings.from_env({"HYDROFDI_MONITOR_PROCESSES": "0", "HYDROFDI_STREAMS_IN_SERVER": "3"})
+    assert (settings.monitor_processes, settings.streams_in_server) == (0, 3)
+    for name, bad in (("HYDROFDI_MONITOR_PROCESSES", "many"), ("HYDROFDI_MONITOR_PROCESSES", "-1"),
+                      ("HYDROFDI_STREAMS_IN_SERVER", "2.5")):
+        with pytest.raises(ParameterError, match=name):
+            Settings.from_env({name: bad})

@@ -6,9 +6,9 @@ means is the table :data:`~hydrofdi.live.sources.SOURCES`. The monitors of
 the first ``streams_in_server`` streams run in the server process; those of
 the streams beyond, in ``monitor_processes`` processes of their own
 (:mod:`hydrofdi.live.monitor_hosts`), so that many streams use every core.
-Either way a stream's heavy ticks, and every tick of a monitor in another
-process, run in one pool of worker threads, off the event loop; a new
-stream's monitor is built there too.
+The heavy ticks of monitors in the server run in one pool of worker threads,
+off the event loop (a tick of a monitor elsewhere is awaited on the loop); a
+new stream's monitor is built in that pool too.
 
 A source that fails is logged and its stream stopped, with the reason in its
 state; a stopped ingest stream is started afresh by its rig's next connection.

@@ -231,7 +231,8 @@ class Stream:
             return Accepted(0, error=f"cannot read this batch ({type(error).__name__}: {error})")
 
     async def tick(self) -> None:
-        """Process what was accepted (in a worker thread) and send it to every viewer."""
+        """Process what was accepted (at once, in a worker thread, or in the monitor's own
+        process) and send it to every viewer."""
         if self.stopped or not self._accepted:
             return
         monitor = self.monitor

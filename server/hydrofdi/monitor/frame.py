@@ -60,7 +60,7 @@ class Frame:
         return len(self.t_s)
 
     def __reduce__(self):
-        """Pickled with its per-sample arrays as one 2-D block: 40 µs, not the 330 µs of
+        """Pickled with its per-sample arrays as one 2-D block: about 80 µs, not the 330 µs of
         one pickle per array (a monitor in another process sends a frame every tick)."""
         layout, columns = [], []
         for name in _ARRAY_FIELDS:
