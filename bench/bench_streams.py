@@ -16,9 +16,11 @@ With ``--ingest-batch N`` one more stream is a rig pushing 1 kHz samples to
 prints that stream's ingest→viewer latency (median / p99 / max ms, after a
 2 s warm-up). The rig and its viewer run in a process of their own: in the
 process of the 100 other viewers, their own event loop's delays (parsing
-400 frames a second) were counted as the server's latency. ``--profile FILE`` records the server with py-spy during the
-last step and writes the functions' own and total share of the samples
-(every busy thread, 100 a second) to FILE.
+400 frames a second) were counted as the server's latency. ``--profile FILE``
+records the server and its monitor processes with py-spy during the last step
+and writes the functions' own and total share of the samples to FILE: 100 a
+second of every thread that holds the GIL (``--gil``: py-spy's idle detection
+counted threads waiting on a pipe or in ``epoll`` as busy).
 
 ``server CPU ms/stream-s`` is the CPU time (user + system) of the server
 process and its monitor processes in the step per second of stream time its
@@ -57,7 +59,12 @@ BENCH_ENV = {"HYDROFDI_MAX_SIM_LOAD": "10000000", "HYDROFDI_MAX_STREAMS": "1000"
 
 
 class Watch:
-    """One viewer: arrival times and last sample times of its frames."""
+    """One viewer: arrival times and last sample times of its frames.
+
+    It reads a frame's last ``t`` by a byte search, not by parsing the whole JSON
+    (1.8 ms per 1000 samples: 100 viewers would take a fifth of a core that the
+    server is measured on, where a browser parses on its own machine); every
+    :data:`CHECK_EVERY` th frame is parsed whole, and the two must agree."""
 
     def __init__(self) -> None:
         self.frames: list[tuple[float, float]] = []  # (wall clock, last t)
@@ -66,11 +73,14 @@ class Watch:
         async with connect(f"ws://{url}/ws/streams/{stream_id}", max_size=None, open_timeout=60) as ws:
             while not stop.is_set():
                 try:
-                    message = orjson.loads(await asyncio.wait_for(ws.recv(decode=False), 0.5))
+                    raw = await asyncio.wait_for(ws.recv(decode=False), 0.5)
                 except TimeoutError:
                     continue
-                if message["type"] == "frame":
-                    self.frames.append((time.monotonic(), message["t"][-1]))
+                if raw.startswith(FRAME_START):
+                    last_t = _last_t(raw)
+                    if len(self.frames) % CHECK_EVERY == 0:
+                        assert orjson.loads(raw)["t"][-1] == last_t, "the byte search misread t"
+                    self.frames.append((time.monotonic(), last_t))
 
     def window(self, start: float) -> tuple[float, float, float]:
         """Rate of stream time, growth of lag (s) and p99 frame gap (s) since ``start``."""
@@ -81,6 +91,18 @@ class Watch:
         lag = [(w - w0) - (t - t0) for w, t in seen]
         gaps = np.diff([w for w, _ in seen])
         return (t1 - t0) / (w1 - w0), max(lag) - min(lag[: max(1, len(lag) // 10)]), float(np.percentile(gaps, 99))
+
+
+FRAME_START = b'{"type":"frame",'
+CHECK_EVERY = 100
+
+
+def _last_t(raw: bytes) -> float:
+    """The last number of a frame's ``t`` list: the frame's keys follow its state, ``t`` first."""
+    start = raw.index(b',"t":[') + 6
+    end = raw.index(b"]", start)
+    comma = raw.rfind(b",", start, end)
+    return float(raw[comma + 1 if comma >= 0 else start:end])
 
 
 def cpu_s(pid: int) -> float:
@@ -131,7 +153,7 @@ def profile(pid: int, seconds: float, out: Path) -> subprocess.Popen | None:
         print("py-spy not found (pip install py-spy): no profile")
         return None
     return subprocess.Popen([spy, "record", "-p", str(pid), "-d", str(int(seconds)), "-r", "100",
-                             "--nonblocking", "-f", "raw", "-o", str(out)],
+                             "--nonblocking", "--gil", "--subprocesses", "-f", "raw", "-o", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -150,7 +172,7 @@ def summary(raw: Path, top: int = 30) -> str:
         own[frames[-1]] += n
         for name in set(frames):
             total[name] += n
-    lines = [f"{samples} samples (100 a second of every thread that is not idle)", "", "own %   function (file)"]
+    lines = [f"{samples} samples (100 a second of every thread holding the GIL)", "", "own %   function (file)"]
     lines += [f"{100 * n / samples:5.1f}   {name}" for name, n in own.most_common(top)]
     lines += ["", "total % function (file)"]
     lines += [f"{100 * n / samples:5.1f}   {name}" for name, n in total.most_common(top)]
