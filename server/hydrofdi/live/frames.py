@@ -31,8 +31,11 @@ def encode(frame: Frame) -> bytes:
     """``orjson.dumps(frame.to_json())``, byte for byte, from the numpy columns (see the module docstring)."""
     out: dict = {}
     for key, column in frame.columns().items():
-        if isinstance(column, np.ndarray) and column.dtype not in _NATIVE:
-            column = column.tolist()
+        if isinstance(column, np.ndarray):
+            if column.dtype not in _NATIVE:
+                column = column.tolist()
+            elif not column.flags.c_contiguous:  # a column of the observer's state matrix
+                column = np.ascontiguousarray(column)  # a copy: orjson then writes it as it is
         out[key] = column
     out["events"], out["dropped"] = frame.events, frame.dropped
     return orjson.dumps(out, option=orjson.OPT_SERIALIZE_NUMPY, default=_as_list)
