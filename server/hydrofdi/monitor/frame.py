@@ -71,7 +71,9 @@ class Frame:
             for key, column in getattr(self, name).items():
                 layout.append((name, key, column.dtype.str))
                 columns.append(column)
-        block = np.array(columns, dtype=np.float64).reshape(len(columns), len(self.t_s))
+        block = np.empty((len(columns), len(self.t_s)))
+        for row, column in zip(block, columns):
+            row[:] = column
         return _unpickled, (layout, block, self.fired, self.state, self.events, self.dropped)
 
     def columns(self) -> dict[str, np.ndarray | list | None]:
