@@ -1,8 +1,8 @@
 """Monitors in processes of their own, so that many live streams use every core.
 
-A monitor's work is Python and numpy in small pieces (in-process, about 1.2 ms
-a call plus 5 µs a sample, ``bench/bench_streams.py``), and one process runs
-Python on one core at a time: 100 streams at 1 kHz need more than one core.
+A monitor's work is Python and numpy in small pieces (in-process, about 1.3 ms
+a call plus 5 µs a sample), and one process runs Python on one core at a
+time: 100 streams at 1 kHz need more than one core.
 :class:`MonitorHosts` places each new monitor: while fewer than
 ``in_server`` streams run, in the server process (the usual few streams pay
 no round trip and no process); beyond, in one of ``processes`` host processes
