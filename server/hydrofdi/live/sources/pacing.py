@@ -9,10 +9,13 @@ monitor keeps running across the seam.
 from __future__ import annotations
 
 import asyncio
+import inspect
 import time
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from hydrofdi.monitor.monitor import Monitor
 
 if TYPE_CHECKING:
     from hydrofdi.live.stream import Stream
@@ -21,6 +24,10 @@ TICK_S = 0.04  # 25 frames a second
 MAX_TICK_S = 0.25
 STREAMS_AT_BASE_TICK = 10
 MAX_CATCH_UP_S = 1.0  # at most this much stream time per tick when behind
+
+_DEFAULTS = inspect.signature(Monitor).parameters
+# A stream's start-up skip and its calibration window after it, s: what it learns "healthy" from.
+CALIBRATION_SPAN_S = _DEFAULTS["startup_s"].default + _DEFAULTS["calibration_s"].default
 
 _playing = 0  # players feeding a stream now, in this process
 
@@ -39,6 +46,17 @@ def tick_s(playing: int) -> float:
     (0.04, 0.12, 0.25)
     """
     return round(min(MAX_TICK_S, TICK_S * max(1.0, playing / STREAMS_AT_BASE_TICK)), 6)
+
+
+def loop_note(what: str, loop_s: float) -> str:
+    """The banner's line for a stream that calibrates on its own start when ``what`` (a
+    recording, a scenario) loops every ``loop_s``, no longer than :data:`CALIBRATION_SPAN_S`
+    ("" for a longer loop): the calibration then sees the whole loop."""
+    if loop_s > CALIBRATION_SPAN_S:
+        return ""
+    return (f"{what} loops every {loop_s:g} s, not longer than the {CALIBRATION_SPAN_S:g} s this stream "
+            "calibrates on: the calibration saw the whole loop, so whatever it holds (a fault too) "
+            "counts as healthy")
 
 
 def loop_period_s(t: np.ndarray, sample_rate_hz: float) -> float:

@@ -2,6 +2,9 @@
 
 The file is opened (scanned) and decoded batch by batch in a thread, so a
 large recording is never held in memory and never blocks the event loop.
+A looped recording that turns out, once a pass is over, not longer than the
+span a stream calibrates on says so on the banner (``pacing.loop_note``):
+the calibration saw all of it, a fault in it too, as healthy.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import TYPE_CHECKING
 from hydrofdi.io import Recording, open_recording
 from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.live.sources.base import SourceContext, SourceInfo
-from hydrofdi.live.sources.pacing import Player
+from hydrofdi.live.sources.pacing import Player, loop_note
 from hydrofdi.observe.observer import plant_initial_estimate
 
 if TYPE_CHECKING:
@@ -63,4 +66,7 @@ class ReplaySource:
                     await player.play(batch)
             if not self.loop or first is None:
                 return
-            await player.loop_done(float(last - first) + 1.0 / rate)
+            period = float(last - first) + 1.0 / rate
+            if not stream.calibration_note:  # known once a pass is over
+                stream.calibration_note = loop_note(f"recording {Path(self.path).name}", period)
+            await player.loop_done(period)

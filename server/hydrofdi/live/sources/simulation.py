@@ -18,29 +18,25 @@ same command, start, noise and seed without its faults (the run itself when
 it has none), instead of on its own first seconds, which for a 2 s scenario
 looping its fault from 0.15 s would learn the fault as healthy. The twin is
 one loop long, shorter than the stream's own calibration window, and the
-banner says so (``SourceInfo.calibration_note``).
+banner says so (``SourceInfo.calibration_note``). Any other scenario whose
+loop is not longer than that window says so too: its calibration sees the
+whole loop (``pacing.loop_note``).
 """
 
 from __future__ import annotations
 
 import asyncio
 import dataclasses
-import inspect
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hydrofdi.live.sources.base import SourceContext, SourceInfo
-from hydrofdi.live.sources.pacing import Player, loop_period_s
+from hydrofdi.live.sources.pacing import CALIBRATION_SPAN_S, Player, loop_note, loop_period_s
 from hydrofdi.model.scenarios import Scenario, load_scenario
 from hydrofdi.model.simulate import simulate
-from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.observe.observer import plant_initial_estimate
-
-_DEFAULTS = inspect.signature(Monitor).parameters
-STARTUP_S = _DEFAULTS["startup_s"].default  # a stream's start-up skip and calibration window, s
-CALIBRATION_S = _DEFAULTS["calibration_s"].default
 
 if TYPE_CHECKING:
     from hydrofdi.config import StreamSpec
@@ -101,12 +97,15 @@ class SimulationSource:
         self._scenario = scenario
         start = plant_initial_estimate(scenario.params) if scenario.observer_start == "plant" else None
         if not scenario.figure:
-            return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start)
+            note = loop_note(f"scenario {scenario.name}", loop_period_s(self._first[scenario.name].samples["t"],
+                                                                         scenario.params.sample_rate_hz))
+            return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start,
+                              calibration_note=note)
         if scenario.name not in self._twins:
             twin = healthy_twin(scenario)
             self._twins[scenario.name] = self._first[scenario.name] if twin == scenario \
                 else await asyncio.to_thread(_simulate, twin)
-        note = twin_note(scenario, STARTUP_S + CALIBRATION_S)
+        note = twin_note(scenario, CALIBRATION_SPAN_S)
         return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start,
                           healthy=self._twins[scenario.name].samples, calibration_note=note)
 
