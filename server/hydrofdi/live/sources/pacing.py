@@ -3,7 +3,8 @@
 A :class:`Player` hands a stream the samples that are due (``speed`` × real
 time) once a frame tick (:data:`TICK_S`). Looping shifts ``t`` by the loop's
 length each pass (:attr:`Player.offset_s`), so ``t`` keeps increasing and the
-monitor keeps running across the seam.
+monitor keeps running across the seam. A loop no longer than what a stream
+calibrates on has a line for the banner (:func:`loop_note`).
 """
 
 from __future__ import annotations
