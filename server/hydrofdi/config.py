@@ -87,6 +87,12 @@ DEFAULT_MQTT_TOPICS = ("hydrofdi/rigs/+/samples",)
 DEFAULT_FOXGLOVE_PORT = 8765
 
 
+def auto_monitor_processes() -> int:
+    """One monitor process per core, none on a single core (it would only add round trips)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores if cores > 1 else 0
+
+
 @dataclass(frozen=True)
 class StreamSpec:
     """One live stream to start: ``kind`` (sim, replay, replay-once), ``target``
@@ -154,7 +160,7 @@ class Settings:
     mqtt_topics: tuple[str, ...] = DEFAULT_MQTT_TOPICS
     foxglove_port: int = DEFAULT_FOXGLOVE_PORT  # 0: no Foxglove server
     foxglove_host: str = "127.0.0.1"
-    monitor_processes: int = field(default_factory=lambda: auto_monitor_processes())
+    monitor_processes: int = field(default_factory=auto_monitor_processes)
     streams_in_server: int = 8
 
     @classmethod
@@ -267,12 +273,6 @@ def _port(name: str, value: object) -> int:
     if isinstance(value, bool) or not 0 <= port <= 65535:
         raise ParameterError(f"HYDROFDI_{name.upper()}", value, "a port number 1-65535, or 0 for off")
     return port
-
-
-def auto_monitor_processes() -> int:
-    """One monitor process per core, none on a single core (it would only add round trips)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return cores if cores > 1 else 0
 
 
 def _processes(value: object) -> int:

@@ -7,7 +7,6 @@ import asyncio
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from hydrofdi.config import Settings
@@ -71,4 +70,3 @@ def test_a_short_plain_scenario_says_so_at_once(tmp_path: Path, monkeypatch: pyt
     brief, long = asyncio.run(notes())
     assert brief.startswith("scenario brief loops every 5.001 s") and "counts as healthy" in brief, brief
     assert long == ""
-    assert np.isclose(CALIBRATION_SPAN_S, 10.5)

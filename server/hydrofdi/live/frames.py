@@ -50,7 +50,8 @@ def frame_body(frame: Frame) -> bytes:
 
 
 def _as_list(value: object) -> list:
-    """What orjson cannot write from memory as it is (an array that is a strided view): a list."""
+    """What orjson cannot write from memory as it is (a strided array in an event; the
+    columns are made contiguous in :func:`encode`): a list."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"a frame holds a {type(value).__name__}, which has no JSON form")

@@ -146,24 +146,26 @@ class Intake:
     def accept(self, batch: dict) -> tuple[dict[str, np.ndarray], dict[str, int]]:
         """The kept samples of ``batch`` and the drop counts (:func:`clean`), counted here."""
         arrays, n = as_arrays(batch)
-        if self.channels is None and n and has_required_fields(arrays):
-            self.channels = tuple(k for k in FIELDS if k in arrays)
+        if n:
+            self._fix_channels(arrays)
         kept, counts = clean(arrays, n, self.last_t_s, self.channels, self.limits)
         for key, value in counts.items():
             self.dropped[key] += value
-        if len(kept.get("t", ())):
-            self.last_t_s = float(kept["t"][-1])
-            self.accepted += len(kept["t"])
+        self.take_kept(kept)
         return kept, counts
 
     def take_kept(self, kept: dict[str, np.ndarray]) -> None:
-        """Count samples that another intake of this stream kept (a monitor in another
-        process: the server validated them) as :meth:`accept` would have, without the checks."""
-        if self.channels is None and has_required_fields(kept):
-            self.channels = tuple(k for k in FIELDS if k in kept)
-        if len(kept.get("t", ())):
-            self.last_t_s = float(kept["t"][-1])
-            self.accepted += len(kept["t"])
+        """Count kept samples: those :meth:`accept` kept, or those another intake of this
+        stream kept (a monitor in another process: the server validated them), unchecked."""
+        if not len(kept.get("t", ())):
+            return
+        self._fix_channels(kept)
+        self.last_t_s = float(kept["t"][-1])
+        self.accepted += len(kept["t"])
+
+    def _fix_channels(self, arrays: dict[str, np.ndarray]) -> None:
+        if self.channels is None and has_required_fields(arrays):
+            self.channels = tuple(k for k in FIELDS if k in arrays)
 
     def summary(self) -> dict:
         """``last_t_s`` (None before any sample), ``samples`` accepted and ``dropped``, as the state has them."""

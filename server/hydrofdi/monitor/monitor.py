@@ -199,19 +199,20 @@ class Monitor:
         (a live ingest acknowledges at once and processes once a frame tick). The
         first batch with every required field fixes the stream's fields.
         """
-        had_channels = self.channels is not None
-        kept, counts = self.intake.accept(batch)
-        if not had_channels and self.channels is not None:
-            self._start_stream()
-        return kept, counts
+        return self._through_intake(self.intake.accept, batch)
 
     def accept_kept(self, kept: dict[str, np.ndarray]) -> None:
         """Take samples that another intake of this stream validated (the server's, for a
         monitor in another process) as :meth:`accept` would have; then :meth:`process_accepted`."""
+        self._through_intake(self.intake.take_kept, kept)
+
+    def _through_intake(self, take: Callable, samples: dict):
+        """``take(samples)``; the stream starts (observer, diagnoser) when that fixes its fields."""
         had_channels = self.channels is not None
-        self.intake.take_kept(kept)
+        out = take(samples)
         if not had_channels and self.channels is not None:
             self._start_stream()
+        return out
 
     def process_accepted(self, kept: dict[str, np.ndarray], counts: dict[str, int] | None = None) -> Frame:
         """Residuals and detection for samples that :meth:`accept` kept."""
