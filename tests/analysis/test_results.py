@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from collections import defaultdict
 
@@ -65,6 +66,87 @@ def test_results_keep_the_source_log_times_and_include_the_input(wall_clock_reco
     assert len(detections) == len(analysis.result["detections"]) >= 1
     assert all(log == log_of_t[m["t"]] for log, m in detections)
     assert detections[0][0] >= WALL_CLOCK_NS + 12 * 10**9  # in December 2025, not January 1970
+
+
+@pytest.fixture(scope="module")
+def clean_recording(wall_clock_recording):
+    """The same run before two samples were spoilt: every sample reads, with its ground truth."""
+    return wall_clock_recording.parent / "plain.mcap"
+
+
+def _raw(path) -> dict[str, list[tuple[int, int, int, bytes]]]:
+    """Every message by topic as (log time, publish time, sequence, bytes), CRCs checked."""
+    out = defaultdict(list)
+    with open(path, "rb") as handle:
+        reader = make_reader(handle, validate_crcs=True)
+        for _, channel, message in reader.iter_messages(log_time_order=True):
+            out[channel.topic].append((message.log_time, message.publish_time, message.sequence,
+                                       bytes(message.data)))
+        counts = reader.get_summary().statistics.channel_message_counts
+        channels = reader.get_summary().channels
+    assert {channels[c].topic: n for c, n in counts.items()} == {t: len(m) for t, m in out.items()}
+    return out
+
+
+def test_a_clean_recording_has_its_chunks_copied_as_they_are(clean_recording, tmp_path):
+    """Samples that are exactly the file's own messages go into the results file as the
+    file's chunks (issue 13 goal 2): the same bytes, sequence numbers and log times, its
+    /rig/fault too, in a file whose summary and CRCs are sound and which analyses the same."""
+    analysis = analyze_file(str(clean_recording), keep_traces=True)
+    assert analysis.source_chunks is not None
+    out = tmp_path / "results.mcap"
+    write_results_mcap(analysis, out)
+    source, results = _raw(clean_recording), _raw(out)
+    assert results["/rig/sample"] == source["/rig/sample"]
+    assert results["/rig/fault"] == source["/rig/fault"] and len(source["/rig/fault"]) == 1
+    assert set(results) == {"/rig/sample", "/rig/fault", "/fdi/observer", "/fdi/residual",
+                            "/fdi/thesis_sprt", "/fdi/detector", "/fdi/detection"}
+    assert len(results["/fdi/residual"]) == analysis.result["samples"]
+    again = analyze_file(str(out)).result
+    assert again["samples"] == analysis.result["samples"]
+    assert [d["t_s"] for d in again["detections"]] == [d["t_s"] for d in analysis.result["detections"]]
+
+
+def test_copied_and_encoded_inputs_hold_the_same_samples(clean_recording, tmp_path):
+    """The two ways of carrying the input give the same /rig/sample messages and results."""
+    analysis = analyze_file(str(clean_recording), keep_traces=True)
+    copied, encoded = tmp_path / "copied.mcap", tmp_path / "encoded.mcap"
+    write_results_mcap(analysis, copied)
+    write_results_mcap(dataclasses.replace(analysis, source_chunks=None), encoded)
+    a, b = _messages(copied), _messages(encoded)
+    assert a["/rig/sample"] == b["/rig/sample"] and len(a["/rig/sample"]) == 16001
+    assert all(a[t] == b[t] for t in b if t.startswith("/fdi/"))
+    assert "/rig/fault" not in b  # only the copy brings the ground truth along
+
+
+def test_samples_the_reader_dropped_are_not_copied(wall_clock_recording):
+    """Two NaN samples dropped: the file's chunks are not the samples read, so they are
+    encoded again (the first test in this file checks what that writes)."""
+    assert analyze_file(str(wall_clock_recording), keep_traces=True).source_chunks is None
+
+
+def test_a_file_with_messages_outside_chunks_is_not_copied(tmp_path, clean_recording):
+    """Messages outside chunks (some writers do that) leave nothing whole to copy."""
+    from mcap.writer import Writer
+
+    samples = open_recording(clean_recording).read_all()
+    path = tmp_path / "unchunked.mcap"
+    with open(path, "wb") as handle:
+        writer = Writer(handle, use_chunking=False)
+        writer.start()
+        writer.add_metadata("hydrofdi.rig", {"preset": "thesis-sim", "sample_rate_hz": "1000"})
+        schema = writer.register_schema("hydrofdi.RigSample", "jsonschema", b"{}")
+        channel = writer.register_channel("/rig/sample", "json", schema)
+        for i in range(len(samples["t"])):
+            message = {k: float(samples[k][i]) for k in samples}
+            writer.add_message(channel, int(message["t"] * 1e9), json.dumps(message).encode(),
+                               int(message["t"] * 1e9))
+        writer.finish()
+    analysis = analyze_file(str(path), keep_traces=True)
+    assert analysis.source_chunks is None and analysis.result["samples"] == 16001
+    out = tmp_path / "results.mcap"
+    write_results_mcap(analysis, out)
+    assert len(_raw(out)["/rig/sample"]) == 16001
 
 
 def test_results_file_is_itself_a_recording_that_analyses_the_same(wall_clock_recording, tmp_path):

@@ -153,3 +153,23 @@ def test_a_time_beyond_what_mcap_holds_is_a_sample_error(tmp_path, meta, t_bad, 
             writer.write_rows(channel, {"t": np.array([0.0, t_bad]), "a": np.zeros(2)})
         writer.write_sample({"t": 9.2e9, "u": 0.0, "x": 0.0})  # the year 2261 still fits
     assert open_recording(tmp_path / "one.mcap").read_all()["t"].tolist() == [9.2e9]
+
+
+def test_copied_chunks_need_their_channels_adopted_under_free_ids(tmp_path, samples, meta):
+    source_path = tmp_path / "source.mcap"
+    write_recording(source_path, samples, meta)
+    recording = open_recording(source_path)
+    logs = np.concatenate([b["log_time_ns"] for b in recording.iter_batches(1000, log_times=True)])
+    source = recording.own_chunks(logs)
+    assert source is not None and [c.topic for c in source.channels] == ["/rig/sample"]
+    assert recording.own_chunks(logs[1:]) is None  # not the samples read
+    chunk = source.chunks[0]
+    with open(source_path, "rb") as f:
+        record, indexes = chunk.read(f)
+    with RecordingWriter(tmp_path / "out.mcap", meta) as writer:
+        with pytest.raises(ParameterError, match="adopt_channel"):
+            writer.copy_chunk(chunk, record, indexes)
+        taken = writer.add_topic("/fdi/x", "x", {"type": "object"})
+        assert taken == source.channels[0].id  # the id is now in use
+        with pytest.raises(ParameterError, match="channel id and topic not yet in the file"):
+            writer.adopt_channel(source.channels[0], None)

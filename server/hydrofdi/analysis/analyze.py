@@ -18,6 +18,7 @@ import numpy as np
 
 from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import METADATA_NAME, open_recording
+from hydrofdi.io.chunk_copy import SourceChunks
 from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.analysis.priors import prior_samples
 from hydrofdi.analysis.results import with_log_times
@@ -40,6 +41,9 @@ class Analysis:
     result: dict
     traces: dict[str, np.ndarray] = field(default_factory=dict)
     inputs: dict[str, np.ndarray] = field(default_factory=dict)
+    #: the recording's chunks, if they hold exactly ``inputs`` (``io/chunk_copy.py``): the
+    #: results file copies them instead of encoding the inputs again
+    source_chunks: SourceChunks | None = None
 
 
 def analyze_file(path: str, *, preset: str | None = None, detector: str | None = None,
@@ -85,9 +89,10 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     result = json_safe(_summary(monitor, frames, params, recording, warnings))
     traces = concatenate(frames) if keep_traces else {}
     samples = with_log_times(traces, inputs) if keep_traces else {}
+    chunks = recording.own_chunks(samples["log_time_ns"]) if "log_time_ns" in samples else None
     if progress:
         progress(1.0)
-    return Analysis(result, traces, samples)
+    return Analysis(result, traces, samples, chunks)
 
 
 def _calibrate(monitor: Monitor, path: str, recording, first: dict | None,

@@ -6,7 +6,9 @@ time of the sample it was computed from, and the input samples are in it as
 results of one file aligned, at the time the recording was made. Topics
 (JSON, one JSON Schema each from :mod:`hydrofdi.monitor.topics`):
 
-``/rig/sample``       the samples as read (rig-data.md), the input of the analysis
+``/rig/sample``       the samples as read (rig-data.md), the input of the analysis:
+                      the recording's own chunks, copied as they are (with its
+                      ``/rig/fault``), when the samples read are exactly its messages
 ``/fdi/observer``     ``{t, v, p_a, p_b, x_sp}`` observed state (s, m/s, Pa, Pa, m)
 ``/fdi/residual``     ``{t, v, p_a, p_b, p_s, xv}`` residuals, measured − observed
                       (m/s, Pa, Pa, Pa, m; only the channels the recording had)
@@ -17,19 +19,22 @@ results of one file aligned, at the time the recording was made. Topics
                       message per detected fault episode
 
 The CSV has one row per sample with the same quantities as columns. Both are
-written in blocks of samples, one encode per block and topic, not per message.
+written in blocks of samples, one encode per block and topic, not per message
+(``io/rows.py``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
-import orjson
 
 from hydrofdi.io import FIELDS, RecordingWriter
+from hydrofdi.io.chunk_copy import SourceChunks
+from hydrofdi.io.rows import csv_lines
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
 
@@ -77,22 +82,31 @@ def _start_time_ns(traces: dict[str, np.ndarray]) -> int:
 
 def write_results_mcap(analysis, path: str | Path) -> None:
     """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``): its input samples
-    on ``/rig/sample`` and its results on the /fdi topics, in the source's time base."""
+    on ``/rig/sample`` and its results on the /fdi topics, in the source's time base.
+
+    When the inputs are exactly the recording's own messages (``analysis.source_chunks``),
+    its chunks are copied as they are (``io/chunk_copy.py``), with its ``/rig/fault``;
+    otherwise the samples as read are encoded again."""
     result, traces, inputs = analysis.result, analysis.traces, getattr(analysis, "inputs", {}) or {}
     meta = {"preset": result["preset"], "sample_rate_hz": f"{result['sample_rate_hz']:g}",
             "generator": "hydrofdi analyze", "source": str(result.get("file", "")),
             "detector": result["detector"]["name"]}
     topics = _topics(traces) if traces else {}
     logs = traces.get("log_time_ns") if traces else None
-    fields = [f for f in FIELDS if f in inputs] if logs is not None else []
-    with RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces),
-                         fields=fields or None, compress_ahead=2) as writer:
+    source = getattr(analysis, "source_chunks", None) if logs is not None else None
+    fields = [f for f in FIELDS if f in inputs] if logs is not None and not source else []
+    with contextlib.ExitStack() as stack:
+        writer = stack.enter_context(RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces),
+                                                     fields=fields or None, compress_ahead=2))
+        copier = _ChunkCopier(writer, source, stack) if source else None
         ids = {topic: writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(cols)))
                for topic, cols in topics.items()}
         n, done = len(traces.get("t", ())), 0
         for lo in range(0, n, _SLICE):
             hi = min(lo + _SLICE, n)
-            if fields:  # the inputs up to this block's last result, then the block's results
+            if copier:  # the source's chunks that start before this block's last result
+                copier.copy_until(int(logs[hi - 1]) if hi < n else None)
+            elif fields:  # the inputs up to this block's last result, then the block's results
                 upto = len(inputs["t"]) if hi == n else int(np.searchsorted(
                     inputs["log_time_ns"], logs[hi - 1], side="right"))
                 writer.write_batch({f: inputs[f][done:upto] for f in fields},
@@ -102,6 +116,23 @@ def write_results_mcap(analysis, path: str | Path) -> None:
                 writer.write_rows(ids[topic], {k: v[lo:hi] for k, v in cols.items()},
                                   log_time_ns=None if logs is None else logs[lo:hi])
         _write_detections(writer, result, traces)
+
+
+class _ChunkCopier:
+    """Copies the source's chunks into ``writer`` in time order, interleaved with the results."""
+
+    def __init__(self, writer: RecordingWriter, source: SourceChunks, stack: contextlib.ExitStack):
+        for channel in source.channels:
+            writer.adopt_channel(channel, source.schemas.get(channel.schema_id))
+        self.writer, self.chunks, self.next = writer, source.chunks, 0
+        self.file = stack.enter_context(open(source.path, "rb"))
+
+    def copy_until(self, log_ns: int | None) -> None:
+        """Copy the chunks that start at or before ``log_ns`` (all that are left: None)."""
+        while self.next < len(self.chunks) and (log_ns is None or self.chunks[self.next].start_ns <= log_ns):
+            chunk = self.chunks[self.next]
+            self.writer.copy_chunk(chunk, *chunk.read(self.file))
+            self.next += 1
 
 
 def _write_detections(writer: RecordingWriter, result: dict, traces: dict[str, np.ndarray]) -> None:
@@ -164,11 +195,5 @@ def _write_csv(analysis, handle) -> None:
     handle.write(",".join(columns).encode() + b"\r\n")
     n = len(traces.get("t", ()))
     for lo in range(0, n, _CSV_SLICE):
-        block = np.column_stack([np.asarray(traces[c][lo:lo + _CSV_SLICE], np.float64)
-                                 for c in numeric])
-        text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
-        lines = text.replace(b"null", b"nan").split(b"],[")
-        if "state" in columns:
-            states = [s.encode() for s in traces["state"][lo:lo + _CSV_SLICE]]
-            lines = [line + b"," + state for line, state in zip(lines, states)]
-        handle.write(b"\r\n".join(lines) + b"\r\n")
+        labels = traces["state"][lo:lo + _CSV_SLICE] if "state" in columns else None
+        handle.write(csv_lines([traces[c][lo:lo + _CSV_SLICE] for c in numeric], labels))

@@ -4,7 +4,8 @@ Writing lives in ``writer.py``, reading in ``reader.py`` (policies for damaged
 files and bad samples are documented there), the binary format in
 ``records.py``, bulk JSON decoding in ``decode.py``, channel maps and
 multi-topic alignment in ``channels.py`` and ``plan.py``, recovery of files
-whose writer never finished in ``recover.py``.
+whose writer never finished in ``recover.py``, copying a recording's chunks into
+a results file in ``chunk_copy.py``.
 """
 
 from hydrofdi.io.channels import (

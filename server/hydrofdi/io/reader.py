@@ -31,6 +31,7 @@ Policies (rig-data.md):
 from __future__ import annotations
 
 import os
+import struct
 import threading
 from collections import deque
 from collections.abc import Iterator, Mapping
@@ -40,7 +41,8 @@ import numpy as np
 
 from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import plan as planning
-from hydrofdi.io.channels import FAULT_TOPIC, Aligner
+from hydrofdi.io.channels import FAULT_TOPIC, SAMPLE_TOPIC, Aligner
+from hydrofdi.io.chunk_copy import SourceChunks, copyable_chunks
 from hydrofdi.io.decode import PayloadError, column, decode_objects, decode_one
 from hydrofdi.io.fastjson import flat_columns
 from hydrofdi.io.scan import Block, NotMcap, NotRegularFile, Scan, open_regular, prepare, scan, walk
@@ -126,6 +128,22 @@ class Recording:
             yield _concat(pending)
         self.bytes_read = self.file_size
         self._finish_warnings()
+
+    def own_chunks(self, log_time_ns: np.ndarray) -> SourceChunks | None:
+        """The file's chunks, to copy into a results file as they are, if the samples
+        read (``log_time_ns``: each one's log time, from ``iter_batches(log_times=True)``)
+        are exactly its ``/rig/sample`` messages, fields under their own names; else None.
+        See ``chunk_copy.py``."""
+        plan = self._plan
+        plain = (plan is not None and plan.primary == SAMPLE_TOPIC and len(plan.topics) == 1
+                 and not plan.t_from_log
+                 and all(path == (name,) for name, path in plan.fields_of(plan.primary)))
+        if not plain:
+            return None
+        try:
+            return copyable_chunks(self.path, self._scan, log_time_ns)
+        except (OSError, NotRegularFile, ValueError, struct.error):
+            return None  # the file changed or went: encode the samples instead
 
     def read_all(self) -> dict[str, np.ndarray]:
         """Every sample as parallel float64 arrays (see :meth:`iter_batches`)."""

@@ -67,8 +67,11 @@ def metadata(name: str, data: Mapping[str, str]) -> bytes:
     return record(METADATA, pack_str(name) + pack_map(data))
 
 
-def chunk(start_ns: int, end_ns: int, content: bytes, compressed: bytes, compression: str) -> bytes:
-    fixed = struct.pack("<QQQI", start_ns, end_ns, len(content), zlib.crc32(content))
+def chunk(start_ns: int, end_ns: int, content: bytes, compressed: bytes, compression: str,
+          crc: int | None = None) -> bytes:
+    """``crc``: ``zlib.crc32(content)`` if already known (computed here otherwise)."""
+    crc = zlib.crc32(content) if crc is None else crc
+    fixed = struct.pack("<QQQI", start_ns, end_ns, len(content), crc)
     return record(CHUNK, fixed + pack_str(compression) + _U64.pack(len(compressed)) + compressed)
 
 

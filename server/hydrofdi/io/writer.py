@@ -33,6 +33,7 @@ import orjson
 
 from hydrofdi.errors import ParameterError, RecordingError, SampleError
 from hydrofdi.io import records as rec
+from hydrofdi.io.chunk_copy import SourceChunk
 from hydrofdi.io.rows import message_records
 from hydrofdi.io.channels import (
     FAULT_JSON_SCHEMA,
@@ -89,6 +90,7 @@ class RecordingWriter:
                                  "check that the folder exists and is writable") from None
         self._offset = self._crc = 0
         self._schemas: list[bytes] = []
+        self._schema_ids: set[int] = set()
         self._channels: list[bytes] = []
         self._topics: list[str] = []
         self._counts: dict[int, int] = {}
@@ -112,15 +114,51 @@ class RecordingWriter:
         """Register a JSON topic (e.g. ``/fdi/residual``); returns its channel id."""
         if topic in self._topics:
             raise ParameterError("topic", topic, f"a topic not yet in the file ({self._topics})")
-        self._topics.append(topic)
-        schema_id = len(self._schemas) + 1
-        self._schemas.append(rec.schema(schema_id, schema_name, "jsonschema",
-                                        orjson.dumps(json_schema)))
-        channel_id = len(self._channels) + 1
-        self._channels.append(rec.channel(channel_id, schema_id, topic, "json"))
-        self._write(self._schemas[-1] + self._channels[-1])
-        self._counts[channel_id] = 0
+        channel_id = max(self._counts, default=0) + 1
+        schema_id = max(self._schema_ids, default=0) + 1
+        self._declare(channel_id, topic, "json", schema_id, schema_name, "jsonschema",
+                      orjson.dumps(json_schema))
         return channel_id
+
+    def adopt_channel(self, channel: rec.ChannelInfo, schema: rec.SchemaInfo | None) -> None:
+        """Declare a channel of another MCAP file under its own id (and its schema under
+        its own id), so that file's chunks can be copied in (:meth:`copy_chunk`)."""
+        if channel.id in self._counts or channel.topic in self._topics:
+            raise ParameterError("channel", channel.topic, "a channel id and topic not yet in the file")
+        schema_id = schema.id if schema is not None else 0
+        if schema is not None and schema_id in self._schema_ids:
+            raise ParameterError("schema", schema.name, "a schema id not yet in the file")
+        self._declare(channel.id, channel.topic, channel.encoding, schema_id,
+                      schema.name if schema else "", schema.encoding if schema else "",
+                      schema.data if schema else b"")
+
+    def _declare(self, channel_id: int, topic: str, message_encoding: str, schema_id: int,
+                 schema_name: str, schema_encoding: str, schema_data: bytes) -> None:
+        self._topics.append(topic)
+        records = b""
+        if schema_id:
+            self._schema_ids.add(schema_id)
+            self._schemas.append(rec.schema(schema_id, schema_name, schema_encoding, schema_data))
+            records = self._schemas[-1]
+        self._channels.append(rec.channel(channel_id, schema_id, topic, message_encoding))
+        self._write(records + self._channels[-1])
+        self._counts[channel_id] = 0
+
+    def copy_chunk(self, chunk: SourceChunk, record: bytes, indexes: bytes) -> None:
+        """Add a Chunk record of another file as it is, with its Message Index records
+        (``chunk_copy.py``); its channels must have been adopted. It goes into the file
+        after the chunks already finished, without waiting for their compression."""
+        unknown = set(chunk.counts) - set(self._counts)
+        if unknown:
+            raise ParameterError("chunk", sorted(unknown), "channels adopted with adopt_channel")
+        self._pending.append((None, chunk, record, indexes))
+        while len(self._pending) > self._compress_ahead:
+            self._write_pending()
+        for cid, n in chunk.counts.items():
+            self._counts[cid] += n
+        if chunk.counts:
+            self._span[:] = ([min(self._span[0], chunk.start_ns), max(self._span[1], chunk.end_ns)]
+                             if self._span else [chunk.start_ns, chunk.end_ns])
 
     def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object],
                       log_time_ns: int | None = None) -> None:
@@ -248,23 +286,23 @@ class RecordingWriter:
     def _new_chunk(self) -> None:
         self._parts: list[bytes | memoryview] = []
         self._size = 0
-        self._index: dict[int, tuple[list[int], list[int]]] = {}
+        # per channel: its messages' (log times, offsets) in this chunk, in pieces
+        self._index: dict[int, list[tuple[np.ndarray | list[int], np.ndarray | list[int]]]] = {}
         self._chunk_span: list[int] = []
 
-    def _note(self, channel_id: int, logs: list[int], offsets: list[int]) -> None:
-        times, offs = self._index.setdefault(channel_id, ([], []))
-        times.extend(logs)
-        offs.extend(offsets)
+    def _note(self, channel_id: int, logs: np.ndarray | list[int], offsets: np.ndarray | list[int],
+              first_ns: int, last_ns: int) -> None:
+        """Index messages of this chunk; ``first_ns``/``last_ns``: their earliest/latest log time."""
+        self._index.setdefault(channel_id, []).append((logs, offsets))
         self._counts[channel_id] += len(logs)
-        lo, hi = min(logs), max(logs)
         for span in (self._chunk_span, self._span):
-            span[:] = [min(span[0], lo), max(span[1], hi)] if span else [lo, hi]
-        self._last_log = logs[-1]
+            span[:] = [min(span[0], first_ns), max(span[1], last_ns)] if span else [first_ns, last_ns]
+        self._last_log = int(logs[-1])
 
     def _add_one(self, channel_id: int, log_ns: int, payload: bytes) -> None:
         seq = self._counts[channel_id] & 0xFFFFFFFF
         head = rec.MESSAGE_HEAD.pack(rec.MESSAGE, 22 + len(payload), channel_id, seq, log_ns, log_ns)
-        self._note(channel_id, [log_ns], [self._size])
+        self._note(channel_id, [log_ns], [self._size], log_ns, log_ns)
         self._parts += (head, payload)
         self._size += len(head) + len(payload)
         if self._size >= self.chunk_size:
@@ -287,8 +325,9 @@ class RecordingWriter:
             base = int(ends[lo - 1]) if lo else 0
             hi = int(np.searchsorted(ends, base + self.chunk_size - self._size, side="left")) + 1
             hi = min(hi, n)
-            starts = (self._size + ends[lo:hi] - size[lo:hi] - base).tolist()
-            self._note(channel_id, log[lo:hi].tolist(), starts)
+            starts = self._size + ends[lo:hi] - size[lo:hi] - base
+            logs = log[lo:hi]
+            self._note(channel_id, logs, starts, int(logs.min()), int(logs.max()))
             self._parts.append(records[base:int(ends[hi - 1])])
             self._size += int(ends[hi - 1] - base)
             if self._size >= self.chunk_size:
@@ -319,27 +358,43 @@ class RecordingWriter:
             return
         content = b"".join(self._parts)
         if self._pool is None:
-            self._write_chunk(content, rec.compress(content, self.compression), self._chunk_span, self._index)
-        else:  # compress on the background thread (zstd releases the GIL) while rows are encoded
-            future = self._pool.submit(rec.compress, content, self.compression)
+            self._write_chunk(content, _packed(content, self.compression), self._chunk_span, self._index)
+        else:  # compress and check-sum on the background thread (both release the GIL)
+            future = self._pool.submit(_packed, content, self.compression)
             self._pending.append((future, content, self._chunk_span, self._index))
             while len(self._pending) > self._compress_ahead:
                 self._write_pending()
         self._new_chunk()
 
     def _write_pending(self) -> None:
-        future, content, span, index = self._pending.popleft()
-        self._write_chunk(content, future.result(), span, index)
+        future, *rest = self._pending.popleft()
+        if future is None:
+            self._write_copied(*rest)
+        else:
+            content, span, index = rest
+            self._write_chunk(content, future.result(), span, index)
 
-    def _write_chunk(self, content: bytes, compressed: bytes, span: list[int],
-                     index: dict[int, tuple[list[int], list[int]]]) -> None:
+    def _write_copied(self, chunk: SourceChunk, record: bytes, indexes: bytes) -> None:
+        chunk_offset = self._offset
+        self._write(record)
+        index_offsets = {cid: self._offset + at for cid, at in sorted(chunk.index_at.items())}
+        self._write(indexes)
+        self._chunk_indexes.append(rec.chunk_index(
+            chunk.start_ns, chunk.end_ns, chunk_offset, len(record), index_offsets, len(indexes),
+            chunk.compression, chunk.compressed_size, chunk.uncompressed_size))
+        self._file.flush()
+
+    def _write_chunk(self, content: bytes, packed: tuple[bytes, int], span: list[int],
+                     index: dict[int, list[tuple[np.ndarray | list[int], np.ndarray | list[int]]]]) -> None:
         start, end = span
         chunk_offset = self._offset
-        record = rec.chunk(start, end, content, compressed, self.compression)
+        compressed, crc = packed
+        record = rec.chunk(start, end, content, compressed, self.compression, crc=crc)
         self._write(record)
         index_offsets, index_start = {}, self._offset
-        for cid, (times, offsets) in sorted(index.items()):
-            pairs = np.column_stack([np.array(times, np.int64), np.array(offsets, np.int64)])
+        for cid, pieces in sorted(index.items()):
+            pairs = np.column_stack([np.concatenate([np.asarray(t, np.int64) for t, _ in pieces]),
+                                     np.concatenate([np.asarray(o, np.int64) for _, o in pieces])])
             index_offsets[cid] = self._offset
             self._write(rec.message_index(cid, pairs.astype("<u8").tobytes()))
         self._chunk_indexes.append(rec.chunk_index(
@@ -355,6 +410,11 @@ class RecordingWriter:
             (rec.SCHEMA, self._schemas), (rec.CHANNEL, self._channels),
             (rec.STATISTICS, [stats]), (rec.CHUNK_INDEX, self._chunk_indexes),
             (rec.METADATA_INDEX, [self._metadata_index])]))
+
+
+def _packed(content: bytes, compression: str) -> tuple[bytes, int]:
+    """(compressed chunk, CRC-32 of its content)."""
+    return rec.compress(content, compression), zlib.crc32(content)
 
 
 def _checked_log_times(log_time_ns: np.ndarray | None, n: int) -> np.ndarray | None:
