@@ -245,7 +245,7 @@ export class RecordedView {
       const tr = document.createElement("tr");
       const cells = [String(i + 1), fmtT(d.t_s), fmtInt(d.sample), channelName(d.channel),
         // A `balances` detection carries the velocity residual (monitor/fault_state.py).
-        withUnit(fmtNum(d.residual), this.residualUnits[d.channel] ?? (d.channel === "balances" ? this.residualUnits.v : undefined)),
+        withUnit(fmtNum(d.residual), this.residualUnits[d.channel] ?? (["balances", "thesis-sprt"].includes(d.channel) ? this.residualUnits.v : undefined)),
         fmtNum(d.statistic), fmtNum(d.threshold)];
       cells.forEach((c, j) => {
         const td = document.createElement("td");

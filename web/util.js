@@ -117,6 +117,7 @@ const CHANNEL_NAMES = {
   xv: "position / velocity (xv)",
   x: "position (x)",
   balances: "balance equations (balances)", // the diagnosis's own alarms (monitor/diagnosis.py)
+  "thesis-sprt": "the thesis's test (thesis-sprt)", // its "fault" decisions, in a thesis scenario (monitor.py)
 };
 
 export function channelName(ch) { return CHANNEL_NAMES[ch] || String(ch); }

@@ -23,7 +23,8 @@ async def _state_after(manager: StreamManager, name: str, loops: int) -> dict:
     return state
 
 
-@pytest.mark.parametrize("name, expected", [("fig8.8a", "fault"), ("fig8.11", "fault"), ("fig8.17a", "fault"),
+@pytest.mark.parametrize("name, expected", [("fig8.8a", "fault"), ("fig8.8b", "fault"), ("fig8.11", "fault"),
+                                            ("fig8.17a", "fault"),
                                             ("fig8.7", "normal"), ("fig8.2", "normal"), ("fig8.16", "normal")])
 def test_a_thesis_scenario_is_calibrated_on_its_healthy_twin(tmp_path: Path, name: str, expected: str) -> None:
     async def run() -> dict:

@@ -155,3 +155,30 @@ def test_a_detector_switch_does_not_show_the_old_detectors_threshold(fault_recor
     assert monitor.state()["threshold"] is not None
     monitor.set_detector("monitor")
     assert monitor.state()["threshold"] is None and monitor.state()["statistic"] == 0.0
+
+
+def test_thesis_alarms_add_the_thesis_tests_fault_decisions_outside_the_start_up():
+    """fig8.8b's 30 ms supply step (+30 %), calibrated on its healthy twin. At 0.65-0.68 s
+    the thesis test decides "fault" within milliseconds, before the default monitor's
+    0.1 s blocks do: with ``thesis_alarms`` the fault opens then, on channel thesis-sprt.
+    At 0.15-0.18 s (inside the observer's 0.5 s start-up) its decisions raise nothing,
+    and the healthy twin stays normal."""
+    from hydrofdi.monitor.monitor import THESIS_CHANNEL
+    from hydrofdi.observe.observer import plant_initial_estimate
+
+    params = preset("thesis-sim")
+    command = parse_command("square:0.3:2.0")
+    healthy = simulate(params, command, [], 2.0).samples()
+
+    def detected(onset_s, thesis_alarms, faulty=True):
+        faults = [Fault("supply-pressure", 1.3, onset_s=onset_s, end_s=onset_s + 0.03)] if faulty else []
+        monitor = Monitor(params, initial_estimate=plant_initial_estimate(params), thesis_alarms=thesis_alarms)
+        monitor.calibrate_from(healthy)
+        frame = monitor.process(simulate(params, command, faults, 2.0).samples())
+        return [(e["t_s"], e["channel"]) for e in frame.events if e["type"] == "fault-detected"]
+
+    default, judged = detected(0.65, False), detected(0.65, True)
+    assert len(default) == 1 and default[0][1] != THESIS_CHANNEL
+    assert judged[0][1] == THESIS_CHANNEL and 0.65 <= judged[0][0] < default[0][0]
+    assert detected(0.15, True) == detected(0.15, False)
+    assert detected(0.65, True, faulty=False) == []

@@ -78,12 +78,21 @@ def _snapshot(monitor: Monitor) -> dict:
             "options": monitor.options, "initial_estimate": monitor.initial_estimate}
 
 
-def _new(monitors: dict[int, Monitor], key: int, params: Params, detector: str, options: dict | None,
-         initial_estimate: np.ndarray | None, healthy: dict[str, np.ndarray] | None) -> dict:
-    monitor = Monitor(params, detector, options, initial_estimate=initial_estimate)
+def scenario_monitor(params: Params, detector: str, options: dict | None,
+                     initial_estimate: np.ndarray | None, healthy: dict[str, np.ndarray] | None) -> Monitor:
+    """A stream's monitor. ``healthy``: a thesis scenario's healthy twin
+    (``sources/simulation.py``): the monitor calibrates on it and also alarms where the
+    thesis's test decides "fault", as the thesis judged its runs (issue 10 item 4)."""
+    monitor = Monitor(params, detector, options, initial_estimate=initial_estimate,
+                      thesis_alarms=healthy is not None)
     if healthy is not None:
         monitor.calibrate_from(healthy)
-    monitors[key] = monitor
+    return monitor
+
+
+def _new(monitors: dict[int, Monitor], key: int, params: Params, detector: str, options: dict | None,
+         initial_estimate: np.ndarray | None, healthy: dict[str, np.ndarray] | None) -> dict:
+    monitors[key] = monitor = scenario_monitor(params, detector, options, initial_estimate, healthy)
     return _snapshot(monitor)
 
 

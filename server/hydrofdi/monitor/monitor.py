@@ -40,6 +40,7 @@ from hydrofdi.monitor.thesis_chart import ThesisChart, ThesisChartRun
 # A reference run for a stream too short to calibrate on: (params, channels, duration_s) -> samples.
 GAP_PERIODS = 10  # a jump in t longer than this many sample periods restarts the observer
 GAP_WARNING = "t jumped"
+THESIS_CHANNEL = "thesis-sprt"  # the channel of an alarm that the thesis's test raised
 NEVER_S = 1e12  # a calibration window that never closes: the probe of calibrate_from
 PriorSamples = Callable[[Params, tuple[str, ...], float], dict[str, np.ndarray]]
 
@@ -59,12 +60,16 @@ class Monitor:
     restart_thesis_chart : live: restart the thesis chart every 2 s (see ``thesis_chart.py``).
     nonlinearity_at : ``"estimate"`` or ``"measured"``: where eq. 7.1's nonlinearity is evaluated.
     prior : makes reference samples when the calibration window is too short (see above).
+    thesis_alarms : also alarm (channel ``thesis-sprt``) where the thesis's test, run on
+        the thesis chart, decides "fault" outside the observer's start-up pauses: a thesis
+        scenario judged as the thesis did (issue 10 item 4; the live scenario runner).
     """
 
     def __init__(self, params: Params, detector: str = DEFAULT_DETECTOR, options: dict | None = None,
                  calibration_s: float = 10.0, startup_s: float = 0.5, clear_after_s: float = 2.0,
                  initial_estimate: np.ndarray | None = None, restart_thesis_chart: bool = True,
-                 nonlinearity_at: str = "estimate", prior: PriorSamples | None = None) -> None:
+                 nonlinearity_at: str = "estimate", prior: PriorSamples | None = None,
+                 thesis_alarms: bool = False) -> None:
         for name, value in (("calibration_s", calibration_s), ("startup_s", startup_s),
                             ("clear_after_s", clear_after_s)):
             if not (math.isfinite(value) and value >= 0):
@@ -76,6 +81,7 @@ class Monitor:
         self.nonlinearity_at = nonlinearity_at
         self.restart_thesis_chart = restart_thesis_chart
         self.prior = prior
+        self.thesis_alarms = thesis_alarms
         self.limits = PhysicalLimits.for_params(params)
         self.max_gap_s = GAP_PERIODS / params.sample_rate_hz
         self.gaps = 0  # jumps in t that restarted the observer
@@ -230,6 +236,7 @@ class Monitor:
         balance_alarms = self._balances(kept, res)
         quiet = paused | (t < self._pause_until_t) | (t < self._t0 + self.startup_s)
         detection = self._with_balance_alarms(self._detect(res, chart, settled), t, balance_alarms, quiet)
+        detection = self._with_thesis_alarms(detection, chart, quiet)
         if self.calibrations or not self.calibrated_detector:
             self.fault.calibrated()
         run = self.fault.advance(t, detection, first_index, res.residuals)
@@ -379,6 +386,20 @@ class Monitor:
             if not alarm[i]:
                 alarm[i], fired[i] = True, "balances"
         return Detection(detection.statistic, detection.threshold, alarm, fired)
+
+    def _with_thesis_alarms(self, detection: Detection, chart: ThesisChartRun, quiet: np.ndarray) -> Detection:
+        """With ``thesis_alarms``, the stage's alarms and the thesis test's "fault" decisions
+        outside start-up pauses (channel ``thesis-sprt``); the thesis's own detector is
+        that test already."""
+        if not self.thesis_alarms or not self.calibrated_detector:
+            return detection
+        extra = chart.trace.alarm & ~quiet & ~detection.alarm
+        if not extra.any():
+            return detection
+        fired = list(detection.fired)
+        for i in np.flatnonzero(extra).tolist():
+            fired[i] = THESIS_CHANNEL
+        return Detection(detection.statistic, detection.threshold, detection.alarm | extra, fired)
 
     def _diagnose_episodes(self, events: list[dict]) -> None:
         """Open an episode at each fault-detected event and attach its diagnosis so far (the
