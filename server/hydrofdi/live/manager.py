@@ -37,7 +37,6 @@ from hydrofdi.live.sources.ingest import check_same
 from hydrofdi.live.stream import (
     DEFAULT_DETECTOR, AnyMonitor, Stream, check_stream_id, release, stream_id_base,
 )
-from hydrofdi.monitor.monitor import Monitor
 
 log = logging.getLogger("hydrofdi.live")
 MONITOR_THREADS = 8  # a stream stuck in a heavy batch holds one; the others go on
