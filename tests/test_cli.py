@@ -99,6 +99,20 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_analysis(tmp_pat
         assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
 
 
+@pytest.mark.parametrize("flag", ["--out", "--csv"])
+def test_an_output_onto_the_recording_itself_is_refused_and_the_recording_kept(tmp_path, flag):
+    """results.mcap carries the recording's chunks, read while it is written: writing it
+    over the recording would destroy both. Refused before anything is written."""
+    recording = tmp_path / "run.mcap"
+    assert cli("simulate", "--duration", "1", "--out", str(recording)).returncode == 0
+    before = recording.read_bytes()
+    proc = cli("analyze", str(recording), flag, str(tmp_path / "." / "run.mcap"))
+    assert proc.returncode == 2 and "overwrite it while it is read" in proc.stderr, proc.stderr
+    assert recording.read_bytes() == before
+    same = cli("analyze", str(recording), "--out", str(tmp_path / "r"), "--csv", str(tmp_path / "r"))
+    assert same.returncode == 2 and "other than --out" in same.stderr, same.stderr
+
+
 def test_out_and_csv_together_write_what_each_alone_writes(tmp_path):
     """Asked for both, the CSV comes from a forked child (results.write_results): the same bytes."""
     recording = tmp_path / "run.mcap"

@@ -100,6 +100,9 @@ def _analyze(args: argparse.Namespace) -> int:
     options = json.loads(args.options) if args.options else None
     for flag, path in (("--out", args.out), ("--csv", args.csv)):
         _check_writable(flag, path)  # before the analysis, not after it
+        _check_not_input(flag, path, [args.file, args.calibration])
+    if args.out and args.csv and os.path.abspath(args.out) == os.path.abspath(args.csv):
+        raise ParameterError("--csv", args.csv, "a file other than --out's")
     bar = ProgressBar(sys.stderr, label=f"analysing {args.file}", enabled=not args.quiet)
     analysis = analyze_file(
         args.file, preset=args.preset, detector=args.detector, options=options,
@@ -143,6 +146,15 @@ def _check_writable(flag: str, path: str | None) -> None:
         raise ParameterError(flag, path, "the name of a file, not of a folder")
     if not os.access(folder, os.W_OK):
         raise ParameterError(flag, path, f"a file in a folder this user can write ({folder} is not)")
+
+
+def _check_not_input(flag: str, path: str | None, inputs: list[str | None]) -> None:
+    """``path`` is none of the recordings read: writing it would destroy what is being read."""
+    for source in inputs:
+        if path and source and os.path.exists(path) and os.path.exists(source) \
+                and os.path.samefile(path, source):
+            raise ParameterError(flag, path, f"a file other than the recording it reads ({source}): "
+                                 "writing there would overwrite it while it is read")
 
 
 def _batch(args: argparse.Namespace) -> int:
