@@ -30,7 +30,7 @@ from hydrofdi.config import MAX_SPEED, Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.io.recover import recover_folder
 from hydrofdi.live.limits import check_load, check_room
-from hydrofdi.live.monitor_hosts import MonitorHosts, scenario_monitor
+from hydrofdi.live.monitor_hosts import MonitorHosts, new_stream_monitor
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
 from hydrofdi.live.sources.ingest import check_same
@@ -196,7 +196,7 @@ class StreamManager:
             if host is not None:
                 return self.hosts.new_monitor(host, info.params, detector, options, info.initial_estimate,
                                               info.healthy, urgent)
-            return scenario_monitor(info.params, detector, options, info.initial_estimate, info.healthy)
+            return new_stream_monitor(info.params, detector, options, info.initial_estimate, info.healthy)
 
         # Built in a worker thread: a thesis scenario's calibration, or the start of a monitor
         # process, takes a while. The id is chosen afterwards, when no await can come between.

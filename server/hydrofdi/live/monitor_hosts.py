@@ -78,7 +78,7 @@ def _snapshot(monitor: Monitor) -> dict:
             "options": monitor.options, "initial_estimate": monitor.initial_estimate}
 
 
-def scenario_monitor(params: Params, detector: str, options: dict | None,
+def new_stream_monitor(params: Params, detector: str, options: dict | None,
                      initial_estimate: np.ndarray | None, healthy: dict[str, np.ndarray] | None) -> Monitor:
     """A stream's monitor. ``healthy``: a thesis scenario's healthy twin
     (``sources/simulation.py``): the monitor calibrates on it and also alarms where the
@@ -92,7 +92,7 @@ def scenario_monitor(params: Params, detector: str, options: dict | None,
 
 def _new(monitors: dict[int, Monitor], key: int, params: Params, detector: str, options: dict | None,
          initial_estimate: np.ndarray | None, healthy: dict[str, np.ndarray] | None) -> dict:
-    monitors[key] = monitor = scenario_monitor(params, detector, options, initial_estimate, healthy)
+    monitors[key] = monitor = new_stream_monitor(params, detector, options, initial_estimate, healthy)
     return _snapshot(monitor)
 
 

@@ -391,7 +391,7 @@ class Monitor:
         """With ``thesis_alarms``, the stage's alarms and the thesis test's "fault" decisions
         outside start-up pauses (channel ``thesis-sprt``); the thesis's own detector is
         that test already."""
-        if not self.thesis_alarms or not self.calibrated_detector:
+        if not self.thesis_alarms or not self.calibrated_detector or not self.calibrations:
             return detection
         extra = chart.trace.alarm & ~quiet & ~detection.alarm
         if not extra.any():
