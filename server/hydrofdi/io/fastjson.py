@@ -23,7 +23,7 @@ from its exact value, as ``float(int)`` in ``decode.column``: ``-0`` is ``+0.0``
 from __future__ import annotations
 
 import numpy as np
-from hydrofdi.compiled import njit
+from hydrofdi.model.compiled import njit
 
 _MIN_EXP10, _MAX_EXP10 = -348, 347
 _FAIL, _SLOW = 1, 2  # status: give up on the chunk / convert this value in Python

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import orjson
-from hydrofdi.compiled import njit
+from hydrofdi.model.compiled import njit
 
 MESSAGE = 0x05
 HEAD_BYTES = 31  # opcode 1, length 8, channel 2, sequence 4, log time 8, publish time 8

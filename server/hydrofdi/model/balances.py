@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from hydrofdi.model.compiled import njit
 
 from hydrofdi.model.filters import first_order
 from hydrofdi.model.params import Params

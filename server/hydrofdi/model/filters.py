@@ -10,7 +10,7 @@ transposed does the same two products and one sum per sample.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from hydrofdi.model.compiled import njit
 
 
 @njit(cache=True, nogil=True)

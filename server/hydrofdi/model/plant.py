@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from hydrofdi.model.compiled import njit
 
 from hydrofdi.model.params import Params
 

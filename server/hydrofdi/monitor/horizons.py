@@ -19,7 +19,7 @@ over the windows of a batch replaced a Python loop that cost 0.5 ms a window
 from __future__ import annotations
 
 import numpy as np
-from hydrofdi.compiled import njit
+from hydrofdi.model.compiled import njit
 
 
 @njit(cache=True, nogil=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from hydrofdi.compiled import njit
+from hydrofdi.model.compiled import njit
 
 from hydrofdi.detect import DetectorTrace, ThesisSPRT
 from hydrofdi.errors import ParameterError

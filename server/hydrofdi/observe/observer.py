@@ -51,7 +51,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from hydrofdi.model.compiled import njit
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.model import plant

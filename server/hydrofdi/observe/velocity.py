@@ -12,7 +12,7 @@ handled. The estimate lags the true velocity by about (N − 1)/2 samples.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from hydrofdi.model.compiled import njit
 
 from hydrofdi.errors import ParameterError
 

@@ -1,4 +1,4 @@
-"""hydrofdi.compiled starts numba without importing scipy.linalg, and leaves scipy whole."""
+"""hydrofdi.model.compiled starts numba without importing scipy.linalg, and leaves scipy whole."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 CHECK = """
 import sys
 {before}
-import hydrofdi.compiled
+import hydrofdi.model.compiled
 import numba.np.arraymath
 print("linalg" if "scipy.linalg" in sys.modules else "no-linalg", numba.np.arraymath._HAVE_BLAS)
 import numpy as np

@@ -9,10 +9,10 @@ registries are loaded here, at import, with that one import made to fail:
 numba then records that it has no BLAS. ``scipy.linalg`` imports as usual
 afterwards. If scipy.linalg is already imported, numba finds BLAS as usual.
 
-The reader's and the monitor's kernel modules import ``njit`` from here, so the
-start happens at import, before their first kernel runs (the model, observer
-and detector packages import nothing outside their layers, see the layout
-rules; when one of their kernels runs first, numba starts as usual).
+Every kernel module of the model, observer, reader and monitor imports ``njit``
+from here, so the start happens at import, before their first kernel runs.
+The detectors import nothing outside their package (the layout rules); when one
+of their kernels runs first, numba starts as usual.
 """
 
 from __future__ import annotations
