@@ -157,8 +157,7 @@ class RecordingWriter:
         for cid, n in chunk.counts.items():
             self._counts[cid] += n
         if chunk.counts:
-            self._span[:] = ([min(self._span[0], chunk.start_ns), max(self._span[1], chunk.end_ns)]
-                             if self._span else [chunk.start_ns, chunk.end_ns])
+            _widen(self._span, chunk.start_ns, chunk.end_ns)
 
     def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object],
                       log_time_ns: int | None = None) -> None:
@@ -296,7 +295,7 @@ class RecordingWriter:
         self._index.setdefault(channel_id, []).append((logs, offsets))
         self._counts[channel_id] += len(logs)
         for span in (self._chunk_span, self._span):
-            span[:] = [min(span[0], first_ns), max(span[1], last_ns)] if span else [first_ns, last_ns]
+            _widen(span, first_ns, last_ns)
         self._last_log = int(logs[-1])
 
     def _add_one(self, channel_id: int, log_ns: int, payload: bytes) -> None:
@@ -410,6 +409,11 @@ class RecordingWriter:
             (rec.SCHEMA, self._schemas), (rec.CHANNEL, self._channels),
             (rec.STATISTICS, [stats]), (rec.CHUNK_INDEX, self._chunk_indexes),
             (rec.METADATA_INDEX, [self._metadata_index])]))
+
+
+def _widen(span: list[int], first_ns: int, last_ns: int) -> None:
+    """Make ``span`` ([first, last] log time, or [] for none yet) cover first_ns..last_ns."""
+    span[:] = [min(span[0], first_ns), max(span[1], last_ns)] if span else [first_ns, last_ns]
 
 
 def _packed(content: bytes, compression: str) -> tuple[bytes, int]:
