@@ -19,6 +19,7 @@ from server_process import alive, spawned_children, start_server, stop_server, w
 from websockets.asyncio.client import connect
 
 from hydrofdi.errors import ParameterError
+from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.monitor_hosts import MonitorHostDied, MonitorHosts, serve
 from hydrofdi.live.sources.simulation import simulate_scenario
 from hydrofdi.model.scenarios import load_scenario
@@ -64,6 +65,28 @@ def test_a_monitor_in_a_host_makes_the_frames_and_states_of_one_in_the_server(de
         assert there.state() == here.state()
         events += len(mine.events)
     assert events >= 1 and here.state()["state"] == "fault"  # the demo's supply drop, judged in both
+
+
+def test_a_tick_in_a_host_publishes_what_one_in_the_server_publishes(demo, hosts) -> None:
+    """What crosses for a tick (times, events, the viewers' JSON made in the host) is what
+    the server makes of its own monitor's frame, byte for byte."""
+    params, samples = demo
+    here = Monitor(params)
+    there = hosts.new_monitor(hosts.host_for(0), params, "monitor", None)
+    events = 0
+
+    async def ticks() -> None:
+        nonlocal events
+        for batch in _batches(samples, 40.0):
+            mine = PublishedFrame.of(here.process_accepted(*here.accept(batch)))
+            theirs = await there.process_soon(*there.accept(batch))
+            assert theirs.body == mine.body and theirs.body
+            assert np.array_equal(theirs.t_s, mine.t_s) and theirs.events == mine.events
+            assert theirs.dropped == mine.dropped and there.state() == here.state()
+            events += len(mine.events)
+
+    asyncio.run(ticks())
+    assert events >= 1  # the demo's supply drop: events crossed too
 
 
 def test_the_hosts_errors_arrive_as_the_monitors_own(demo, hosts) -> None:

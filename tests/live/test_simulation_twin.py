@@ -76,10 +76,13 @@ def test_a_thesis_run_restarts_from_rest_each_pass_and_its_fault_is_seen_every_p
             await manager.close()
 
     asyncio.run(run())
-    t = np.concatenate([f.t_s for f in frames])
-    total = np.concatenate([f.residual_sum for f in frames])
-    upper = np.maximum(np.concatenate([f.line_lower for f in frames]),
-                       np.concatenate([f.line_upper for f in frames]))
+    columns = [f.to_json() for f in frames]
+
+    def column(key: str) -> np.ndarray:
+        return np.concatenate([np.array(c[key], dtype=float) for c in columns])  # null: NaN
+
+    t, total = column("t"), column("residual_sum")
+    upper = np.maximum(column("line_lower"), column("line_upper"))
     period = 2.0 + 1e-3  # the run's span plus one sample
     for k in range(1, 4):
         start = k * period

@@ -39,9 +39,9 @@ from prometheus_client import CollectorRegistry, GCCollector, PlatformCollector,
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, InfoMetricFamily, Metric
 from prometheus_client.exposition import CONTENT_TYPE_PLAIN_0_0_4
 
+from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.stream import Stream
-from hydrofdi.monitor.frame import Frame
 
 router = APIRouter()
 LABELS = ["stream", "source", "preset"]
@@ -63,7 +63,7 @@ class DetectionCounter:
         self.counts[stream.id] = {}
         stream.listeners.append(self._on_frame)
 
-    def _on_frame(self, stream: Stream, frame: Frame | None, samples: dict | None) -> None:
+    def _on_frame(self, stream: Stream, frame: PublishedFrame | None, samples: dict | None) -> None:
         if frame is None:
             self.counts.pop(stream.id, None)
             return

@@ -52,7 +52,7 @@ from hydrofdi.monitor.topics import (
 if TYPE_CHECKING:
     from hydrofdi.live.manager import StreamManager
     from hydrofdi.live.stream import Stream
-    from hydrofdi.monitor.frame import Frame
+    from hydrofdi.live.frames import PublishedFrame
 
 log = logging.getLogger("hydrofdi.foxglove")
 SAMPLE_TOPIC = "/rig/sample"
@@ -112,7 +112,7 @@ class FoxgloveLive:
         stream.listeners.append(self._on_frame)
 
     # ---------------------------------------------------------------- per frame
-    def _on_frame(self, stream: Stream, frame: Frame | None, samples: dict | None) -> None:
+    def _on_frame(self, stream: Stream, frame: PublishedFrame | None, samples: dict | None) -> None:
         if frame is None:
             self._remove(stream.id)
             return

@@ -10,11 +10,18 @@ and ``dropped`` a count per reason.
 bytes that ``orjson.dumps(frame.to_json())`` gives (NaN and infinity as
 ``null``) without building a Python list per key: a third of the time for
 a usual 40-sample tick, 2500 ticks a second with 100 streams (issue 13).
+
+A stream publishes a :class:`PublishedFrame`: the frame's sample times, events
+and drop counts with that JSON. The few who read the columns (a Foxglove
+subscriber) read them back from the JSON. So a monitor in another process
+sends this, not the :class:`~hydrofdi.monitor.frame.Frame`: pickling and
+unpickling the frame's columns as well cost 270 µs of a 250-sample tick.
 """
 
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 import orjson
@@ -47,6 +54,29 @@ def frame_body(frame: Frame) -> bytes:
     for event in frame.events:
         event.setdefault("diagnosis", None)
     return encode(frame)
+
+
+@dataclass(frozen=True)
+class PublishedFrame:
+    """A frame as its stream publishes it (see the module docstring): ``body`` is its
+    viewers' JSON (:func:`frame_body`), ``t_s`` its sample times (s)."""
+
+    t_s: np.ndarray
+    events: list[dict]
+    dropped: dict[str, int]
+    body: bytes
+
+    @classmethod
+    def of(cls, frame: Frame) -> PublishedFrame:
+        """``frame`` with its JSON (nothing to encode for a frame without samples)."""
+        return cls(frame.t_s, frame.events, frame.dropped, frame_body(frame) if len(frame) else b"")
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def to_json(self) -> dict:
+        """``Frame.to_json()`` of the frame, read back from ``body``."""
+        return orjson.loads(self.body)
 
 
 def _as_list(value: object) -> list:

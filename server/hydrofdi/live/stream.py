@@ -58,7 +58,7 @@ import numpy as np
 import orjson
 
 from hydrofdi.errors import HydroFDIError, ParameterError
-from hydrofdi.live.frames import History, empty_frame, frame_body
+from hydrofdi.live.frames import History, PublishedFrame, empty_frame
 from hydrofdi.live.monitor_hosts import RemoteMonitor
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.monitor.contract import DROP_REASONS, FIELDS
@@ -115,18 +115,12 @@ class Accepted:
 
 @dataclass(frozen=True)
 class _Tick:
-    """A tick's outcome, built in the worker and published on the event loop: the monitor's
-    frame and its JSON ``body`` (:func:`hydrofdi.live.frames.encode`)."""
+    """A tick's outcome, built in the worker (or the monitor's process) and published on the
+    event loop: the frame with its viewers' JSON, or the failure."""
 
-    frame: Frame | None = None
-    body: bytes = b""
+    frame: PublishedFrame | None = None
     error: str | None = None
     samples: dict[str, np.ndarray] | None = None  # the accepted samples the frame was made of
-
-    def message(self) -> dict:
-        """The frame as ``Frame.to_json`` makes it (the body read back): only for the few
-        who need a dict (recorder, listeners); the viewers get the body."""
-        return orjson.loads(self.body)
 
 
 class Stream:
@@ -155,10 +149,10 @@ class Stream:
         self.stopped = False
         self.on_stop: Callable[[], None] | None = None  # set by the manager: ends the source
         # Integrations (MQTT, Foxglove, metrics): called on the event loop with every published
-        # frame (the monitor's Frame, events with their diagnosis; a listener that needs the
-        # viewers' dict calls to_json() itself) and the accepted samples it was made of; with
+        # frame (times, events with their diagnosis, the viewers' JSON; a listener that needs
+        # the columns calls to_json()) and the accepted samples it was made of; with
         # (None, None) once the stream closed.
-        self.listeners: list[Callable[[Stream, Frame | None, dict | None], None]] = []
+        self.listeners: list[Callable[[Stream, PublishedFrame | None, dict | None], None]] = []
         self._make_monitor = make_monitor
         self._executor = executor
         self._lock = threading.Lock()  # one processing call at a time
@@ -340,7 +334,7 @@ class Stream:
                 return _Tick()
             kept, counts = taken
             try:
-                tick = self._tick_of(kept, *await monitor.process_soon(kept, counts))
+                tick = self._tick_of(kept, await monitor.process_soon(kept, counts))
             except Exception as error:  # noqa: BLE001 - the stream must outlive its monitor
                 return await self._offload(self._failed, error, kept["t"])
             return self._succeeded(kept, tick)
@@ -357,18 +351,18 @@ class Stream:
         return kept, counts
 
     @staticmethod
-    def _tick_of(kept: dict[str, np.ndarray], frame: Frame, body: bytes | None = None) -> _Tick:
-        """The tick of ``frame``, whose viewers' JSON is ``body`` (made here when None)."""
+    def _tick_of(kept: dict[str, np.ndarray], frame: Frame | PublishedFrame) -> _Tick:
+        """The tick of ``frame`` (its viewers' JSON made here for a monitor's Frame)."""
         if not len(frame):
             return _Tick()
-        return _Tick(frame, frame_body(frame) if body is None else body, samples=kept)
+        return _Tick(frame if isinstance(frame, PublishedFrame) else PublishedFrame.of(frame), samples=kept)
 
     def _succeeded(self, kept: dict[str, np.ndarray], tick: _Tick) -> _Tick:
         self._failures = 0
         if tick.frame is not None:
             self._new_detector = False
             if self.recorder is not None:
-                self._record(self.recorder, kept, tick.message())
+                self._record(self.recorder, kept, tick.frame.to_json())
         self._state = self.monitor.state()
         return tick
 
@@ -423,10 +417,10 @@ class Stream:
         if outcome.frame is None:
             return
         frame_events = outcome.frame.events
-        self.history.add({"t": outcome.frame.t_s}, outcome.body)
+        self.history.add({"t": outcome.frame.t_s}, outcome.frame.body)
         self._events.extend(frame_events)
         state = orjson.dumps(self.state())
-        message = (b'{"type":"frame","state":' + state + b"," + outcome.body[1:]).decode()
+        message = (b'{"type":"frame","state":' + state + b"," + outcome.frame.body[1:]).decode()
         events = [_text({"type": "event", "event": e}) for e in frame_events]
         for viewer in list(self.viewers):
             viewer.offer(message)
@@ -435,7 +429,7 @@ class Stream:
         if self.listeners:
             self._tell_listeners(outcome.frame, outcome.samples)
 
-    def _tell_listeners(self, frame: Frame | None, samples: dict | None) -> None:
+    def _tell_listeners(self, frame: PublishedFrame | None, samples: dict | None) -> None:
         for listener in list(self.listeners):
             try:
                 listener(self, frame, samples)

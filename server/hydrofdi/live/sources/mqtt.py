@@ -55,7 +55,7 @@ from hydrofdi.live.sources.pacing import TICK_S
 if TYPE_CHECKING:
     from hydrofdi.live.manager import StreamManager
     from hydrofdi.live.stream import Stream
-    from hydrofdi.monitor.frame import Frame
+    from hydrofdi.live.frames import PublishedFrame
 
 log = logging.getLogger("hydrofdi.mqtt")
 DEFAULT_PORTS = {"mqtt": 1883, "mqtts": 8883}
@@ -228,7 +228,7 @@ class MqttBridge:
         stream.listeners.append(self._on_frame)
         self._queue_state(stream)
 
-    def _on_frame(self, stream: Stream, frame: Frame | None, samples: dict | None) -> None:
+    def _on_frame(self, stream: Stream, frame: PublishedFrame | None, samples: dict | None) -> None:
         if frame is None:  # the stream is gone: its retained state says so
             self._queue_state(stream, {**stream.state(), "state": "stopped",
                                        "error": stream.error or "the stream was removed from this server"})
