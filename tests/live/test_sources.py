@@ -82,3 +82,31 @@ def test_player_paces_and_loops() -> None:
     assert t[2000] == pytest.approx(2.0)
     assert 0.3 < wall < 2.0, "4 s of samples at 10x take about 0.4 s"
     assert stream.ticks == len(stream.batches) and stream.restarts == 1
+
+
+def test_ingest_ticks_keep_to_the_clock_and_a_slow_tick_is_followed_at_once() -> None:
+    """Ticks of 20 ms come every 40 ms on the clock (not 40 ms after each); after a tick
+    that took 100 ms the next comes at once, and then every 40 ms again, without a burst to
+    make up. (The stream here is a stand-in that only times the calls.)"""
+    class TimedStream:
+        def __init__(self, slow: set[int]) -> None:
+            self.starts: list[float] = []
+            self.slow = slow
+
+        async def tick(self) -> None:
+            self.starts.append(time.monotonic())
+            await asyncio.sleep(0.1 if len(self.starts) in self.slow else 0.02)
+
+    async def run(stream: TimedStream) -> None:
+        task = asyncio.create_task(IngestSource("rig1").run(stream, period_s=0.04))
+        await asyncio.sleep(0.75)
+        task.cancel()
+
+    steady, slowed = TimedStream(set()), TimedStream({5})
+    asyncio.run(run(steady))
+    asyncio.run(run(slowed))
+    gaps = np.diff(steady.starts)
+    assert 0.035 < np.median(gaps) < 0.05  # 40 ms on the clock, not 60 ms (40 after each tick)
+    slowed_gaps = np.diff(slowed.starts)
+    assert slowed_gaps[4] < 0.12  # the tick after the slow one: at once (0.1 s on), not 0.14 s
+    assert np.all(slowed_gaps[5:] > 0.03)  # then on the clock again, no burst

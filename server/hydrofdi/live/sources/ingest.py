@@ -82,9 +82,14 @@ class IngestSource:
         return SourceInfo(self.stream_id, LABEL, self.params, None, exact_id=True)
 
     async def run(self, stream: Stream, period_s: float = TICK_S) -> None:
-        """Process what was accepted, once a frame tick."""
+        """Process what was accepted, once a frame tick: every ``period_s`` on the clock, or at
+        once after a tick that took longer. (Waiting ``period_s`` after each tick made the
+        period 40 ms plus the tick, 80-110 ms with the monitor in a busy host process.)"""
+        loop = asyncio.get_running_loop()
+        due = loop.time()
         while True:
-            await asyncio.sleep(period_s)
+            due = max(due + period_s, loop.time())
+            await asyncio.sleep(due - loop.time())
             await stream.tick()
 
 
