@@ -18,9 +18,11 @@ import pytest
 from server_process import alive, spawned_children, start_server, stop_server, write_short_scenario
 from websockets.asyncio.client import connect
 
+from hydrofdi.config import Settings
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.frames import PublishedFrame
-from hydrofdi.live.monitor_hosts import MonitorHostDied, MonitorHosts, serve
+from hydrofdi.live.manager import StreamManager
+from hydrofdi.live.monitor_hosts import MonitorHostDied, MonitorHosts, RemoteMonitor, serve
 from hydrofdi.live.sources.simulation import simulate_scenario
 from hydrofdi.model.scenarios import load_scenario
 from hydrofdi.monitor.monitor import Monitor
@@ -118,6 +120,25 @@ def test_a_killed_host_fails_its_monitors_and_the_next_monitor_starts_it_again(d
     assert len(frame) == len(batch["t"])
     with pytest.raises(MonitorHostDied):  # the old monitor is gone for good
         there.process_accepted(*there.accept(batch))
+
+
+def test_a_rigs_monitor_stays_in_the_server_however_many_played_streams_run(tmp_path: Path) -> None:
+    """With one stream's room in the server: the first played stream's monitor runs there,
+    the second's in the monitor process, a rig's (ingest) in the server again; a second
+    rig's goes to the process, the room for rigs being taken."""
+    async def placements() -> list[bool]:
+        settings = Settings(data_dir=tmp_path / "data", streams=(), record=False, streams_in_server=1,
+                            monitor_processes=1)
+        manager = StreamManager(settings)
+        await manager.start(())
+        try:
+            streams = [await manager.add_simulation("demo"), await manager.add_simulation("demo"),
+                       await manager.ingest("rig-1"), await manager.ingest("rig-2")]
+            return [isinstance(stream.monitor, RemoteMonitor) for stream in streams]
+        finally:
+            await manager.close()
+
+    assert asyncio.run(placements()) == [False, True, False, True]
 
 
 def test_urgent_requests_are_answered_before_those_that_came_earlier() -> None:

@@ -3,7 +3,8 @@
 Every stream runs one asyncio task, its source's ``run``
 (:mod:`hydrofdi.live.sources`); which source a ``HYDROFDI_STREAMS`` spec
 means is the table :data:`~hydrofdi.live.sources.SOURCES`. The monitors of
-the first ``streams_in_server`` streams run in the server process; those of
+the first ``streams_in_server`` streams run in the server process, and those
+of up to as many rigs' own streams (ingest, MQTT) whenever they start; those of
 the streams beyond, in ``monitor_processes`` processes of their own
 (:mod:`hydrofdi.live.monitor_hosts`), so that many streams use every core.
 The heavy ticks of monitors in the server run in one pool of worker threads,
@@ -30,7 +31,7 @@ from hydrofdi.config import MAX_SPEED, Settings, StreamSpec
 from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.io.recover import recover_folder
 from hydrofdi.live.limits import check_load, check_room
-from hydrofdi.live.monitor_hosts import MonitorHosts, new_stream_monitor
+from hydrofdi.live.monitor_hosts import MonitorHosts, RemoteMonitor, new_stream_monitor
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
 from hydrofdi.live.sources.ingest import check_same
@@ -192,7 +193,7 @@ class StreamManager:
         """The stream of ``info``; ``urgent`` for a rig's own samples (not played by a source
         here): in a monitor process its ticks go before those of played streams."""
         def make_monitor(detector: str, options: dict | None) -> AnyMonitor:
-            host = self.hosts.host_for(len(self.streams))
+            host = self.hosts.host_for(len(self.streams), self._rigs_in_server() if urgent else None)
             if host is not None:
                 return self.hosts.new_monitor(host, info.params, detector, options, info.initial_estimate,
                                               info.healthy, urgent)
@@ -222,6 +223,12 @@ class StreamManager:
         for hook in self.on_new_stream:
             hook(stream)
         return stream
+
+    def _rigs_in_server(self) -> int:
+        """Rigs' own streams (not played here) whose monitors run in the server process."""
+        return sum(1 for stream_id, hz in self._played_hz.items()
+                   if not hz and stream_id in self.streams
+                   and not isinstance(self.streams[stream_id].monitor, RemoteMonitor))
 
     async def _run(self, source: Source, stream: Stream) -> None:
         try:

@@ -6,7 +6,10 @@ time: 100 streams at 1 kHz need more than one core.
 :class:`MonitorHosts` places each new monitor: while fewer than
 ``in_server`` streams run, in the server process (the usual few streams pay
 no round trip and no process); beyond, in one of ``processes`` host processes
-(spawned when first needed), the one holding the fewest monitors.
+(spawned when first needed), the one holding the fewest monitors. A rig's own
+stream (ingest, MQTT) keeps its monitor in the server while fewer than
+``in_server`` rigs' monitors are there, however many played streams run: its
+latency is what the server's event loop gives, not a busy host's queue.
 
 A :class:`RemoteMonitor` stands in for the :class:`~hydrofdi.monitor.monitor.Monitor`
 in the server. It validates batches itself (an :class:`~hydrofdi.monitor.contract.Intake`
@@ -33,6 +36,7 @@ exits within a second of the server going, however the server went.
 from __future__ import annotations
 
 import asyncio
+import gc
 import heapq
 import itertools
 import logging
@@ -56,6 +60,14 @@ log = logging.getLogger("hydrofdi.live")
 PARENT_CHECK_S = 1.0
 _STOP = (-1, -1, None)  # the sender's last item: before any request
 DEFAULT_STREAMS_IN_SERVER = 8
+
+
+def keep_out_of_full_collections() -> None:
+    """Run once a process has started: what is alive now (modules, the first monitors) is
+    left out of the cyclic collector's full passes, which scanned it every time: 70-110 ms
+    each, a pause of the event loop or of a host's every stream (gc callbacks, bench_streams)."""
+    gc.collect()
+    gc.freeze()
 
 
 def leave_with_parent(parent_pid: int) -> None:
@@ -135,6 +147,7 @@ def serve(connection, parent_pid: int) -> None:
     answered first; the others in the order they came. A monitor's requests are all urgent
     or all not, so each monitor's come in their order."""
     leave_with_parent(parent_pid)
+    keep_out_of_full_collections()
     monitors: dict[int, Monitor] = {}
     pending: list[tuple[bool, int, tuple]] = []  # a heap: (not urgent, number, request)
     while True:
@@ -356,6 +369,7 @@ def _block(kept: dict[str, np.ndarray]) -> tuple[tuple[str, ...], np.ndarray]:
 
 class MonitorHosts:
     """Where new monitors run: in the server while fewer than ``in_server`` streams run,
+    or, for a rig's own stream, while fewer than ``in_server`` rigs' monitors are there;
     else in the least-loaded of ``processes`` host processes (none: always in the server)."""
 
     def __init__(self, processes: int, in_server: int = DEFAULT_STREAMS_IN_SERVER) -> None:
@@ -363,9 +377,15 @@ class MonitorHosts:
         self.hosts = [MonitorHost(i) for i in range(processes)]
         self._keys = itertools.count(1)
 
-    def host_for(self, streams_running: int) -> MonitorHost | None:
-        """The host for one more monitor when ``streams_running`` streams run (None: the server)."""
+    def host_for(self, streams_running: int, rigs_in_server: int | None = None) -> MonitorHost | None:
+        """The host for one more monitor when ``streams_running`` streams run (None: the server).
+        ``rigs_in_server``, given for a rig's own stream (ingest, MQTT), is how many rigs'
+        monitors the server holds: below ``in_server`` the rig's goes there too, however many
+        played streams run, so its ticks pay no round trip to a busy host (at 100 played
+        streams a round trip took 41 ms on average, 140 ms at worst)."""
         if not self.hosts or streams_running < self.in_server:
+            return None
+        if rigs_in_server is not None and rigs_in_server < self.in_server:
             return None
         return min(self.hosts, key=lambda host: host.monitors)
 
@@ -385,4 +405,5 @@ class MonitorHosts:
             host.close()
 
 
-__all__ = ["MonitorHostDied", "MonitorHosts", "RemoteMonitor", "leave_with_parent"]
+__all__ = ["MonitorHostDied", "MonitorHosts", "RemoteMonitor", "keep_out_of_full_collections",
+           "leave_with_parent"]
