@@ -33,6 +33,7 @@ from hydrofdi.api.jobs import JobStore
 from hydrofdi.config import Settings
 from hydrofdi.live.foxglove import FoxgloveLive
 from hydrofdi.live.manager import StreamManager
+from hydrofdi.live.monitor_hosts import keep_out_of_full_collections
 from hydrofdi.live.sources.mqtt import Broker, MqttBridge
 
 log = logging.getLogger("hydrofdi.api")
@@ -66,6 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.foxglove_port:
             foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)
             app.state.foxglove = foxglove if foxglove.start() else None
+        keep_out_of_full_collections()
         try:
             yield
         finally:
