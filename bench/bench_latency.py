@@ -85,8 +85,10 @@ async def push(url: str, stream_id: str, batch: int, seconds: float, t0: float) 
         return acked
 
 
-async def view(url: str, stream_id: str, t0: float, until: float, out: list[float]) -> None:
-    """Collect the latency of every sample in every frame until ``until`` (monotonic)."""
+async def view(url: str, stream_id: str, t0: float, until: float, out: list[float],
+               warmup_s: float = WARMUP_S) -> None:
+    """Collect the latency of every sample sent after ``warmup_s`` in every frame until
+    ``until`` (monotonic)."""
     async with connect(f"ws://{url}/ws/streams/{stream_id}", max_size=None, open_timeout=60) as ws:
         while time.monotonic() < until:
             try:
@@ -96,7 +98,7 @@ async def view(url: str, stream_id: str, t0: float, until: float, out: list[floa
                 break
             now = time.monotonic() - t0
             if message["type"] == "frame":
-                out.extend(now - t for t in message["t"] if t > WARMUP_S)
+                out.extend(now - t for t in message["t"] if t > warmup_s)
 
 
 async def run(url: str, batch: int, seconds: float, viewers: int) -> tuple[list[float], int]:

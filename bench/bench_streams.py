@@ -16,7 +16,11 @@ With ``--ingest-batch N`` one more stream is a rig pushing 1 kHz samples to
 prints that stream's ingest→viewer latency (median / p99 / max ms, after a
 2 s warm-up). The rig and its viewer run in a process of their own: in the
 process of the 100 other viewers, their own event loop's delays (parsing
-400 frames a second) were counted as the server's latency. ``--profile FILE``
+400 frames a second) were counted as the server's latency. With ``--steady``
+each step is measured once every stream has calibrated, and the rig's warm-up
+(12 s) holds its own calibration: a monitor's calibration fit is one tick of
+about 85 ms, and without ``--steady`` the fits of all the streams just started
+(and the rig's own) fall in the measured window. ``--profile FILE``
 records the server and its monitor processes with py-spy during the last step
 and writes the functions' own and total share of the samples to FILE: 100 a
 second of every thread that holds the GIL (``--gil``: py-spy's idle detection
@@ -26,7 +30,9 @@ counted threads waiting on a pipe or in ``epoll`` as busy).
 process and its monitor processes in the step per second of stream time its
 viewers received: what a stream
 costs, whatever else the machine runs; 1000 divided by it is how many
-streams one core would carry.
+streams one core would carry. ``viewers CPU ms/stream-s`` is the same for this
+process, the viewers (the rig's own process is not counted): what the machine
+spends beside the server.
 
 Goal (issue 13): 100 streams, the slowest at ≥ 0.98 of real time, p99
 ingest→viewer latency < 100 ms. ``PYTHONPATH=<other checkout>/server`` runs
@@ -55,6 +61,7 @@ from bench_latency import WARMUP_S, push, start_server, stop_server, view
 from websockets.asyncio.client import connect
 
 KEEPS_UP = 0.98  # of real time: the goal's bar per stream
+RIG_STEADY_WARMUP_S = 12.0  # s: past the rig's calibration (0.5 s start-up + 10 s window) and its fit
 BENCH_ENV = {"HYDROFDI_MAX_SIM_LOAD": "10000000", "HYDROFDI_MAX_STREAMS": "1000"}
 
 
@@ -179,25 +186,36 @@ def summary(raw: Path, top: int = 30) -> str:
     return "\n".join(lines)
 
 
-def rig_latencies(url: str, stream_id: str, batch: int, seconds: float) -> list[float]:
-    """In a process of its own: push ``seconds`` + warm-up of 1 kHz samples to ingest stream
-    ``stream_id`` and watch it; the ingest→viewer latencies after the warm-up, s."""
+def rig_latencies(url: str, stream_id: str, batch: int, seconds: float, warmup_s: float) -> list[float]:
+    """In a process of its own: push ``seconds`` + ``warmup_s`` of 1 kHz samples to ingest
+    stream ``stream_id`` and watch it; the ingest→viewer latencies after the warm-up, s."""
     async def push_and_view() -> list[float]:
         t0 = time.monotonic()
-        pusher = asyncio.create_task(push(url, stream_id, batch, seconds + WARMUP_S, t0))
+        pusher = asyncio.create_task(push(url, stream_id, batch, seconds + warmup_s, t0))
         async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
             while (await client.get(f"/api/streams/{stream_id}/state")).status_code != 200:
                 await asyncio.sleep(0.05)  # the stream exists once the hello arrived
         latencies: list[float] = []
-        await view(url, stream_id, t0, t0 + seconds + WARMUP_S - 0.3, latencies)
+        await view(url, stream_id, t0, t0 + seconds + warmup_s - 0.3, latencies, warmup_s)
         await pusher
         return latencies
 
     return asyncio.run(push_and_view())
 
 
+async def calibrated(client: httpx.AsyncClient, timeout_s: float = 120.0) -> None:
+    """Wait until no stream is calibrating (or ``timeout_s`` passed, said so)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        states = [s["state"] for s in (await client.get("/api/streams")).json()]
+        if "calibrating" not in states:
+            return
+        await asyncio.sleep(0.5)
+    print(f"some streams still calibrate after {timeout_s:g} s: measuring all the same")
+
+
 async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batch: int | None,
-               spy: Path | None) -> None:
+               spy: Path | None, steady: bool = False) -> None:
     stop = asyncio.Event()
     rig_pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if ingest_batch else None
     watches: list[Watch] = []
@@ -205,7 +223,8 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
     async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
         try:
             print("streams  rate min/median  below 0.98  lag growth ms max  frame gap p99 ms  "
-                  "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  load")
+                  "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  "
+                  "viewers CPU ms/stream-s  load")
             for step, count in enumerate(steps):
                 while len(watches) < count:
                     response = await start_stream(client)
@@ -213,23 +232,27 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                     watches.append(watch)
                     tasks.append(asyncio.create_task(watch.run(url, response.json()["id"], stop)))
                 await asyncio.sleep(2.0)  # settle
+                if steady:
+                    await calibrated(client)
                 rig = None
                 if ingest_batch:
+                    warmup_s = RIG_STEADY_WARMUP_S if steady else WARMUP_S
                     rig = asyncio.get_running_loop().run_in_executor(
-                        rig_pool, rig_latencies, url, f"bench-{step}", ingest_batch, seconds)
+                        rig_pool, rig_latencies, url, f"bench-{step}", ingest_batch, seconds, warmup_s)
                     while (await client.get(f"/api/streams/bench-{step}/state")).status_code != 200:
                         await asyncio.sleep(0.05)  # the stream exists once the hello arrived
-                    await asyncio.sleep(WARMUP_S - 0.3)
+                    await asyncio.sleep(warmup_s - 0.3)
                 last = step == len(steps) - 1
                 recorder = profile(pid, seconds, spy) if spy and last else None
-                start, cpu0 = time.monotonic(), cpu_s(pid)
+                start, cpu0, own0 = time.monotonic(), cpu_s(pid), time.process_time()
                 health = await health_ms(client)
                 await asyncio.sleep(max(0.0, seconds - (time.monotonic() - start)))
-                cpu = cpu_s(pid) - cpu0
+                cpu, own = cpu_s(pid) - cpu0, time.process_time() - own0
                 wall = time.monotonic() - start
                 stats = [w.window(start) for w in watches]
                 rates = [s[0] for s in stats]
                 per_stream = 1e3 * cpu / max(1e-9, wall * sum(rates))
+                viewers_per_stream = 1e3 * own / max(1e-9, wall * sum(rates))
                 ingest = "-"
                 if rig is not None:
                     ms = np.array(await rig) * 1e3
@@ -239,6 +262,7 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                 print(f"{count:7d}  {min(rates):.3f} / {statistics.median(rates):.3f}  "
                       f"{sum(r < KEEPS_UP for r in rates):10d}  {1e3 * max(s[1] for s in stats):17.0f}  "
                       f"{1e3 * max(s[2] for s in stats):16.0f}  {health:18.1f}  {ingest:>31}  {per_stream:22.1f}  "
+                      f"{viewers_per_stream:23.1f}  "
                       f"{load()}", flush=True)
                 if recorder is not None:
                     recorder.wait(timeout=seconds + 30)
@@ -256,6 +280,8 @@ def main() -> None:
     parser.add_argument("--ingest-batch", type=int, default=None,
                         help="also push a 1 kHz ingest stream in messages of this many samples")
     parser.add_argument("--profile", type=Path, default=None, help="py-spy the server at the last step")
+    parser.add_argument("--steady", action="store_true",
+                        help="measure each step once every stream (the rig too) has calibrated")
     args = parser.parse_args()
     print(f"load before: {load()}  server code: {os.environ.get('PYTHONPATH') or 'this checkout'}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -263,7 +289,7 @@ def main() -> None:
         raw = Path(tmp) / "profile.raw"
         try:
             asyncio.run(ramp(url, process.pid, [int(s) for s in args.steps.split(",")], args.seconds,
-                             args.ingest_batch, raw if args.profile else None))
+                             args.ingest_batch, raw if args.profile else None, args.steady))
         except Exception:
             print("server log, last lines:\n" + "\n".join(
                 (Path(tmp) / "server.log").read_text(errors="replace").splitlines()[-30:]))
