@@ -54,7 +54,9 @@ variable                        meaning (default)
                                 (``auto``: one per core, none on one core; ``0``:
                                 every monitor in the server process)
 ``HYDROFDI_STREAMS_IN_SERVER``  streams whose monitors run in the server process
-                                before the monitor processes take the next (``8``)
+                                before the monitor processes take the next (``8``);
+                                as many rigs' own streams (ingest, MQTT) more keep
+                                theirs there whenever they start (no round trip)
 ``HYDROFDI_CONFIG``             a TOML file with the same settings in lower case
                                 without the prefix (``data_dir = "/data"``,
                                 ``streams = ["sim:demo"]``, ``record = true``, ...);
