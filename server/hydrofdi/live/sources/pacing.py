@@ -37,11 +37,11 @@ def tick_s(playing: int) -> float:
     """The wait between feeds when ``playing`` streams play stored samples: ``TICK_S`` for up
     to ``STREAMS_AT_BASE_TICK`` of them, longer in proportion beyond, at most ``MAX_TICK_S``.
 
-    A monitor call costs about 1.6 ms of CPU whatever its size (in-process, steady state:
-    46.5 ms per stream-second fed 40 samples a call, 17.1 ms fed 250), so 100 streams fed
-    25 times a second would need 4 s of CPU a second for the calls alone; fed 4 times a
-    second, 0.64 s. Rigs pushing their own samples (ingest, MQTT) are not paced here and
-    keep their latency.
+    A monitor call costs about 0.9 ms of CPU whatever its size, plus about 4 µs a sample
+    (in-process, steady state: 24 ms per stream-second fed 40 samples a call, 9 ms fed 250,
+    4.6 ms fed 1000), so 100 streams fed 25 times a second would need 2.4 s of CPU a second;
+    fed 4 times a second, 0.9 s. Rigs pushing their own samples (ingest, MQTT) are not
+    paced here and keep their latency.
 
     >>> tick_s(1), tick_s(30), tick_s(100)
     (0.04, 0.12, 0.25)
