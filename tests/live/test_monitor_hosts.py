@@ -22,7 +22,14 @@ from hydrofdi.config import Settings
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.manager import StreamManager
-from hydrofdi.live.monitor_hosts import MonitorHostDied, MonitorHosts, RemoteMonitor, serve
+from hydrofdi.live.monitor_hosts import (
+    ANALYSIS_NICENESS,
+    HOST_NICENESS,
+    MonitorHostDied,
+    MonitorHosts,
+    RemoteMonitor,
+    serve,
+)
 from hydrofdi.live.sources.simulation import simulate_scenario
 from hydrofdi.model.scenarios import load_scenario
 from hydrofdi.monitor.monitor import Monitor
@@ -168,6 +175,10 @@ def test_a_server_runs_streams_in_a_monitor_process_and_survives_its_death(tmp_p
             stream_id = client.post("/api/streams", json={"scenario": "short"}).raise_for_status().json()["id"]
             hosts = [pid for pid in spawned_children(server.process.pid) if pid not in before]
             assert len(hosts) == 1, f"expected one monitor process, found {hosts}"
+            # When short of cores the server goes first, then the monitor process, then an upload.
+            base = os.getpriority(os.PRIO_PROCESS, server.process.pid)
+            assert _niceness_becomes(hosts[0], min(19, base + HOST_NICENESS))
+            assert all(_niceness_becomes(pid, min(19, base + ANALYSIS_NICENESS)) for pid in before)
             frames = asyncio.run(_frames(f"{server.ws_url}/ws/streams/{stream_id}", 3))
             assert all(len(f["t"]) and len(f["residual"]) == len(f["t"]) for f in frames)
 
@@ -185,6 +196,14 @@ def test_a_server_runs_streams_in_a_monitor_process_and_survives_its_death(tmp_p
     while any(alive(pid) for pid in hosts) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any(alive(pid) for pid in hosts), "a monitor process outlived its server"
+
+
+def _niceness_becomes(pid: int, niceness: int, timeout_s: float = 10.0) -> bool:
+    """Whether process ``pid`` runs at ``niceness`` within ``timeout_s`` (set as it starts)."""
+    deadline = time.monotonic() + timeout_s
+    while os.getpriority(os.PRIO_PROCESS, pid) != niceness and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return os.getpriority(os.PRIO_PROCESS, pid) == niceness
 
 
 def _settled_children(pid: int) -> list[int]:

@@ -41,13 +41,20 @@ import orjson
 
 from hydrofdi.api.errors import AnalysisBusy
 from hydrofdi.errors import HydroFDIError, NotFoundError
-from hydrofdi.live.monitor_hosts import leave_with_parent
+from hydrofdi.live.monitor_hosts import ANALYSIS_NICENESS, leave_with_parent
 
 log = logging.getLogger("hydrofdi.api")
 UPLOAD_NAME = "upload.mcap"
 PROGRESS_NAME = "progress"
 FINISHED = ("done", "failed")
 POLL_S = 0.2  # how often a job's thread looks at its worker's progress
+
+
+def start_analysis_worker(parent_pid: int) -> None:
+    """Run in the local analysis worker as it starts: it exits with the server, and it runs
+    at :data:`ANALYSIS_NICENESS`, so a large upload never slows a live stream."""
+    leave_with_parent(parent_pid)
+    os.nice(ANALYSIS_NICENESS)
 
 
 def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
@@ -98,7 +105,7 @@ class Engine:
     def _local(self) -> ProcessPoolExecutor:
         if self._pool is None:  # spawn: the server's threads must not be forked
             self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=leave_with_parent, initargs=(os.getpid(),))
+                                             initializer=start_analysis_worker, initargs=(os.getpid(),))
         return self._pool
 
     @property
