@@ -114,7 +114,8 @@ def test_an_output_onto_the_recording_itself_is_refused_and_the_recording_kept(t
 
 
 def test_out_and_csv_together_write_what_each_alone_writes(tmp_path):
-    """Asked for both, the CSV comes from a forked child (results.write_results): the same bytes."""
+    """Asked for both, the numbers are encoded once for both files and the CSV is written on a
+    thread (results.write_results): the same bytes as each file alone."""
     recording = tmp_path / "run.mcap"
     assert cli("simulate", "--scenario", "fig8.8a", "--out", str(recording)).returncode == 0
     both = cli("analyze", str(recording), "--out", str(tmp_path / "both.mcap"), "--csv", str(tmp_path / "both.csv"))

@@ -7,7 +7,7 @@ import io
 
 import numpy as np
 
-from hydrofdi.io.rows import csv_lines
+from hydrofdi.io.rows import NumberText, csv_lines
 
 
 def _parsed(data: memoryview) -> list[list[str]]:
@@ -40,3 +40,52 @@ def test_nan_and_infinity_are_written_nan_and_labels_close_each_row():
 def test_one_column_and_booleans():
     rows = _parsed(csv_lines([np.array([True, False, True])]))
     assert rows == [["1.0"], ["0.0"], ["1.0"]]
+
+
+def _awkward_columns(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+    """Numbers of every length orjson writes (up to 24 bytes), NaN and infinity among them."""
+    extremes = np.array([0.0, -0.0, 5e-324, -2.2250738585072014e-308, 1.7976931348623157e308,
+                         np.nan, np.inf, -np.inf, 0.001, -1.2345678901234567e-100])
+    columns = {"t": np.arange(n) * 1e-3, "v": rng.normal(size=n) * 10.0 ** rng.integers(-300, 300, n),
+               "p": rng.choice(extremes, n), "flag": rng.random(n) < 0.5}
+    return columns
+
+
+def test_records_of_chosen_columns_are_the_bytes_of_one_dumps_per_message():
+    """Each record: the 31-byte head packed field by field, then orjson.dumps of the message,
+    with the keys renamed and some columns left out; a key longer than one 24-byte move too."""
+    import struct
+
+    import orjson
+
+    rng = np.random.default_rng(3)
+    columns = _awkward_columns(rng, 700)
+    numbers = NumberText(columns)
+    fields = {"t": "t", "a_key_longer_than_twenty_four_bytes": "p", "alarm": "flag"}
+    seq, log = np.arange(5, 705), rng.integers(0, 2**62, 700)
+    for lo, hi in [(0, 700), (13, 101)]:
+        records, sizes = numbers.rows(lo, hi).records(fields, 7, seq[lo:hi], log[lo:hi])
+        expected, expected_sizes = b"", []
+        for i in range(lo, hi):
+            message = {key: float(columns[column][i]) for key, column in fields.items()}
+            payload = orjson.dumps({k: (v if np.isfinite(v) else None) for k, v in message.items()})
+            head = struct.pack("<BQHIQQ", 0x05, 22 + len(payload), 7, seq[i], log[i], log[i])
+            expected += head + payload
+            expected_sizes.append(len(head) + len(payload))
+        assert bytes(records) == expected
+        assert sizes.tolist() == expected_sizes
+
+
+def test_csv_of_chosen_columns_and_long_labels_is_what_pythons_csv_reads_back():
+    rng = np.random.default_rng(4)
+    columns = _awkward_columns(rng, 500)
+    labels = rng.choice(["normal", "a label that is longer than twenty-four bytes"], 500)
+    numbers = NumberText(columns)
+    rows = _parsed(numbers.rows(100, 400).csv(["p", "v"], labels[100:400]))
+    assert [row[2] for row in rows] == labels[100:400].tolist()
+    for name, at in (("p", 0), ("v", 1)):
+        back = np.array([float(row[at]) for row in rows])
+        want = columns[name][100:400].copy()
+        want[~np.isfinite(want)] = np.nan  # infinity is written nan, as NaN is
+        assert np.array_equal(back, want, equal_nan=True)
+        assert np.array_equal(np.signbit(back[np.isfinite(back)]), np.signbit(want[np.isfinite(want)]))

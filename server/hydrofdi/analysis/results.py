@@ -19,41 +19,38 @@ results of one file aligned, at the time the recording was made. Topics
                       message per detected fault episode
 
 The CSV has one row per sample with the same quantities as columns. Both are
-written in blocks of samples, one encode per block and topic, not per message
-(``io/rows.py``).
+written in blocks of samples: each number of a block is encoded as text once, for
+every topic and the CSV that has it (``io/rows.py``), not once per message.
 """
 
 from __future__ import annotations
 
 import contextlib
-import os
-import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from hydrofdi.io import FIELDS, RecordingWriter
 from hydrofdi.io.chunk_copy import SourceChunks
-from hydrofdi.io.rows import csv_lines
+from hydrofdi.io.rows import NumberText
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
 
 _SLICE = 8192  # samples per block of the MCAP file: its topics interleave in time
-_CSV_SLICE = 65536
+_BLOCK = 8 * _SLICE  # samples encoded as text at once, for the MCAP file and the CSV
 # CSV columns: the frame's per-sample keys a file analysis keeps, then its residuals and state.
 _CSV_KEYS = [k for k in FRAME_KEYS if k not in ("alarm", "thesis_restart", "channel", "decision")]
 
 
-def _topics(traces: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
-    residuals = {name[2:]: traces[name] for name in traces if name.startswith("r_")}
+def _topics(traces: dict[str, np.ndarray]) -> dict[str, dict[str, str]]:
+    """Each /fdi topic's message keys and the trace each key's numbers come from."""
+    residuals = {name[2:]: name for name in traces if name.startswith("r_")}
     return {
-        "/fdi/observer": {"t": traces["t"], "v": traces["v_observed"], "p_a": traces["p_a_observed"],
-                          "p_b": traces["p_b_observed"]},
-        "/fdi/residual": {"t": traces["t"], **residuals},
-        "/fdi/thesis_sprt": {"t": traces["t"], "sum": traces["residual_sum"],
-                             "lower": traces["line_lower"], "upper": traces["line_upper"]},
-        "/fdi/detector": {"t": traces["t"], "statistic": traces["statistic"],
-                          "threshold": traces["threshold"], "alarm": traces["alarm"].astype(float)},
+        "/fdi/observer": {"t": "t", "v": "v_observed", "p_a": "p_a_observed", "p_b": "p_b_observed"},
+        "/fdi/residual": {"t": "t", **residuals},
+        "/fdi/thesis_sprt": {"t": "t", "sum": "residual_sum", "lower": "line_lower", "upper": "line_upper"},
+        "/fdi/detector": {"t": "t", "statistic": "statistic", "threshold": "threshold", "alarm": "alarm"},
     }
 
 
@@ -80,42 +77,116 @@ def _start_time_ns(traces: dict[str, np.ndarray]) -> int:
     return int(np.ceil(-first * 1e9)) if first < 0 else 0
 
 
-def write_results_mcap(analysis, path: str | Path) -> None:
-    """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``): its input samples
-    on ``/rig/sample`` and its results on the /fdi topics, in the source's time base.
+def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path | None) -> None:
+    """Write ``analysis`` (from ``analyze_file(..., keep_traces=True)``) as a results MCAP
+    file and/or a CSV, from one text encoding of each block of results (issue 13 goal 2).
 
-    When the inputs are exactly the recording's own messages (``analysis.source_chunks``),
-    its chunks are copied as they are (``io/chunk_copy.py``), with its ``/rig/fault``;
-    otherwise the samples as read are encoded again."""
-    result, traces, inputs = analysis.result, analysis.traces, getattr(analysis, "inputs", {}) or {}
-    meta = {"preset": result["preset"], "sample_rate_hz": f"{result['sample_rate_hz']:g}",
-            "generator": "hydrofdi analyze", "source": str(result.get("file", "")),
-            "detector": result["detector"]["name"]}
-    topics = _topics(traces) if traces else {}
-    logs = traces.get("log_time_ns") if traces else None
-    source = getattr(analysis, "source_chunks", None) if logs is not None else None
-    fields = [f for f in FIELDS if f in inputs] if logs is not None and not source else []
+    The MCAP file has the input samples on ``/rig/sample`` and the results on the /fdi
+    topics, in the source's time base. When the inputs are exactly the recording's own
+    messages (``analysis.source_chunks``), its chunks are copied as they are
+    (``io/chunk_copy.py``), with its ``/rig/fault``; otherwise the samples as read are
+    encoded again. The CSV has one row per sample (:func:`write_results_csv`). Both files
+    are opened before anything is written, so a path that cannot be written fails first."""
+    traces = analysis.traces
     with contextlib.ExitStack() as stack:
-        writer = stack.enter_context(RecordingWriter(path, meta, start_time_ns=_start_time_ns(traces),
-                                                     fields=fields or None, compress_ahead=2))
-        copier = _ChunkCopier(writer, source, stack) if source else None
-        ids = {topic: writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(cols)))
-               for topic, cols in topics.items()}
-        n, done = len(traces.get("t", ())), 0
-        for lo in range(0, n, _SLICE):
-            hi = min(lo + _SLICE, n)
-            if copier:  # the source's chunks that start before this block's last result
-                copier.copy_until(int(logs[hi - 1]) if hi < n else None)
-            elif fields:  # the inputs up to this block's last result, then the block's results
+        csv = _CsvRows(traces, stack.enter_context(open(csv_path, "wb"))) if csv_path else None
+        mcap = _McapRows(analysis, mcap_path, stack) if mcap_path else None
+        columns = list(dict.fromkeys((csv.numeric if csv else []) + (mcap.columns if mcap else [])))
+        # Asked for both, the CSV's lines are made and written on a thread (its compiled pass
+        # and the file write release the GIL) while this one writes the MCAP file.
+        pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-csv")) \
+            if csv and mcap else None
+        csv_done = None  # the block before's CSV lines: at most one block waits
+        n = len(traces.get("t", ()))
+        for lo in range(0, n, _BLOCK):
+            hi = min(lo + _BLOCK, n)
+            numbers = NumberText({name: traces[name][lo:hi] for name in columns})
+            if csv_done is not None:
+                csv_done.result()
+            if pool:
+                csv_done = pool.submit(csv.write, numbers, lo, hi)
+            elif csv:
+                csv.write(numbers, lo, hi)
+            if mcap:
+                mcap.write(numbers, lo, hi, n)
+        if csv_done is not None:
+            csv_done.result()
+        if mcap:
+            mcap.finish()
+
+
+def write_results_mcap(analysis, path: str | Path) -> None:
+    """The results MCAP file alone (:func:`write_results`)."""
+    write_results(analysis, path, None)
+
+
+def write_results_csv(analysis, path: str | Path) -> None:
+    """One row per sample: time, measured/observed states, residuals, lines, detector, state.
+
+    Numbers as the shortest text that reads back to the same double; NaN as ``nan``."""
+    write_results(analysis, None, path)
+
+
+class _CsvRows:
+    """The CSV of the results, written block by block."""
+
+    def __init__(self, traces: dict[str, np.ndarray], handle) -> None:
+        head = _CSV_KEYS[:_CSV_KEYS.index("residual")]
+        tail = _CSV_KEYS[_CSV_KEYS.index("residual_sum"):] + ["alarm", "state"]
+        columns = [k for k in head if k in traces] + sorted(k for k in traces if k.startswith("r_"))
+        columns += [c for c in tail if c in traces]
+        self.numeric = [c for c in columns if c != "state"]
+        self.states = traces["state"] if "state" in columns else None
+        self.handle = handle
+        handle.write(",".join(columns).encode() + b"\r\n")
+
+    def write(self, numbers: NumberText, lo: int, hi: int) -> None:
+        labels = self.states[lo:hi] if self.states is not None else None
+        self.handle.write(numbers.csv(self.numeric, labels))
+
+
+class _McapRows:
+    """The results MCAP file, written block by block with the source's chunks between."""
+
+    def __init__(self, analysis, path: str | Path, stack: contextlib.ExitStack) -> None:
+        result, traces, inputs = analysis.result, analysis.traces, getattr(analysis, "inputs", {}) or {}
+        meta = {"preset": result["preset"], "sample_rate_hz": f"{result['sample_rate_hz']:g}",
+                "generator": "hydrofdi analyze", "source": str(result.get("file", "")),
+                "detector": result["detector"]["name"]}
+        self.result, self.traces, self.inputs = result, traces, inputs
+        self.topics = _topics(traces) if traces else {}
+        self.columns = list(dict.fromkeys(c for fields in self.topics.values() for c in fields.values()))
+        self.logs = logs = traces.get("log_time_ns") if traces else None
+        source = getattr(analysis, "source_chunks", None) if logs is not None else None
+        self.fields = [f for f in FIELDS if f in inputs] if logs is not None and not source else []
+        self.writer = stack.enter_context(RecordingWriter(
+            path, meta, start_time_ns=_start_time_ns(traces), fields=self.fields or None, compress_ahead=2))
+        self.copier = _ChunkCopier(self.writer, source, stack) if source else None
+        self.ids = {topic: self.writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(fields)))
+                    for topic, fields in self.topics.items()}
+        self.inputs_done = 0
+
+    def write(self, numbers: NumberText, block_lo: int, block_hi: int, n: int) -> None:
+        """The results of rows block_lo..block_hi (of ``n``), with the inputs up to them."""
+        writer, logs, inputs = self.writer, self.logs, self.inputs
+        for lo in range(block_lo, block_hi, _SLICE):
+            hi = min(lo + _SLICE, block_hi)
+            if self.copier:  # the source's chunks that start before this block's last result
+                self.copier.copy_until(int(logs[hi - 1]) if hi < n else None)
+            elif self.fields:  # the inputs up to this block's last result, then the block's results
+                done = self.inputs_done
                 upto = len(inputs["t"]) if hi == n else int(np.searchsorted(
                     inputs["log_time_ns"], logs[hi - 1], side="right"))
-                writer.write_batch({f: inputs[f][done:upto] for f in fields},
+                writer.write_batch({f: inputs[f][done:upto] for f in self.fields},
                                    log_time_ns=inputs["log_time_ns"][done:upto])
-                done = upto
-            for topic, cols in topics.items():
-                writer.write_rows(ids[topic], {k: v[lo:hi] for k, v in cols.items()},
-                                  log_time_ns=None if logs is None else logs[lo:hi])
-        _write_detections(writer, result, traces)
+                self.inputs_done = upto
+            part = numbers.rows(lo - block_lo, hi - block_lo)
+            for topic, fields in self.topics.items():
+                writer.write_text_rows(self.ids[topic], part, fields,
+                                       log_time_ns=None if logs is None else logs[lo:hi])
+
+    def finish(self) -> None:
+        _write_detections(self.writer, self.result, self.traces)
 
 
 class _ChunkCopier:
@@ -146,54 +217,3 @@ def _write_detections(writer: RecordingWriter, result: dict, traces: dict[str, n
                                                    "channel": d["channel"], "residual": d["residual"],
                                                    "statistic": d["statistic"],
                                                    "threshold": d["threshold"]}, log_time_ns=log)
-
-
-def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path | None) -> None:
-    """Write the results MCAP and/or CSV. Asked for both, the CSV is written by a forked
-    child process while this one writes the MCAP, so both cores work (issue 13 goal 2);
-    the CSV file is opened here first, so a path that cannot be written fails as usual."""
-    if not (mcap_path and csv_path and hasattr(os, "fork")):
-        if mcap_path:
-            write_results_mcap(analysis, mcap_path)
-        if csv_path:
-            write_results_csv(analysis, csv_path)
-        return
-    with open(csv_path, "wb") as handle:
-        pid = os.fork()
-        if pid == 0:  # the child: write the CSV, never return into the caller's code
-            code = 0
-            try:
-                _write_csv(analysis, handle)
-                handle.flush()
-            except BaseException as error:  # noqa: BLE001 - reported through the exit code
-                print(f"hydrofdi: writing {csv_path} failed: {error}", file=sys.stderr)
-                code = 1
-            os._exit(code)
-        try:
-            write_results_mcap(analysis, mcap_path)
-        finally:
-            _, status = os.waitpid(pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise OSError(f"writing {csv_path} failed (the reason is printed above)")
-
-
-def write_results_csv(analysis, path: str | Path) -> None:
-    """One row per sample: time, measured/observed states, residuals, lines, detector, state.
-
-    Numbers as the shortest text that reads back to the same double; NaN as ``nan``."""
-    with open(path, "wb") as handle:
-        _write_csv(analysis, handle)
-
-
-def _write_csv(analysis, handle) -> None:
-    traces = analysis.traces
-    head = _CSV_KEYS[:_CSV_KEYS.index("residual")]
-    tail = _CSV_KEYS[_CSV_KEYS.index("residual_sum"):] + ["alarm", "state"]
-    columns = [k for k in head if k in traces] + sorted(k for k in traces if k.startswith("r_"))
-    columns += [c for c in tail if c in traces]
-    numeric = [c for c in columns if c != "state"]
-    handle.write(",".join(columns).encode() + b"\r\n")
-    n = len(traces.get("t", ()))
-    for lo in range(0, n, _CSV_SLICE):
-        labels = traces["state"][lo:lo + _CSV_SLICE] if "state" in columns else None
-        handle.write(csv_lines([traces[c][lo:lo + _CSV_SLICE] for c in numeric], labels))

@@ -61,7 +61,7 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
     """Run in a worker process: analyse ``folder/upload.mcap``, write its result files.
 
     Returns ("done", result), ("failed", message for the user) or ("crashed", repr)."""
-    from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
+    from hydrofdi.analysis import analyze_file, write_results
 
     root = Path(folder)
     last = [0.0]
@@ -75,8 +75,7 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
         analysis = analyze_file(str(root / UPLOAD_NAME), preset=options.get("preset"),
                                 detector=options.get("detector"), progress=progress, keep_traces=True)
         np.savez(root / "traces.npz", **analysis.traces)
-        write_results_mcap(analysis, str(root / "results.mcap"))
-        write_results_csv(analysis, str(root / "results.csv"))
+        write_results(analysis, str(root / "results.mcap"), str(root / "results.csv"))
     except HydroFDIError as error:
         return "failed", str(error)
     except Exception as error:  # noqa: BLE001 - a bug must fail the job, not the worker

@@ -1,125 +1,194 @@
 """Encode columns of numbers as rows of text in one pass, not one row at a time:
-MCAP Message records (:func:`message_records`) and CSV lines (:func:`csv_lines`).
+MCAP Message records and CSV lines, from one encoding of the numbers
+(:class:`NumberText`; :func:`csv_lines` for one use).
 
 ``orjson`` serialises the whole (rows x columns) float64 block at once (its
 numbers are the shortest text that reads back to the same double; NaN and
-infinity become ``null``), then one compiled pass over that text writes each
-row as a complete Message record: opcode, length, channel,
-sequence, log and publish time, then the flat JSON object
-``{"t":0.001,"u":0.3,...}``. The bytes are those a per-message
-``orjson.dumps({...})`` gives. A CSV line is the same numbers joined by commas
-(``null`` written ``nan``), then an optional text column, then CRLF.
+infinity become ``null``), and one compiled pass notes where each number's
+text starts and how long it is. From that, compiled passes write any choice of
+the columns as complete Message records (opcode, length, channel, sequence,
+log and publish time, then the flat JSON object ``{"t":0.001,"u":0.3,...}``: the
+bytes a per-message ``orjson.dumps({...})`` gives) or as CSV lines (the numbers
+joined by commas, ``null`` written ``nan``, then an optional text column, then
+CRLF). A column that several topics and the CSV share (the time, above all) is
+encoded once (issue 13 goal 2).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import orjson
+from hydrofdi.io.moves import MOVE_BYTES, move_24, store_u64
 from hydrofdi.model.compiled import njit
 
 MESSAGE = 0x05
 HEAD_BYTES = 31  # opcode 1, length 8, channel 2, sequence 4, log time 8, publish time 8
 
 
-@njit(cache=True, nogil=True)
-def _put(out, pos, value, size):
-    for b in range(size):
-        out[pos + b] = (value >> np.uint64(8 * b)) & np.uint64(0xFF)
+@njit(cache=True, nogil=True, inline="always")
+def _copy(out, pos, source, at, size):
+    """``out[pos:pos + size] = source[at:at + size]``: one fixed move when it is short."""
+    move_24(out, pos, source, at)
+    for b in range(MOVE_BYTES, size):
+        out[pos + b] = source[at + b]
 
 
 @njit(cache=True, nogil=True)
-def _records(text, n_rows, n_cols, prefixes, prefix_starts, channel, seq, log, out, sizes):
-    """Rewrite the ``[[a,b],[c,d]]`` block as Message records into ``out`` and their sizes
-    into ``sizes``; return the bytes used."""
-    pos, i = 0, 2
+def _tokens(text, starts, lengths):
+    """Where each number of the ``[[a,b],[c,d]]`` block starts in ``text`` and how many
+    bytes it has, into ``starts`` and ``lengths`` (rows x columns)."""
+    n_rows, n_cols = starts.shape
+    i = 2
     for r in range(n_rows):
-        start = pos
-        pos += HEAD_BYTES
         for c in range(n_cols):
-            for b in range(prefix_starts[c], prefix_starts[c + 1]):
-                out[pos] = prefixes[b]
-                pos += 1
+            start = i
             byte = text[i]
             while byte != 44 and byte != 93:  # a number runs to the next ',' or ']'
-                out[pos] = byte
-                pos += 1
                 i += 1
                 byte = text[i]
+            starts[r, c] = start
+            lengths[r, c] = i - start
             i += 1
         i += 2  # skip ",[" between rows
+
+
+@njit(cache=True, nogil=True)
+def _records(text, starts, lengths, picks, prefixes, prefix_starts, channel, seq, log, out, sizes):
+    """Rows of the columns ``picks`` as Message records into ``out`` and their sizes into
+    ``sizes``; return the bytes used."""
+    pos = 0
+    for r in range(starts.shape[0]):
+        start = pos
+        pos += HEAD_BYTES
+        for j in range(len(picks)):
+            _copy(out, pos, prefixes, prefix_starts[j], prefix_starts[j + 1] - prefix_starts[j])
+            pos += prefix_starts[j + 1] - prefix_starts[j]
+            size = lengths[r, picks[j]]
+            _copy(out, pos, text, starts[r, picks[j]], size)
+            pos += size
         out[pos] = 125  # '}'
         pos += 1
+        # The head, field by field: each 8-byte store's spare bytes the next one overwrites.
         out[start] = MESSAGE
-        _put(out, start + 1, np.uint64(pos - start - 9), 8)
-        _put(out, start + 9, np.uint64(channel), 2)
-        _put(out, start + 11, np.uint64(seq[r]), 4)
-        _put(out, start + 15, np.uint64(log[r]), 8)
-        _put(out, start + 23, np.uint64(log[r]), 8)
+        store_u64(out, start + 1, np.uint64(pos - start - 9))  # record length
+        store_u64(out, start + 9, np.uint64(channel))  # 2 bytes
+        store_u64(out, start + 11, np.uint64(seq[r]) & np.uint64(0xFFFFFFFF))  # 4 bytes
+        store_u64(out, start + 15, np.uint64(log[r]))  # log time
+        store_u64(out, start + 23, np.uint64(log[r]))  # publish time
         sizes[r] = pos - start
     return pos
 
 
-def message_records(fields: list[str], cols: list[np.ndarray], channel_id: int,
-                    seq: np.ndarray, log_ns: np.ndarray) -> tuple[memoryview, np.ndarray]:
-    """(records, size of each record in bytes) for ``len(cols[0])`` rows of ``fields``."""
-    n, k = len(cols[0]), len(fields)
-    text = np.frombuffer(orjson.dumps(np.column_stack(cols) if k > 1 else cols[0].reshape(-1, 1),
-                                      option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)
-    raw = [(("{" if i == 0 else ",") + orjson.dumps(name).decode() + ":").encode()
-           for i, name in enumerate(fields)]
-    prefixes = np.frombuffer(b"".join(raw), np.uint8)
-    prefix_starts = np.concatenate(([0], np.cumsum([len(p) for p in raw]))).astype(np.int64)
-    out = np.empty(len(text) + n * (HEAD_BYTES + len(prefixes)), np.uint8)
-    sizes = np.empty(n, np.int64)
-    used = _records(text, n, k, prefixes, prefix_starts, channel_id,
-                    np.asarray(seq, np.int64), np.asarray(log_ns, np.int64), out, sizes)
-    return memoryview(out)[:used], sizes
-
-
 @njit(cache=True, nogil=True)
-def _csv(text, labels, label_starts, label_of_row, out):
-    """Rewrite the ``[[a,b],[c,d]]`` block as CSV lines into ``out``; return the bytes used."""
-    pos, row, i = 0, 0, 2
-    while i < len(text):
-        c = text[i]
-        if c == 93:  # ']' ends a row: its label, CRLF, and skip "],["
-            if len(label_of_row):
-                out[pos] = 44
+def _csv(text, starts, lengths, picks, labels, label_starts, label_of_row, out):
+    """Rows of the columns ``picks`` as CSV lines into ``out``; return the bytes used."""
+    pos = 0
+    for r in range(starts.shape[0]):
+        for j in range(len(picks)):
+            if j:
+                out[pos] = 44  # ','
                 pos += 1
-                label = label_of_row[row]
-                for b in range(label_starts[label], label_starts[label + 1]):
-                    out[pos] = labels[b]
-                    pos += 1
-            out[pos], out[pos + 1] = 13, 10
-            pos += 2
-            row += 1
-            i += 3
-        elif c == 110:  # "null": NaN or infinity
-            out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # "nan"
-            pos += 3
-            i += 4
-        else:
-            out[pos] = c
+            at, size = starts[r, picks[j]], lengths[r, picks[j]]
+            if text[at] == 110:  # "null": NaN or infinity
+                out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # "nan"
+                pos += 3
+            else:
+                _copy(out, pos, text, at, size)
+                pos += size
+        if len(label_of_row):
+            out[pos] = 44
             pos += 1
-            i += 1
+            label = label_of_row[r]
+            _copy(out, pos, labels, label_starts[label], label_starts[label + 1] - label_starts[label])
+            pos += label_starts[label + 1] - label_starts[label]
+        out[pos], out[pos + 1] = 13, 10
+        pos += 2
     return pos
+
+
+class NumberText:
+    """Named columns of numbers (one length), each number encoded as text once.
+
+    ``rows`` selects a range of the rows (a view: nothing is encoded again)."""
+
+    def __init__(self, columns: Mapping[str, np.ndarray]) -> None:
+        self.names = list(columns)
+        block = np.column_stack([np.asarray(columns[k], np.float64).reshape(-1) for k in self.names])
+        self._block = block
+        self._text = _padded(orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY))
+        self._starts = np.empty(block.shape, np.int64)
+        self._lengths = np.empty(block.shape, np.int64)
+        if block.size:
+            _tokens(self._text, self._starts, self._lengths)
+
+    def __len__(self) -> int:
+        return len(self._starts)
+
+    def rows(self, lo: int, hi: int) -> NumberText:
+        part = object.__new__(NumberText)
+        part.names, part._text, part._block = self.names, self._text, self._block[lo:hi]
+        part._starts, part._lengths = self._starts[lo:hi], self._lengths[lo:hi]
+        return part
+
+    def column(self, name: str) -> np.ndarray:
+        """The numbers of column ``name`` (float64)."""
+        return self._block[:, self.names.index(name)]
+
+    def _picks(self, fields: list[str]) -> np.ndarray:
+        return np.array([self.names.index(f) for f in fields], np.int64)
+
+    def _bound(self, picks: np.ndarray) -> int:
+        """At most the bytes the picked numbers take, and room for ``_copy`` after them
+        (pages of ``out`` never written are never mapped, so the spare costs nothing)."""
+        return MOVE_BYTES * (len(self) * len(picks) + 1)
+
+    def records(self, fields: Mapping[str, str], channel_id: int, seq: np.ndarray,
+                log_ns: np.ndarray) -> tuple[memoryview, np.ndarray]:
+        """(records, size of each record in bytes): each row as the JSON object
+        ``{"key":number,...}`` of one Message record on ``channel_id``, for each key and
+        column name in ``fields``."""
+        picks = self._picks(list(fields.values()))
+        raw = [(("{" if i == 0 else ",") + orjson.dumps(key).decode() + ":").encode()
+               for i, key in enumerate(fields)]
+        prefixes = _padded(b"".join(raw))
+        prefix_starts = np.concatenate(([0], np.cumsum([len(p) for p in raw]))).astype(np.int64)
+        n = len(self)
+        out = np.empty(self._bound(picks) + n * (HEAD_BYTES + int(prefix_starts[-1]) + 1), np.uint8)
+        sizes = np.empty(n, np.int64)
+        used = _records(self._text, self._starts, self._lengths, picks, prefixes, prefix_starts,
+                        channel_id, np.asarray(seq, np.int64), np.asarray(log_ns, np.int64), out, sizes)
+        return memoryview(out)[:used], sizes
+
+    def csv(self, fields: list[str], labels: np.ndarray | None = None) -> memoryview:
+        """CSV lines: each row's ``fields`` (NaN and infinity as ``nan``), then, given
+        ``labels`` (one str per row), that row's label as the last column."""
+        picks = self._picks(fields)
+        if labels is None:
+            names, label_of_row = [], np.empty(0, np.int64)
+        else:
+            names, label_of_row = np.unique(np.asarray(labels, str), return_inverse=True)
+        raw = [str(name).encode() for name in names]
+        label_bytes = _padded(b"".join(raw))
+        label_starts = np.concatenate(([0], np.cumsum([len(r) for r in raw]))).astype(np.int64)
+        widest = max((len(r) for r in raw), default=0)
+        out = np.empty(self._bound(picks) + len(self) * (len(picks) + widest + 2), np.uint8)
+        used = _csv(self._text, self._starts, self._lengths, picks, label_bytes, label_starts,
+                    label_of_row.astype(np.int64), out)
+        return memoryview(out)[:used]
+
+
+def _padded(data: bytes) -> np.ndarray:
+    """``data`` as uint8 with ``MOVE_BYTES`` zero bytes after it (room for ``_copy``)."""
+    padded = np.zeros(len(data) + MOVE_BYTES, np.uint8)
+    padded[:len(data)] = np.frombuffer(data, np.uint8)
+    return padded
 
 
 def csv_lines(cols: list[np.ndarray], labels: np.ndarray | None = None) -> memoryview:
     """CSV lines of ``len(cols[0])`` rows: each row's numbers as the shortest text that
     reads back to the same double (NaN and infinity as ``nan``), then, given ``labels``
     (one str per row), that row's label as the last column."""
-    n, k = len(cols[0]), len(cols)
-    block = np.column_stack([np.asarray(c, np.float64) for c in cols])
-    text = np.frombuffer(orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)
-    if labels is None:
-        names, label_of_row = [], np.empty(0, np.int64)
-    else:
-        names, label_of_row = np.unique(np.asarray(labels, str), return_inverse=True)
-    raw = [str(name).encode() for name in names]
-    label_bytes = np.frombuffer(b"".join(raw) or b" ", np.uint8)
-    label_starts = np.concatenate(([0], np.cumsum([len(r) for r in raw]))).astype(np.int64)
-    widest = max((len(r) for r in raw), default=0)
-    out = np.empty(len(text) + n * (k + widest + 4), np.uint8)
-    used = _csv(text, label_bytes, label_starts, label_of_row.astype(np.int64), out)
-    return memoryview(out)[:used]
+    names = [str(i) for i in range(len(cols))]
+    return NumberText(dict(zip(names, cols))).csv(names, labels)

@@ -34,7 +34,7 @@ import orjson
 from hydrofdi.errors import ParameterError, RecordingError, SampleError
 from hydrofdi.io import records as rec
 from hydrofdi.io.chunk_copy import SourceChunk
-from hydrofdi.io.rows import message_records
+from hydrofdi.io.rows import NumberText
 from hydrofdi.io.channels import (
     FAULT_JSON_SCHEMA,
     FAULT_SCHEMA,
@@ -188,6 +188,21 @@ class RecordingWriter:
             self._add_rows(channel_id, names, [c[lo:lo + _ROWS_PER_SLICE] for c in cols],
                            None if log is None else log[lo:lo + _ROWS_PER_SLICE])
 
+    def write_text_rows(self, channel_id: int, numbers: NumberText, fields: Mapping[str, str],
+                        log_time_ns: np.ndarray | None = None) -> None:
+        """Write each row of ``numbers`` (numbers encoded once, ``rows.py``, e.g. for several
+        topics and a CSV) as one message ``{key: that row's number of column fields[key]}``,
+        the bytes :meth:`write_rows` writes; ``log_time_ns`` as there."""
+        if channel_id not in self._counts:
+            raise ParameterError("channel_id", channel_id, f"one of {sorted(self._counts)}")
+        if "t" not in fields or set(fields.values()) - set(numbers.names):
+            raise ParameterError("fields", dict(fields), f"keys including t, each naming a column "
+                                 f"of the text ({numbers.names})")
+        log = _checked_log_times(log_time_ns, len(numbers))
+        if log is None and len(numbers):
+            log = self._row_log_times(channel_id, numbers.column(fields["t"]))
+        self._add_text_rows(channel_id, numbers, fields, log)
+
     def write_sample(self, sample: Mapping[str, float]) -> None:
         """Write one sample ``{"t": s, "u": V, "x": m, ...}`` (floats, SI units)."""
         fields = self._check_fields(sample.keys(), self._counts.get(self._sample_channel, 0))
@@ -312,12 +327,19 @@ class RecordingWriter:
         """Encode rows in one pass (``rows.py``) and add them chunk by chunk.
 
         ``log_ns``: each row's log time; by default ``start_time_ns + round(t * 1e9)``."""
-        n = len(cols[0])
-        if not n:
+        if not len(cols[0]):
             return
         log = self._row_log_times(channel_id, cols[fields.index("t")]) if log_ns is None else log_ns
+        self._add_text_rows(channel_id, NumberText(dict(zip(fields, cols))), {f: f for f in fields}, log)
+
+    def _add_text_rows(self, channel_id: int, numbers: NumberText, fields: Mapping[str, str],
+                       log: np.ndarray) -> None:
+        """Add the rows of ``numbers`` as messages, chunk by chunk."""
+        n = len(numbers)
+        if not n:
+            return
         seq = (self._counts[channel_id] + np.arange(n)) & 0xFFFFFFFF
-        records, size = message_records(fields, cols, channel_id, seq, log)
+        records, size = numbers.records(fields, channel_id, seq, log)
         ends = np.cumsum(size)
         lo = 0
         while lo < n:  # one group per chunk: fill up to chunk_size, then finish it
