@@ -82,12 +82,25 @@ def test_a_writer_never_closed_is_recovered_whole(tmp_path):
     assert has_footer(tmp_path / "out.mcap")
 
 
+def _inside_a_chunk(data: bytes, fraction: float) -> int:
+    """A byte offset inside the body of the first Chunk record that ends after
+    ``fraction`` of ``data`` (records: opcode u8, length u64, body)."""
+    at = 8  # after the magic
+    while at < len(data):
+        opcode, length = data[at], struct.unpack_from("<Q", data, at + 1)[0]
+        end = at + 9 + length
+        if opcode == 0x06 and end > len(data) * fraction:
+            return max(at + 9 + 1, min(int(len(data) * fraction), end - 1))
+        at = end
+    raise AssertionError("no chunk ends after that fraction of the file")
+
+
 @pytest.mark.parametrize("fraction", [0.3, 0.5, 0.77, 0.999])
 def test_a_file_cut_mid_chunk_keeps_every_complete_chunk(tmp_path, fraction):
     crashed = _unfinished(tmp_path)
     data = crashed.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:int(len(data) * fraction)])
+    cut.write_bytes(data[:_inside_a_chunk(data, fraction)])
     n = len(open_recording(cut).read_all()["t"])
     report = recover(cut, tmp_path / "out.mcap")
     assert report.messages == n and 0 < report.bytes_lost < 8192 and "is cut short" in report.problem
@@ -261,7 +274,7 @@ def test_cli_recover_says_what_was_kept_and_lost(tmp_path):
     crashed = _unfinished(tmp_path)
     data = crashed.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:len(data) // 2])
+    cut.write_bytes(data[:_inside_a_chunk(data, 0.5)])
     out = tmp_path / "out.mcap"
     proc = _cli("recover", str(cut), str(out))
     assert proc.returncode == 0, proc.stderr

@@ -160,7 +160,7 @@ class _McapRows:
         source = getattr(analysis, "source_chunks", None) if logs is not None else None
         self.fields = [f for f in FIELDS if f in inputs] if logs is not None and not source else []
         self.writer = stack.enter_context(RecordingWriter(
-            path, meta, start_time_ns=_start_time_ns(traces), fields=self.fields or None, compress_ahead=2))
+            path, meta, start_time_ns=_start_time_ns(traces), fields=self.fields or None, compress_ahead=4))
         self.copier = _ChunkCopier(self.writer, source, stack) if source else None
         self.ids = {topic: self.writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(fields)))
                     for topic, fields in self.topics.items()}

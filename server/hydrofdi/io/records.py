@@ -117,11 +117,16 @@ def summary_and_footer(start: int, groups: list[tuple[int, list[bytes]]]) -> byt
 #: zstd level of written chunks: level 1 measured 2x faster than the default 3 on rig
 #: chunks, and no larger (JSON numbers: 0.38 of the records' size against 0.40).
 ZSTD_LEVEL = 1
+#: log2 of zstd's match table: level 1 has 14. With 12 the table stays in the CPU's cache:
+#: on rig samples' chunks 1.2x as fast and 4 % smaller, on analysis results' chunks 1.1x
+#: as fast and 4 % smaller (medians of 4 runs, issue 13 goal 2).
+ZSTD_HASH_LOG = 12
+_ZSTD_PARAMETERS = zstandard.ZstdCompressionParameters.from_level(ZSTD_LEVEL, hash_log=ZSTD_HASH_LOG)
 
 
 def compress(content: bytes, compression: str) -> bytes:
     if compression == "zstd":
-        return zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(content)
+        return zstandard.ZstdCompressor(compression_params=_ZSTD_PARAMETERS).compress(content)
     if compression == "lz4":
         return lz4.frame.compress(content)
     return content

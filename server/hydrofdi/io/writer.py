@@ -49,6 +49,9 @@ from hydrofdi.io.channels import (
 METADATA_NAME = "hydrofdi.rig"
 _LOG_LIMIT_NS = 2**63  # log times are uint64 ns; int64 arithmetic here keeps them below 2**63
 _ROWS_PER_SLICE = 50_000  # bounds the Python objects alive while serializing
+#: threads compressing chunks ahead: zstd releases the GIL, and writing a results file
+#: encodes the next chunks faster than one thread compresses them (issue 13 goal 2)
+COMPRESS_THREADS = 2
 
 
 class RecordingWriter:
@@ -60,7 +63,8 @@ class RecordingWriter:
     live); ``compression`` ``"zstd"``, ``"lz4"`` or ``""``; ``fields`` of the
     samples, else taken from the first sample or batch; ``compress_ahead``: chunks
     compressed on a background thread while the next ones are encoded (0: none, each
-    chunk is on disk when it is finished, as a live recording needs; 2 for files).
+    chunk is on disk when it is finished, as a live recording needs; 2 or more for files,
+    compressed by up to ``COMPRESS_THREADS`` threads).
     """
 
     def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, str], *,
@@ -80,7 +84,8 @@ class RecordingWriter:
             fields = _checked_fields(list(fields))
         self.start_time_ns, self.chunk_size, self.compression = int(start_time_ns), chunk_size, compression
         self._compress_ahead = max(0, int(compress_ahead))
-        self._pool = (ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-zstd")
+        self._pool = (ThreadPoolExecutor(min(self._compress_ahead, COMPRESS_THREADS),
+                                         thread_name_prefix="hydrofdi-zstd")
                       if self._compress_ahead else None)
         self._pending: deque = deque()
         try:
