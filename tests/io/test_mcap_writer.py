@@ -173,3 +173,33 @@ def test_copied_chunks_need_their_channels_adopted_under_free_ids(tmp_path, samp
         assert taken == source.channels[0].id  # the id is now in use
         with pytest.raises(ParameterError, match="channel id and topic not yet in the file"):
             writer.adopt_channel(source.channels[0], None)
+
+
+def test_records_made_ahead_are_the_messages_write_rows_writes(tmp_path, meta):
+    """Rows encoded once (NumberText) and written as records made ahead, or through
+    write_text_rows, give the bytes write_rows gives; made-ahead records must go on from the
+    channel's sequence, or they are refused before anything is written."""
+    from hydrofdi.io.rows import NumberText
+
+    t = np.arange(3000) * 1e-3
+    columns = {"t": t, "v_observed": np.sin(t), "residual_sum": np.where(t > 1.0, np.nan, t ** 2)}
+    log = 5_000_000 + np.arange(3000) * 1_000_000
+    fields = {"t": "t", "v": "v_observed", "sum": "residual_sum"}
+    numbers = NumberText(columns)
+    paths = [tmp_path / f"{name}.mcap" for name in ("rows", "text", "ahead")]
+    for path in paths:
+        with RecordingWriter(path, meta, chunk_size=16 * 1024) as writer:
+            channel = writer.add_topic("/fdi/x", "hydrofdi.X", {"type": "object"})
+            for lo in range(0, 3000, 700):
+                hi = min(lo + 700, 3000)
+                if path.stem == "rows":
+                    writer.write_rows(channel, {k: columns[c][lo:hi] for k, c in fields.items()}, log[lo:hi])
+                elif path.stem == "text":
+                    writer.write_text_rows(channel, numbers.rows(lo, hi), fields, log[lo:hi])
+                else:
+                    writer.write_encoded(numbers.rows(lo, hi).encoded(fields, channel, lo, log[lo:hi]))
+    assert paths[0].read_bytes() == paths[1].read_bytes() == paths[2].read_bytes()
+    with RecordingWriter(tmp_path / "gap.mcap", meta) as writer:
+        channel = writer.add_topic("/fdi/x", "hydrofdi.X", {"type": "object"})
+        with pytest.raises(ParameterError, match="so far"):
+            writer.write_encoded(numbers.rows(700, 1400).encoded(fields, channel, 700, log[700:1400]))

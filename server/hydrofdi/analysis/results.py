@@ -33,7 +33,7 @@ import numpy as np
 
 from hydrofdi.io import FIELDS, RecordingWriter
 from hydrofdi.io.chunk_copy import SourceChunks
-from hydrofdi.io.rows import NumberText
+from hydrofdi.io.rows import EncodedRows, NumberText
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
 
@@ -92,25 +92,31 @@ def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path |
         csv = _CsvRows(traces, stack.enter_context(open(csv_path, "wb"))) if csv_path else None
         mcap = _McapRows(analysis, mcap_path, stack) if mcap_path else None
         columns = list(dict.fromkeys((csv.numeric if csv else []) + (mcap.columns if mcap else [])))
-        # Asked for both, the CSV's lines are made and written on a thread (its compiled pass
-        # and the file write release the GIL) while this one writes the MCAP file.
-        pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-csv")) \
-            if csv and mcap else None
-        csv_done = None  # the block before's CSV lines: at most one block waits
         n = len(traces.get("t", ()))
-        for lo in range(0, n, _BLOCK):
-            hi = min(lo + _BLOCK, n)
+
+        def encoded(lo: int, hi: int) -> tuple[NumberText, list]:
+            """Block lo..hi encoded, its CSV lines written, its MCAP records made."""
             numbers = NumberText({name: traces[name][lo:hi] for name in columns})
-            if csv_done is not None:
-                csv_done.result()
-            if pool:
-                csv_done = pool.submit(csv.write, numbers, lo, hi)
-            elif csv:
+            if csv:
                 csv.write(numbers, lo, hi)
+            return numbers, (mcap.encoded(numbers, lo, hi) if mcap else [])
+
+        def written(block_lo: int, done) -> None:
+            numbers, records = done.result()
             if mcap:
-                mcap.write(numbers, lo, hi, n)
-        if csv_done is not None:
-            csv_done.result()
+                mcap.write(numbers, records, block_lo, n)
+
+        # A thread encodes each block while this one writes the block before to the MCAP
+        # file: the compiled passes, the CSV's file write and zstd release the GIL.
+        pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-encode"))
+        before = None
+        for lo in range(0, n, _BLOCK):
+            block = (lo, pool.submit(encoded, lo, min(lo + _BLOCK, n)))
+            if before:
+                written(*before)
+            before = block
+        if before:
+            written(*before)
         if mcap:
             mcap.finish()
 
@@ -166,11 +172,23 @@ class _McapRows:
                     for topic, fields in self.topics.items()}
         self.inputs_done = 0
 
-    def write(self, numbers: NumberText, block_lo: int, block_hi: int, n: int) -> None:
-        """The results of rows block_lo..block_hi (of ``n``), with the inputs up to them."""
+    def _slices(self, block_lo: int, block_hi: int) -> list[tuple[int, int]]:
+        return [(lo, min(lo + _SLICE, block_hi)) for lo in range(block_lo, block_hi, _SLICE)]
+
+    def encoded(self, numbers: NumberText, block_lo: int, block_hi: int) -> list[dict[str, EncodedRows]]:
+        """Each slice's records of each topic, made ahead (any thread). Each topic has one
+        message per row, so a row's index is its sequence number. Without the source's log
+        times there is nothing to make ahead: the writer takes them from t as it writes."""
+        if self.logs is None:
+            return [{} for _ in self._slices(block_lo, block_hi)]
+        return [{topic: numbers.rows(lo - block_lo, hi - block_lo).encoded(fields, self.ids[topic], lo,
+                                                                              self.logs[lo:hi])
+                 for topic, fields in self.topics.items()} for lo, hi in self._slices(block_lo, block_hi)]
+
+    def write(self, numbers: NumberText, records: list[dict[str, EncodedRows]], block_lo: int, n: int) -> None:
+        """The results of the rows from block_lo (of ``n``), with the inputs up to them."""
         writer, logs, inputs = self.writer, self.logs, self.inputs
-        for lo in range(block_lo, block_hi, _SLICE):
-            hi = min(lo + _SLICE, block_hi)
+        for (lo, hi), made in zip(self._slices(block_lo, block_lo + len(numbers)), records):
             if self.copier:  # the source's chunks that start before this block's last result
                 self.copier.copy_until(int(logs[hi - 1]) if hi < n else None)
             elif self.fields:  # the inputs up to this block's last result, then the block's results
@@ -180,10 +198,11 @@ class _McapRows:
                 writer.write_batch({f: inputs[f][done:upto] for f in self.fields},
                                    log_time_ns=inputs["log_time_ns"][done:upto])
                 self.inputs_done = upto
-            part = numbers.rows(lo - block_lo, hi - block_lo)
             for topic, fields in self.topics.items():
-                writer.write_text_rows(self.ids[topic], part, fields,
-                                       log_time_ns=None if logs is None else logs[lo:hi])
+                if topic in made:
+                    writer.write_encoded(made[topic])
+                else:
+                    writer.write_text_rows(self.ids[topic], numbers.rows(lo - block_lo, hi - block_lo), fields)
 
     def finish(self) -> None:
         _write_detections(self.writer, self.result, self.traces)

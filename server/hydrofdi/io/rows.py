@@ -17,6 +17,7 @@ encoded once (issue 13 goal 2).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 import orjson
@@ -108,6 +109,18 @@ def _csv(text, starts, lengths, picks, labels, label_starts, label_of_row, out):
     return pos
 
 
+@dataclass(frozen=True)
+class EncodedRows:
+    """Message records made ahead of writing (:meth:`NumberText.encoded`, e.g. on another
+    thread), for ``RecordingWriter.write_encoded``: sequence numbers from ``first_sequence``."""
+
+    channel_id: int
+    first_sequence: int
+    records: memoryview
+    sizes: np.ndarray  # bytes of each record
+    log_ns: np.ndarray
+
+
 class NumberText:
     """Named columns of numbers (one length), each number encoded as text once.
 
@@ -160,6 +173,13 @@ class NumberText:
         used = _records(self._text, self._starts, self._lengths, picks, prefixes, prefix_starts,
                         channel_id, np.asarray(seq, np.int64), np.asarray(log_ns, np.int64), out, sizes)
         return memoryview(out)[:used], sizes
+
+    def encoded(self, fields: Mapping[str, str], channel_id: int, first_sequence: int,
+                log_ns: np.ndarray) -> EncodedRows:
+        """:meth:`records` with the sequence numbers ``first_sequence``, ``first_sequence + 1``, ..."""
+        seq = (first_sequence + np.arange(len(self))) & 0xFFFFFFFF
+        records, sizes = self.records(fields, channel_id, seq, log_ns)
+        return EncodedRows(channel_id, first_sequence, records, sizes, np.asarray(log_ns, np.int64))
 
     def csv(self, fields: list[str], labels: np.ndarray | None = None) -> memoryview:
         """CSV lines: each row's ``fields`` (NaN and infinity as ``nan``), then, given

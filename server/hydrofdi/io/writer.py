@@ -34,7 +34,7 @@ import orjson
 from hydrofdi.errors import ParameterError, RecordingError, SampleError
 from hydrofdi.io import records as rec
 from hydrofdi.io.chunk_copy import SourceChunk
-from hydrofdi.io.rows import NumberText
+from hydrofdi.io.rows import EncodedRows, NumberText
 from hydrofdi.io.channels import (
     FAULT_JSON_SCHEMA,
     FAULT_SCHEMA,
@@ -208,6 +208,17 @@ class RecordingWriter:
             log = self._row_log_times(channel_id, numbers.column(fields["t"]))
         self._add_text_rows(channel_id, numbers, fields, log)
 
+    def write_encoded(self, rows: EncodedRows) -> None:
+        """Write message records made ahead (``NumberText.encoded``, e.g. on another thread);
+        their sequence numbers must go on from the channel's messages so far."""
+        if rows.channel_id not in self._counts:
+            raise ParameterError("channel_id", rows.channel_id, f"one of {sorted(self._counts)}")
+        if rows.first_sequence != self._counts[rows.channel_id]:
+            raise ParameterError("first_sequence", rows.first_sequence, f"{self._counts[rows.channel_id]}, "
+                                 f"the number of messages written on channel {rows.channel_id} so far")
+        self._add_records(rows.channel_id, rows.records, rows.sizes,
+                          _checked_log_times(rows.log_ns, len(rows.sizes)))
+
     def write_sample(self, sample: Mapping[str, float]) -> None:
         """Write one sample ``{"t": s, "u": V, "x": m, ...}`` (floats, SI units)."""
         fields = self._check_fields(sample.keys(), self._counts.get(self._sample_channel, 0))
@@ -339,12 +350,16 @@ class RecordingWriter:
 
     def _add_text_rows(self, channel_id: int, numbers: NumberText, fields: Mapping[str, str],
                        log: np.ndarray) -> None:
-        """Add the rows of ``numbers`` as messages, chunk by chunk."""
-        n = len(numbers)
+        """Add the rows of ``numbers`` as messages."""
+        if len(numbers):
+            rows = numbers.encoded(fields, channel_id, self._counts[channel_id], log)
+            self._add_records(channel_id, rows.records, rows.sizes, log)
+
+    def _add_records(self, channel_id: int, records: memoryview, size: np.ndarray, log: np.ndarray) -> None:
+        """Add Message records (each ``size[i]`` bytes, at log time ``log[i]``), chunk by chunk."""
+        n = len(size)
         if not n:
             return
-        seq = (self._counts[channel_id] + np.arange(n)) & 0xFFFFFFFF
-        records, size = numbers.records(fields, channel_id, seq, log)
         ends = np.cumsum(size)
         lo = 0
         while lo < n:  # one group per chunk: fill up to chunk_size, then finish it
