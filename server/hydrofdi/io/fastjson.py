@@ -114,14 +114,16 @@ def _eisel_lemire(man, exp10, neg, pow10, bits, as_float):
     return as_float[0], True
 
 
-@njit(cache=True, nogil=True)
+# _skip_ws and _number are inlined into _parse's loop: a message in 0.83x the time
+# (medians of 9 interleaved runs on real chunks, issue 13 goal 1).
+@njit(cache=True, nogil=True, inline="always")
 def _skip_ws(buf, i, end):
     while i < end and (buf[i] == 32 or buf[i] == 9 or buf[i] == 10 or buf[i] == 13):
         i += 1
     return i
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _number(buf, i, end, pow10, bits, as_float):
     """Parse a JSON number at ``i``: (value, next index, status 0 / _FAIL / _SLOW)."""
     neg = False
