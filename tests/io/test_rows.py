@@ -7,7 +7,12 @@ import io
 
 import numpy as np
 
-from hydrofdi.io.rows import NumberText, csv_lines
+from hydrofdi.io.rows import NumberText
+
+
+def csv_lines(columns: list[np.ndarray], labels: np.ndarray | None = None) -> memoryview:
+    names = [str(i) for i in range(len(columns))]
+    return NumberText(dict(zip(names, columns))).csv(names, labels)
 
 
 def _parsed(data: memoryview) -> list[list[str]]:

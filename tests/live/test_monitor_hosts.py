@@ -171,6 +171,7 @@ def test_a_server_runs_streams_in_a_monitor_process_and_survives_its_death(tmp_p
     hosts: list[int] = []
     try:
         before = _settled_children(server.process.pid)  # the analysis worker
+        assert len(before) == 1, f"expected the analysis worker alone, found {before}"
         with httpx.Client(base_url=server.url, timeout=30) as client:
             stream_id = client.post("/api/streams", json={"scenario": "short"}).raise_for_status().json()["id"]
             hosts = [pid for pid in spawned_children(server.process.pid) if pid not in before]

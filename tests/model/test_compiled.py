@@ -15,8 +15,8 @@ import numpy as np
 import scipy.linalg
 import scipy.linalg.cython_blas
 assert np.allclose(scipy.linalg.solve(np.eye(2) * 2.0, np.ones(2)), 0.5)
-from hydrofdi.io.rows import csv_lines
-assert bytes(csv_lines([np.array([0.5, np.nan])])) == b"0.5\\r\\nnan\\r\\n"
+from hydrofdi.io.rows import NumberText
+assert bytes(NumberText({{"a": np.array([0.5, np.nan])}}).csv(["a"])) == b"0.5\\r\\nnan\\r\\n"
 """
 
 

@@ -1,6 +1,6 @@
 """Encode columns of numbers as rows of text in one pass, not one row at a time:
 MCAP Message records and CSV lines, from one encoding of the numbers
-(:class:`NumberText`; :func:`csv_lines` for one use).
+(:class:`NumberText`).
 
 ``orjson`` serialises the whole (rows x columns) float64 block at once (its
 numbers are the shortest text that reads back to the same double; NaN and
@@ -204,11 +204,3 @@ def _padded(data: bytes) -> np.ndarray:
     padded = np.zeros(len(data) + MOVE_BYTES, np.uint8)
     padded[:len(data)] = np.frombuffer(data, np.uint8)
     return padded
-
-
-def csv_lines(cols: list[np.ndarray], labels: np.ndarray | None = None) -> memoryview:
-    """CSV lines of ``len(cols[0])`` rows: each row's numbers as the shortest text that
-    reads back to the same double (NaN and infinity as ``nan``), then, given ``labels``
-    (one str per row), that row's label as the last column."""
-    names = [str(i) for i in range(len(cols))]
-    return NumberText(dict(zip(names, cols))).csv(names, labels)
