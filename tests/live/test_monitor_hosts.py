@@ -28,6 +28,7 @@ from hydrofdi.live.monitor_hosts import (
     MonitorHostDied,
     MonitorHosts,
     RemoteMonitor,
+    _block,
     serve,
 )
 from hydrofdi.live.sources.simulation import simulate_scenario
@@ -127,6 +128,33 @@ def test_a_killed_host_fails_its_monitors_and_the_next_monitor_starts_it_again(d
     assert len(frame) == len(batch["t"])
     with pytest.raises(MonitorHostDied):  # the old monitor is gone for good
         there.process_accepted(*there.accept(batch))
+
+
+def test_a_tick_cancelled_while_in_the_host_leaves_the_others_answered(demo, hosts) -> None:
+    """A stream removed (or a server stopping) while its tick is in the host cancels the
+    awaited future; the host's answer must still be read, or the pipe fills and every
+    monitor of that host waits for good (the reader thread died of InvalidStateError)."""
+    params, samples = demo
+    host = hosts.host_for(0)
+    gone, staying = (hosts.new_monitor(host, params, "monitor", None) for _ in range(2))
+    batch = next(_batches(samples, 1.0))
+
+    async def cancel_one_tick() -> None:
+        tick = asyncio.ensure_future(gone.process_soon(*gone.accept(batch)))
+        await asyncio.sleep(0)  # submitted, not answered yet
+        tick.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await tick
+
+    asyncio.run(cancel_one_tick())
+    readers = [t for t in threading.enumerate() if t.name == "hydrofdi-monitors-0-read"]
+    assert readers
+    for later in _batches(samples, 5.0):  # the staying monitor's calls come after the cancelled one's answer
+        kept, counts = staying.accept(later)
+        answer = host.submit(staying.generation, "process", staying.key, *_block(kept), counts, True)
+        frame, _ = answer.result(timeout=30)  # without the fix: no answer, ever
+        assert len(frame) == len(later["t"])
+    assert all(t.is_alive() for t in readers)
 
 
 def test_a_rigs_monitor_stays_in_the_server_however_many_played_streams_run(tmp_path: Path) -> None:

@@ -49,7 +49,7 @@ import os
 import queue
 import threading
 import time
-from concurrent.futures import Future
+from concurrent.futures import Future, InvalidStateError
 from typing import Any
 
 import numpy as np
@@ -259,10 +259,16 @@ class MonitorHost:
                 future = self._waiting.pop(number, None)
             if future is None:  # closed meanwhile: nobody waits for it
                 continue
-            if ok:
-                future.set_result(result)
-            else:
-                future.set_exception(result)
+            try:
+                if ok:
+                    future.set_result(result)
+                else:
+                    future.set_exception(result)
+            except InvalidStateError:
+                # Cancelled meanwhile (a stream removed, the server stopping, while its tick was
+                # here). This thread must go on: when it ended, nothing read the host's answers,
+                # the host blocked on a full pipe, and every stream there waited for good.
+                continue
 
     def _ended(self, generation: int, when: str) -> None:
         """The process of ``generation`` ended: every request waiting on it fails."""
