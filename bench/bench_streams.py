@@ -8,7 +8,9 @@ one viewer. Per step it prints, over the streams: the rate of stream time
 per wall second (1.00 = real time; slowest / median), how many fell below
 0.98, the lag of the frames' last sample behind the wall clock growing
 during the step (ms), the frame gap p99, the ``/api/health`` answer time
-(event-loop responsiveness), and the machine's load average (the machine may
+(event-loop responsiveness), the server's event-loop lag (from its
+``hydrofdi_event_loop_lag_seconds`` histogram: the share of its wake-ups
+more than 20 ms late, and the bucket holding the 99th percentile), and the machine's load average (the machine may
 be shared: a figure measured under a high load is worth repeating).
 
 With ``--ingest-batch N`` one more stream is a rig pushing 1 kHz samples to
@@ -140,6 +142,28 @@ async def health_ms(client: httpx.AsyncClient, n: int = 20) -> float:
     return 1e3 * max(times)
 
 
+async def loop_lag_buckets(client: httpx.AsyncClient) -> dict[float, float]:
+    """The server's event-loop lag histogram: wake-ups at most ``bound`` s late, by bound."""
+    text = (await client.get("/metrics")).text
+    buckets = {}
+    for line in text.splitlines():
+        if line.startswith("hydrofdi_event_loop_lag_seconds_bucket"):
+            bound = line.split('le="', 1)[1].split('"', 1)[0]
+            buckets[float(bound)] = float(line.rsplit(" ", 1)[1])
+    return buckets
+
+
+def loop_lag_text(before: dict[float, float], after: dict[float, float]) -> str:
+    """``% > 20 ms / p99 bucket ms`` of the wake-ups between two readings."""
+    counts = {bound: after[bound] - before.get(bound, 0.0) for bound in sorted(after)}
+    total = counts.get(float("inf"), 0.0)
+    if not total:
+        return "-"
+    late = 100 * (total - max(c for b, c in counts.items() if b <= 0.02)) / total
+    p99 = next(b for b, c in counts.items() if c >= 0.99 * total)
+    return f"{late:.1f}% / <={1e3 * p99:g}"
+
+
 async def start_stream(client: httpx.AsyncClient) -> httpx.Response:
     """POST one demo stream; once more when the server had closed the idle keep-alive connection
     (uvicorn closes it after 5 s, and a lagging server says so late)."""
@@ -223,7 +247,7 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
     async with httpx.AsyncClient(base_url=f"http://{url}", timeout=60) as client:
         try:
             print("streams  rate min/median  below 0.98  lag growth ms max  frame gap p99 ms  "
-                  "/api/health max ms  ingest latency ms median/p99/max  server CPU ms/stream-s  "
+                  "/api/health max ms  loop lag >20ms / p99  ingest latency ms median/p99/max  server CPU ms/stream-s  "
                   "viewers CPU ms/stream-s  load")
             for step, count in enumerate(steps):
                 while len(watches) < count:
@@ -244,11 +268,13 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                     await asyncio.sleep(warmup_s - 0.3)
                 last = step == len(steps) - 1
                 recorder = profile(pid, seconds, spy) if spy and last else None
+                lag0 = await loop_lag_buckets(client)
                 start, cpu0, own0 = time.monotonic(), cpu_s(pid), time.process_time()
                 health = await health_ms(client)
                 await asyncio.sleep(max(0.0, seconds - (time.monotonic() - start)))
                 cpu, own = cpu_s(pid) - cpu0, time.process_time() - own0
                 wall = time.monotonic() - start
+                lag = loop_lag_text(lag0, await loop_lag_buckets(client))
                 stats = [w.window(start) for w in watches]
                 rates = [s[0] for s in stats]
                 per_stream = 1e3 * cpu / max(1e-9, wall * sum(rates))
@@ -261,7 +287,7 @@ async def ramp(url: str, pid: int, steps: list[int], seconds: float, ingest_batc
                     await client.delete(f"/api/streams/bench-{step}")
                 print(f"{count:7d}  {min(rates):.3f} / {statistics.median(rates):.3f}  "
                       f"{sum(r < KEEPS_UP for r in rates):10d}  {1e3 * max(s[1] for s in stats):17.0f}  "
-                      f"{1e3 * max(s[2] for s in stats):16.0f}  {health:18.1f}  {ingest:>31}  {per_stream:22.1f}  "
+                      f"{1e3 * max(s[2] for s in stats):16.0f}  {health:18.1f}  {lag:>20}  {ingest:>31}  {per_stream:22.1f}  "
                       f"{viewers_per_stream:23.1f}  "
                       f"{load()}", flush=True)
                 if recorder is not None:

@@ -61,6 +61,10 @@ def test_stream_metrics_follow_the_state(server: Server, client: httpx.Client) -
     else:
         assert len(info) <= 1 and set(info) <= set(diagnosed)
     assert metrics["process_cpu_seconds_total"][0][1] > 0
+    buckets = [(float(lab["le"]), v) for lab, v in metrics["hydrofdi_event_loop_lag_seconds_bucket"]]
+    assert [b for b, _ in buckets] == sorted(b for b, _ in buckets) and buckets[-1][0] == float("inf")
+    assert all(a <= b for (_, a), (_, b) in zip(buckets, buckets[1:]))  # cumulative
+    assert buckets[-1][1] == metrics["hydrofdi_event_loop_lag_seconds_count"][0][1] > 10  # it woke up
     assert {lab["status"] for lab, _ in metrics["hydrofdi_analyses"]} == {"queued", "running", "done", "failed"}
 
 

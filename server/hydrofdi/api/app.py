@@ -30,6 +30,7 @@ from hydrofdi.api import analyses, catalogue, errors, metrics, streams, ws
 from hydrofdi.api.access import AccessGuard
 from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
+from hydrofdi.api.loop_lag import LoopLag
 from hydrofdi.config import Settings
 from hydrofdi.live.foxglove import FoxgloveLive
 from hydrofdi.live.manager import StreamManager
@@ -67,10 +68,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.foxglove_port:
             foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)
             app.state.foxglove = foxglove if foxglove.start() else None
+        app.state.loop_lag = LoopLag()
+        app.state.loop_lag.start()
         keep_out_of_full_collections()
         try:
             yield
         finally:
+            await app.state.loop_lag.stop()
             if app.state.foxglove is not None:
                 app.state.foxglove.close()
             if app.state.mqtt is not None:

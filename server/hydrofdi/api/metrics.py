@@ -18,8 +18,9 @@ Per live stream, labels ``stream``, ``source``, ``preset``:
 
 Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_bad_payloads_total{stream}``,
 ``hydrofdi_mqtt_resends_total{stream}`` (with ``HYDROFDI_MQTT_URL``),
-``hydrofdi_analyses{status}`` (queued, running, done, failed) and the
-process metrics of ``prometheus-client`` (``process_*``, ``python_*``).
+``hydrofdi_analyses{status}`` (queued, running, done, failed),
+``hydrofdi_event_loop_lag_seconds`` (a histogram of how late the server's
+event loop woke, :mod:`hydrofdi.api.loop_lag`) and the process metrics of ``prometheus-client`` (``process_*``, ``python_*``).
 
 Everything is read from the streams at scrape time, except the detections,
 which are counted as their events pass (a stream keeps only its last 200).
@@ -36,9 +37,12 @@ from collections.abc import Iterator
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 from prometheus_client import CollectorRegistry, GCCollector, PlatformCollector, ProcessCollector, generate_latest
-from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, InfoMetricFamily, Metric
+from prometheus_client.core import (
+    CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily, InfoMetricFamily, Metric,
+)
 from prometheus_client.exposition import CONTENT_TYPE_PLAIN_0_0_4
 
+from hydrofdi.api.loop_lag import PERIOD_S, LoopLag
 from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.stream import Stream
@@ -105,10 +109,11 @@ class HydrofdiCollector:
         }
         now = time.time()
         for stream in list(manager.streams.values()):
-            self._stream(family, stream, counter.counts.get(stream.id, {}), now)
+            self._stream(family, stream, dict(counter.counts.get(stream.id, {})), now)
         yield from family.values()
         yield from self._mqtt()
         yield from self._analyses()
+        yield from self._loop_lag()
 
     @staticmethod
     def _stream(family: dict, stream: Stream, detections: dict[str, int], now: float) -> None:
@@ -145,7 +150,7 @@ class HydrofdiCollector:
                                    ("hydrofdi_mqtt_resends", bridge.duplicates,
                                     "MQTT messages skipped as resends of samples already taken")):
             metric = CounterMetricFamily(name, text, labels=["stream"])
-            for stream_id, count in counts.items():
+            for stream_id, count in dict(counts).items():
                 metric.add_metric([stream_id], count)
             yield metric
 
@@ -163,6 +168,15 @@ class HydrofdiCollector:
         yield metric
 
 
+    def _loop_lag(self) -> Iterator[Metric]:
+        lag: LoopLag | None = getattr(self.state, "loop_lag", None)
+        if lag is None:
+            return
+        yield HistogramMetricFamily("hydrofdi_event_loop_lag_seconds", "how much later than asked the "
+                                    f"server's event loop woke, every {PERIOD_S:g} s",
+                                    buckets=lag.cumulative(), sum_value=lag.sum_s)
+
+
 def install(app_state) -> None:
     """Count detections from now on and build the app's registry (call once the streams exist)."""
     app_state.detections = DetectionCounter(app_state.streams)
@@ -175,6 +189,9 @@ def install(app_state) -> None:
 
 
 @router.get("/metrics", include_in_schema=False)
-async def metrics(request: Request) -> Response:
-    """The Prometheus text format (0.0.4) of :func:`install`'s registry."""
+def metrics(request: Request) -> Response:
+    """The Prometheus text format (0.0.4) of :func:`install`'s registry. A plain ``def``: it runs
+    in a worker thread, not on the event loop, where one scrape at 100 streams (60-80 ms)
+    held back every stream's tick and every viewer's frame (``bench_streams.py``). What it
+    reads of the streams is taken whole (``list``, ``dict``) or swapped whole by the loop."""
     return Response(generate_latest(request.app.state.metrics), media_type=CONTENT_TYPE_PLAIN_0_0_4)
