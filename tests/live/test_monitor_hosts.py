@@ -23,7 +23,6 @@ from hydrofdi.errors import ParameterError
 from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.monitor_hosts import (
-    ANALYSIS_NICENESS,
     HOST_NICENESS,
     MonitorHostDied,
     MonitorHosts,
@@ -207,7 +206,7 @@ def test_a_server_runs_streams_in_a_monitor_process_and_survives_its_death(tmp_p
             # When short of cores the server goes first, then the monitor process, then an upload.
             base = os.getpriority(os.PRIO_PROCESS, server.process.pid)
             assert _niceness_becomes(hosts[0], min(19, base + HOST_NICENESS))
-            assert all(_niceness_becomes(pid, min(19, base + ANALYSIS_NICENESS)) for pid in before)
+            assert _runs_when_idle(before[0])
             frames = asyncio.run(_frames(f"{server.ws_url}/ws/streams/{stream_id}", 3))
             assert all(len(f["t"]) and len(f["residual"]) == len(f["t"]) for f in frames)
 
@@ -233,6 +232,17 @@ def _niceness_becomes(pid: int, niceness: int, timeout_s: float = 10.0) -> bool:
     while os.getpriority(os.PRIO_PROCESS, pid) != niceness and time.monotonic() < deadline:
         time.sleep(0.1)
     return os.getpriority(os.PRIO_PROCESS, pid) == niceness
+
+
+def _runs_when_idle(pid: int, timeout_s: float = 10.0) -> bool:
+    """Whether process ``pid`` comes to run under ``SCHED_IDLE`` within ``timeout_s`` (it sets
+    it as it starts)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if os.sched_getscheduler(pid) == os.SCHED_IDLE:
+            return True
+        time.sleep(0.05)
+    return False
 
 
 def _settled_children(pid: int) -> list[int]:

@@ -16,6 +16,7 @@ the installed ``plotly`` wheel, the page from ``web/``.
 from __future__ import annotations
 
 import logging
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from importlib.util import find_spec
@@ -38,6 +39,11 @@ from hydrofdi.live.monitor_hosts import keep_out_of_full_collections
 from hydrofdi.live.sources.mqtt import Broker, MqttBridge
 
 log = logging.getLogger("hydrofdi.api")
+# How long a thread may hold the GIL while another waits (Python's default: 5 ms). The event loop
+# gives it up at every socket write; with the monitor threads and the monitor processes' pipe
+# threads busy, each write then cost it up to a full interval (a convoy). 100 streams on 2 cores,
+# monitor processes at nice 19: a rig's p99 latency 48-129 ms against 64-921 ms (bench_streams.py).
+GIL_SWITCH_INTERVAL_S = 0.0005
 SWAGGER = Path(__file__).resolve().parent / "static" / "swagger"  # swagger-ui-dist 5.35.0
 
 
@@ -70,6 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.foxglove = foxglove if foxglove.start() else None
         app.state.loop_lag = LoopLag()
         app.state.loop_lag.start()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         keep_out_of_full_collections()
         try:
             yield

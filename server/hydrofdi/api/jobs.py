@@ -41,7 +41,7 @@ import orjson
 
 from hydrofdi.api.errors import AnalysisBusy
 from hydrofdi.errors import HydroFDIError, NotFoundError
-from hydrofdi.live.monitor_hosts import ANALYSIS_NICENESS, leave_with_parent
+from hydrofdi.live.monitor_hosts import leave_with_parent, run_when_idle
 
 log = logging.getLogger("hydrofdi.api")
 UPLOAD_NAME = "upload.mcap"
@@ -52,9 +52,9 @@ POLL_S = 0.2  # how often a job's thread looks at its worker's progress
 
 def start_analysis_worker(parent_pid: int) -> None:
     """Run in the local analysis worker as it starts: it exits with the server, and it runs
-    at :data:`ANALYSIS_NICENESS`, so a large upload never slows a live stream."""
+    only on cores the live streams leave (``run_when_idle``), so a large upload never slows one."""
     leave_with_parent(parent_pid)
-    os.nice(ANALYSIS_NICENESS)
+    run_when_idle()
 
 
 def analyze_upload(folder: str, options: dict) -> tuple[str, object]:

@@ -26,9 +26,10 @@ A stream awaits its frame on the event loop; no thread waits for it. A host
 answers a rig's own streams (ingest, MQTT: ``urgent``) before played ones
 (simulated, replayed), so that a rig's latency stays low when the host is busy.
 
-A host runs at :data:`HOST_NICENESS`: when the machine is short of cores, the
-server's event loop (which serves every viewer and a rig's own monitor) goes
-first, and the played streams' monitors take what is left.
+A host runs at :data:`HOST_NICENESS` (19, the lowest): when the machine is short
+of cores, the server's event loop (which serves every viewer and a rig's own
+monitor) goes first, and the played streams' monitors take what is left; an
+upload's analysis (:func:`run_when_idle`) takes what they leave.
 
 A host that ends (killed, out of memory) fails every call of its monitors
 with :class:`MonitorHostDied`; their streams take that as a monitor failure
@@ -65,9 +66,20 @@ PARENT_CHECK_S = 1.0
 _STOP = (-1, -1, None)  # the sender's last item: before any request
 DEFAULT_STREAMS_IN_SERVER = 8
 # A host yields the cores to the server (its event loop, the rigs' monitors, the viewers) when
-# both want them: at 100 streams a rig's p99 latency went from 429-1101 ms to 83-216 ms.
-HOST_NICENESS = 5
-ANALYSIS_NICENESS = 10  # the server's local analysis worker (api/jobs.py): an upload yields to live streams
+# both want them. At 100 streams on 2 cores, nice 5 left the event loop waiting for a core: 5-30 %
+# of its wake-ups came over 20 ms late, and a rig's p99 latency was 155-318 ms; at nice 19,
+# 0.1-1.1 % and 48-129 ms, the played streams still in real time (bench_streams.py).
+HOST_NICENESS = 19
+
+
+def run_when_idle() -> None:
+    """Run the calling process only on cores nothing else wants (Linux ``SCHED_IDLE``, below
+    even nice 19; nice 19 elsewhere): the server's local analysis worker (api/jobs.py), so an
+    upload yields to the live streams, the hosts' played ones too."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(19 - os.nice(0))
 
 
 def keep_out_of_full_collections() -> None:
@@ -420,5 +432,5 @@ class MonitorHosts:
             host.close()
 
 
-__all__ = ["ANALYSIS_NICENESS", "HOST_NICENESS", "MonitorHostDied", "MonitorHosts", "RemoteMonitor",
-           "keep_out_of_full_collections", "leave_with_parent"]
+__all__ = ["HOST_NICENESS", "MonitorHostDied", "MonitorHosts", "RemoteMonitor",
+           "keep_out_of_full_collections", "leave_with_parent", "run_when_idle"]
