@@ -20,7 +20,8 @@ Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_bad_payloads_total{stream}
 ``hydrofdi_mqtt_resends_total{stream}`` (with ``HYDROFDI_MQTT_URL``),
 ``hydrofdi_analyses{status}`` (queued, running, done, failed),
 ``hydrofdi_event_loop_lag_seconds`` (a histogram of how late the server's
-event loop woke, :mod:`hydrofdi.api.loop_lag`) and the process metrics of ``prometheus-client`` (``process_*``, ``python_*``).
+event loop woke, :mod:`hydrofdi.api.loop_lag`) and the process metrics of
+``prometheus-client`` (``process_*``, ``python_*``).
 
 Everything is read from the streams at scrape time, except the detections,
 which are counted as their events pass (a stream keeps only its last 200).
@@ -166,7 +167,6 @@ class HydrofdiCollector:
         for status, count in by_status.items():
             metric.add_metric([status], count)
         yield metric
-
 
     def _loop_lag(self) -> Iterator[Metric]:
         lag: LoopLag | None = getattr(self.state, "loop_lag", None)

@@ -67,8 +67,9 @@ _STOP = (-1, -1, None)  # the sender's last item: before any request
 DEFAULT_STREAMS_IN_SERVER = 8
 # A host yields the cores to the server (its event loop, the rigs' monitors, the viewers) when
 # both want them. At 100 streams on 2 cores, nice 5 left the event loop waiting for a core: 5-30 %
-# of its wake-ups came over 20 ms late, and a rig's p99 latency was 155-318 ms; at nice 19,
-# 0.1-1.1 % and 48-129 ms, the played streams still in real time (bench_streams.py).
+# of its wake-ups came over 20 ms late, and a rig's p99 latency was 155-318 ms; at nice 19 (and
+# the server's 0.5 ms GIL switch interval), 0.1-3.3 % and 48-129 ms (bench_streams.py; the
+# runs are in docs/decisions.md).
 HOST_NICENESS = 19
 
 
