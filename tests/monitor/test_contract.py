@@ -39,3 +39,44 @@ def test_a_first_batch_without_required_fields_does_not_fix_the_streams_fields()
     assert len(monitor.process({"t": 0.0, "x": 0.3})) == 0
     frame = monitor.process({"t": [0.001, 0.002], "u": [0.1, 0.1], "x": [0.3, 0.3]})
     assert len(frame) == 2 and monitor.channels == ("t", "u", "x")
+
+
+def _reference(arrays: dict, last_t_s: float, limits: PhysicalLimits | None) -> tuple[dict, dict]:
+    """The contract's rules sample by sample in plain Python (``../shared/rig-data.md``): NaN or
+    infinity first, then a value beyond its bound, then ``t`` not above the last kept one."""
+    names = list(arrays)
+    kept = {name: [] for name in names}
+    counts = {"nan": 0, "non_increasing_t": 0, "missing_field": 0, "out_of_range": 0}
+    last = last_t_s
+    for j in range(len(arrays["t"])):
+        values = {name: float(arrays[name][j]) for name in names}
+        if not all(np.isfinite(v) for v in values.values()):
+            counts["nan"] += 1
+        elif limits and any(abs(v) > limits.bound.get(name, np.inf) for name, v in values.items()):
+            counts["out_of_range"] += 1
+        elif not values["t"] > last:
+            counts["non_increasing_t"] += 1
+        else:
+            last = values["t"]
+            for name, v in values.items():
+                kept[name].append(v)
+    return kept, counts
+
+
+def test_the_compiled_checks_drop_what_the_rules_drop_sample_by_sample():
+    rng = np.random.default_rng(7)
+    limits = PhysicalLimits.for_params(preset("thesis-sim"))
+    for case in range(300):
+        n = int(rng.integers(1, 60))
+        t = np.cumsum(rng.choice([1e-3, 0.0, -2e-3, 5e-4], size=n, p=[0.7, 0.1, 0.1, 0.1])) + 1.0
+        arrays = {"t": t, "u": rng.normal(0, 5, n), "x": rng.normal(0, 0.3, n), "p_a": rng.normal(5e6, 4e7, n)}
+        for name in arrays:  # NaN, infinities and huge values sprinkled in every field, t too
+            hit = rng.random(n) < 0.05
+            arrays[name] = np.where(hit, rng.choice([np.nan, np.inf, -np.inf, 1e300], size=n), arrays[name])
+        last_t_s = float(rng.choice([-np.inf, 1.0, 1.01]))
+        with_limits = limits if case % 3 else None
+        kept, counts = clean(dict(arrays), n, last_t_s, None, with_limits)
+        want_kept, want_counts = _reference(arrays, last_t_s, with_limits)
+        assert counts == want_counts, case
+        assert {k: v.tolist() for k, v in kept.items()} == want_kept, case
+        assert sum(counts.values()) + len(kept["t"]) == n

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydrofdi.model.compiled import njit
 from hydrofdi.model.params import Params
 
 FIELDS = ("t", "u", "x", "v", "p_a", "p_b", "p_s")
@@ -105,28 +106,56 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
             or len(carried) < len(present)):  # a required or a stream's field is absent: every sample
         counts["missing_field"] = n
         return {name: arrays[name][:0].copy() for name in carried}, counts
-    # One 2-D block (a row per field, a copy): each check is one vectorised call, not one per field.
+    # One 2-D block (a row per field, a copy), judged in one compiled pass. As numpy calls the
+    # checks cost 115-180 µs a 250-sample batch (47 µs now, 0.26x), 400 batches a second on a
+    # 100-stream server's event loop: 15 % of its busy time (py-spy, bench_streams.py).
     block = np.vstack([arrays[name] for name in carried])
-    keep = np.isfinite(block).all(axis=0)
-    counts["nan"] = n - int(keep.sum())
-    rows = [i for i, name in enumerate(carried) if name in limits.bound] if limits else []
-    if rows:
-        bounds = np.array([limits.bound[carried[i]] for i in rows])
-        beyond = (np.abs(block[rows]) > bounds[:, None]).any(axis=0)
-        beyond &= keep  # NaN compares False, silently
-        counts["out_of_range"] = int(beyond.sum())
-        keep &= ~beyond
-    if keep.any():
-        t = block[carried.index("t")] if "t" in carried else arrays["t"]
-        idx = np.flatnonzero(keep)
-        running_max = np.maximum.accumulate(np.concatenate(([last_t_s], t[idx])))[:-1]
-        late = t[idx] <= running_max
-        counts["non_increasing_t"] = int(late.sum())
-        keep[idx[late]] = False
+    bound = limits.bound if limits else {}
+    bounds = np.array([bound.get(name, np.inf) for name in carried])
+    t = block[carried.index("t")] if "t" in carried else np.asarray(arrays["t"], dtype=float)
+    keep = np.empty(block.shape[1], dtype=np.bool_)
+    counts["nan"], counts["out_of_range"], counts["non_increasing_t"] = _judge(block, bounds, t, float(last_t_s),
+                                                                               keep)
     if not keep.all():
         block = block[:, keep]
     kept = dict(zip(carried, block))
     return kept, counts
+
+
+@njit(cache=True, nogil=True)
+def _judge(block: np.ndarray, bounds: np.ndarray, t: np.ndarray, last_t_s: float,
+           keep: np.ndarray) -> tuple[int, int, int]:
+    """Fill ``keep`` (one flag per column of ``block``) by the contract's rules in their order:
+    a NaN or infinity in any row drops the sample as ``nan``; else a magnitude beyond its row's
+    bound as ``out_of_range``; else a ``t`` not above every kept ``t`` before it (and
+    ``last_t_s``) as ``non_increasing_t``. Returns the three counts in that order."""
+    rows, n = block.shape
+    nan = beyond = late = 0
+    running_t = last_t_s
+    for j in range(n):
+        keep[j] = False
+        finite = True
+        for i in range(rows):
+            if not np.isfinite(block[i, j]):
+                finite = False
+                break
+        if not finite:
+            nan += 1
+            continue
+        inside = True
+        for i in range(rows):
+            if abs(block[i, j]) > bounds[i]:
+                inside = False
+                break
+        if not inside:
+            beyond += 1
+            continue
+        if not t[j] > running_t:
+            late += 1
+            continue
+        running_t = t[j]
+        keep[j] = True
+    return nan, beyond, late
 
 
 class Intake:
