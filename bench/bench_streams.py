@@ -10,8 +10,9 @@ per wall second (1.00 = real time; slowest / median), how many fell below
 during the step (ms), the frame gap p99, the ``/api/health`` answer time
 (event-loop responsiveness), the server's event-loop lag (from its
 ``hydrofdi_event_loop_lag_seconds`` histogram: the share of its wake-ups
-more than 20 ms late, and the bucket holding the 99th percentile), and the machine's load average (the machine may
-be shared: a figure measured under a high load is worth repeating).
+more than 20 ms late, and the bucket holding the 99th percentile), and the
+machine's load average (the machine may be shared: a figure measured under a
+high load is worth repeating).
 
 With ``--ingest-batch N`` one more stream is a rig pushing 1 kHz samples to
 ``/ws/ingest`` in messages of N samples, with one viewer; the step then also
