@@ -8,7 +8,8 @@ If the two agree, y − φᵀθ is small against y for every balance, leaks incl
 import numpy as np
 import pytest
 
-from hydrofdi.model.balances import EQUATIONS, THETA_NAMES, equations_for, spool_positions, window_rows
+from hydrofdi.model.balances import (EQUATIONS, SIGNALS, THETA_NAMES, equations_for, spool_positions, window_rows,
+                                     window_rows_variants)
 from hydrofdi.model.commands import parse_command
 from hydrofdi.model.params import preset
 from hydrofdi.model.simulate import simulate
@@ -59,3 +60,40 @@ def test_equations_follow_the_recorded_channels():
     assert equations_for(("u", "x", "v", "p_a", "p_b", "p_s")) == ("F", "A", "B", "K", "S")
     assert equations_for(("u", "v", "p_a", "p_b")) == ("F", "A", "B")
     assert equations_for(("u", "x", "v")) == ("K",)
+
+
+@pytest.mark.parametrize("channels", [("u", "x", "v", "p_a", "p_b", "p_s"), ("u", "x", "p_a", "p_b")])
+def test_a_variant_is_the_balances_of_its_signal_perturbed_beforehand(channels):
+    """A variant (one signal read as gain·s + bias) sums again only the integrands that read
+    that signal and takes the rest from the signals as they are; here each variant is
+    checked against the rows of its signal perturbed in the arrays and summed from scratch,
+    bit for bit. The velocity gain (a position gain where v is fitted from x) is checked
+    to 1e-12: m·g·Δv and m·(g v₁ − g v₀) round differently."""
+    params = preset("thesis-sim", channels=channels, noise_v_m_s=0.002, noise_p_pa=2e4,
+                    cross_port_leak_m3_s_pa=1e-11)
+    run = simulate(params, parse_command("square:0.3:0.5"), [], 3.0, seed=3)
+    s = {k: v[:3001] for k, v in run.samples().items() if k != "u"}
+    x_sp = run.true("x_sp")[:3001]
+    v = s["v"] if "v" in s else np.gradient(s["x"], s["t"])
+    recorded = [name for name in SIGNALS if name in s]
+    signal = [-1] + [SIGNALS.index(name) for name in recorded for _ in range(2)]
+    gain = [1.0] + [g for _ in recorded for g in (1.01, 1.0)]
+    bias = [0.0] + [b for name in recorded for b in (0.0, {"x": 1e-3, "v": 1e-3}.get(name, 1e5))]
+    scale_vel = [False] + [name == "x" and g != 1.0 and "v" not in s for name in recorded for g in (1.01, 1.0)]
+    y, phi = window_rows_variants(s, x_sp, v, params, 100, np.array(signal), np.array(gain), np.array(bias),
+                                  np.array(scale_vel))
+    assert y.shape == (len(signal), 30, 5) and phi.shape == (len(signal), 30, 5, 5)
+    for i, (which, g, b, scaled) in enumerate(zip(signal, gain, bias, scale_vel)):
+        perturbed = dict(s)
+        if which >= 0:
+            name = SIGNALS[which]
+            perturbed[name] = s[name] * g + b
+        y_ref, phi_ref = window_rows_variants(perturbed, x_sp, v * g if scaled else v, params, 100,
+                                              np.array([-1]), np.ones(1), np.zeros(1), np.zeros(1, bool))
+        if scaled:
+            np.testing.assert_allclose(y[i], y_ref[0], rtol=1e-12, atol=1e-18)
+            np.testing.assert_allclose(phi[i], phi_ref[0], rtol=1e-12, atol=1e-18)
+        else:
+            np.testing.assert_array_equal(y[i], y_ref[0], err_msg=f"variant {i}")
+            np.testing.assert_array_equal(phi[i], phi_ref[0], err_msg=f"variant {i}")
+    assert not np.array_equal(y[1], y[0])  # the variants differ from the signals as they are

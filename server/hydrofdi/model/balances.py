@@ -82,66 +82,92 @@ def _read(values, k, which, signal, gain, bias):
     return values[k] * gain + bias if which == signal else values[k]
 
 
+# The integrands of the balances, by index: force A_a p_a − A_b p_b, sign(v), v,
+# leak Δp = p_a − p_b, the flow regressors w x_sp √ΔP of the cap side (q_a⁺ spool
+# forward, q_a⁻ back) and the rod side (q_b⁺, q_b⁻), p_b, p_s, x.
+INTEGRANDS = ("force", "sign_v", "v", "leak_dp", "q_a+", "q_a-", "q_b+", "q_b-", "p_b", "p_s", "x")
+
+
 @njit(cache=True, error_model="numpy")
-def _terms(k, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, out, signal, gain, bias, vel_gain):
-    """The integrands of sample k: out = [force, sign(v), v, leak Δp, q_a⁺, q_a⁻, q_b⁺, q_b⁻, p_b, p_s, x]."""
+def _integrand(j, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, signal, gain, bias, vel_gain, out):
+    """Integrand ``j`` (index into INTEGRANDS) at every sample, into ``out``: one loop per
+    integrand, so that a variant computes only those that read its signal."""
     a_a, a_b, grad, p_r, dp_t = c[1], c[2], c[5], c[6], c[7]
-    pa = _read(p_a, k, 2, signal, gain, bias)
-    pb = _read(p_b, k, 3, signal, gain, bias)
-    ps = _read(p_s, k, 4, signal, gain, bias)
-    fwd = x_sp[k] >= 0.0
-    opening = grad * x_sp[k]
-    out[:] = 0.0
-    out[0] = a_a * pa - a_b * pb
-    speed = vel[k] * vel_gain
-    out[1] = 0.0 if speed == 0.0 else math.copysign(1.0, speed)
-    out[2] = _read(v, k, 1, signal, gain, bias)
-    out[3] = pa - pb if (has_pa and has_pb) else 0.0
-    if has_pa:
-        s_a = _ssqrt(ps - pa, dp_t) if fwd else _ssqrt(pa - p_r, dp_t)
-        out[4 if fwd else 5] = opening * s_a
-    if has_pb:
-        s_b = _ssqrt(pb - p_r, dp_t) if fwd else _ssqrt(ps - pb, dp_t)
-        out[6 if fwd else 7] = opening * s_b
-    out[8] = pb
-    out[9] = ps
-    out[10] = _read(x, k, 0, signal, gain, bias)
+    for k in range(len(out)):
+        if j == 0:
+            out[k] = a_a * _read(p_a, k, 2, signal, gain, bias) - a_b * _read(p_b, k, 3, signal, gain, bias)
+        elif j == 1:
+            speed = vel[k] * vel_gain
+            out[k] = 0.0 if speed == 0.0 else math.copysign(1.0, speed)
+        elif j == 2:
+            out[k] = _read(v, k, 1, signal, gain, bias)
+        elif j == 3:
+            out[k] = (_read(p_a, k, 2, signal, gain, bias) - _read(p_b, k, 3, signal, gain, bias)
+                      if (has_pa and has_pb) else 0.0)
+        elif j == 4 or j == 5:  # the cap side's flow, spool forward (4) or back (5)
+            fwd = x_sp[k] >= 0.0
+            if not has_pa or fwd != (j == 4):
+                out[k] = 0.0
+            else:
+                pa = _read(p_a, k, 2, signal, gain, bias)
+                s_a = _ssqrt(_read(p_s, k, 4, signal, gain, bias) - pa, dp_t) if fwd else _ssqrt(pa - p_r, dp_t)
+                out[k] = grad * x_sp[k] * s_a
+        elif j == 6 or j == 7:  # the rod side's
+            fwd = x_sp[k] >= 0.0
+            if not has_pb or fwd != (j == 6):
+                out[k] = 0.0
+            else:
+                pb = _read(p_b, k, 3, signal, gain, bias)
+                s_b = _ssqrt(pb - p_r, dp_t) if fwd else _ssqrt(_read(p_s, k, 4, signal, gain, bias) - pb, dp_t)
+                out[k] = grad * x_sp[k] * s_b
+        elif j == 8:
+            out[k] = _read(p_b, k, 3, signal, gain, bias)
+        elif j == 9:
+            out[k] = _read(p_s, k, 4, signal, gain, bias)
+        else:
+            out[k] = _read(x, k, 0, signal, gain, bias)
 
 
 @njit(cache=True, error_model="numpy")
-def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
-          signal=-1, gain=1.0, bias=0.0, vel_gain=1.0):
-    """All five balances of every window; y (W, 5) and φ (W, 5, 5), unused entries 0.
+def _window_sums(values, t, n, out):
+    """Trapezoid sum of ``values`` over each window's n steps, into ``out`` (one a window)."""
+    for w in range(len(out)):
+        total = 0.0
+        for k in range(w * n, (w + 1) * n):
+            total += 0.5 * (values[k] + values[k + 1]) * (t[k + 1] - t[k])
+        out[w] = total
 
-    ``c`` = [m, A_a, A_b, V̄_a, V̄_b, w, p_r, Δp_t]. Trapezoid sums over each
-    window's n steps (Σ V Δp with V at the step's middle); increments between its
-    end samples. One signal (index into SIGNALS) may be read as ``gain·s + bias`` and the
-    velocity estimate scaled by ``vel_gain`` (see ``_rows_variants``).
-    """
-    m, a_a, a_b, v_a0, v_b0 = c[0], c[1], c[2], c[3], c[4]
-    w_count = (len(t) - 1) // n
-    y = np.zeros((w_count, 5))
-    phi = np.zeros((w_count, 5, 5))
-    here = np.zeros(11)
-    there = np.zeros(11)
-    total = np.zeros(11)
-    for w in range(w_count):
-        lo, hi = w * n, (w + 1) * n
-        total[:] = 0.0
-        _terms(lo, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, here, signal, gain, bias, vel_gain)
-        for k in range(lo, hi):
-            _terms(k + 1, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, there, signal, gain, bias, vel_gain)
-            dt = t[k + 1] - t[k]
-            for j in range(11):
-                total[j] += 0.5 * (here[j] + there[j]) * dt
-            here[:] = there
+
+@njit(cache=True, error_model="numpy")
+def _volume_sums(x, p_a, p_b, n, has_pa, has_pb, c, signal, gain, bias, out):
+    """Each window's Σ V Δp of the cap side (out[:, 0], with its minus sign) and the rod
+    side (out[:, 1]), V = V̄ ± A x at each step's middle."""
+    a_a, a_b, v_a0, v_b0 = c[1], c[2], c[3], c[4]
+    for w in range(out.shape[0]):
+        cap = 0.0
+        rod = 0.0
+        for k in range(w * n, (w + 1) * n):
             x_mid = 0.5 * (_read(x, k, 0, signal, gain, bias) + _read(x, k + 1, 0, signal, gain, bias))
             if has_pa:
-                phi[w, 1, 3] -= (v_a0 + a_a * x_mid) * (_read(p_a, k + 1, 2, signal, gain, bias)
-                                                        - _read(p_a, k, 2, signal, gain, bias))
+                cap -= (v_a0 + a_a * x_mid) * (_read(p_a, k + 1, 2, signal, gain, bias)
+                                               - _read(p_a, k, 2, signal, gain, bias))
             if has_pb:
-                phi[w, 2, 0] += (v_b0 - a_b * x_mid) * (_read(p_b, k + 1, 3, signal, gain, bias)
-                                                        - _read(p_b, k, 3, signal, gain, bias))
+                rod += (v_b0 - a_b * x_mid) * (_read(p_b, k + 1, 3, signal, gain, bias)
+                                               - _read(p_b, k, 3, signal, gain, bias))
+        out[w, 0] = cap
+        out[w, 1] = rod
+
+
+@njit(cache=True, error_model="numpy")
+def _assemble(t, x, vel, n, has_x, has_v, c, signal, gain, bias, vel_gain, totals, volume_sums, y, phi):
+    """All five balances of every window from its sums: y (W, 5) and φ (W, 5, 5), unused
+    entries left 0. ``totals`` (W, 11) holds the trapezoid sums of the INTEGRANDS,
+    ``volume_sums`` (W, 2) those of ``_volume_sums``; increments are taken between a
+    window's end samples."""
+    m, a_a, a_b = c[0], c[1], c[2]
+    for w in range(totals.shape[0]):
+        lo, hi = w * n, (w + 1) * n
+        total = totals[w]
         span = t[hi] - t[lo]
         travel_v = total[2]
         dx = (_read(x, hi, 0, signal, gain, bias) - _read(x, lo, 0, signal, gain, bias)) if has_x else travel_v
@@ -154,7 +180,9 @@ def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
         phi[w, 1, 0] = total[4]
         phi[w, 1, 1] = total[5]
         phi[w, 1, 2] = -total[3]
+        phi[w, 1, 3] = volume_sums[w, 0]
         y[w, 2] = a_b * dx
+        phi[w, 2, 0] = volume_sums[w, 1]
         phi[w, 2, 1] = -total[3]
         phi[w, 2, 2] = total[8]
         phi[w, 2, 3] = total[6]
@@ -164,28 +192,63 @@ def _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
         phi[w, 3, 1] = span
         y[w, 4] = total[9]
         phi[w, 4, 0] = span
-    return y, phi
 
 
 # Signals a variant of window_rows_variants may perturb, by index.
 SIGNALS = ("x", "v", "p_a", "p_b", "p_s")
+# Per signal of SIGNALS, the INTEGRANDS that read it (−1 pads the rows). Besides them x
+# enters the volume sums (V = V̄ ± A x) and the increments Δx; p_a and p_b their side's
+# volume sum. sign(v) reads only the velocity estimate, through a gain.
+READS = np.array([
+    [10, -1, -1, -1, -1],
+    [2, -1, -1, -1, -1],
+    [0, 3, 4, 5, -1],
+    [0, 3, 6, 7, 8],
+    [4, 5, 6, 7, 9],
+])
+X, P_A, P_B = SIGNALS.index("x"), SIGNALS.index("p_a"), SIGNALS.index("p_b")
 
 
 @njit(cache=True, error_model="numpy")
 def _rows_variants(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
                    signal, gain, bias, scale_vel):
-    """_rows for the unperturbed signals and for each variant i: signal ``signal[i]``
-    (index into SIGNALS, −1 for none) read as ``gain[i]·s + bias[i]``; ``scale_vel[i]``
-    scales the velocity estimate too (a position gain where v is fitted from x)."""
+    """The balances for each variant i: signal ``signal[i]`` (index into SIGNALS, −1 for
+    none) read as ``gain[i]·s + bias[i]``; ``scale_vel[i]`` scales the velocity estimate
+    too (a position gain where v is fitted from x).
+
+    The sums of the signals as they are are made once; a variant sums again only the
+    integrands that read its signal and takes the others from them (the same numbers:
+    the same code on the same samples)."""
     count = len(signal)
     w_count = (len(t) - 1) // n
     ys = np.zeros((count, w_count, 5))
     phis = np.zeros((count, w_count, 5, 5))
+    column = np.empty(len(t))
+    base_totals = np.zeros((w_count, 11))
+    for j in range(11):
+        _integrand(j, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, -1, 1.0, 0.0, 1.0, column)
+        _window_sums(column, t, n, base_totals[:, j])
+    base_volume_sums = np.zeros((w_count, 2))
+    _volume_sums(x, p_a, p_b, n, has_pa, has_pb, c, -1, 1.0, 0.0, base_volume_sums)
     for i in range(count):
-        y, phi = _rows(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, has_pb, c,
-                       signal[i], gain[i], bias[i], gain[i] if scale_vel[i] else 1.0)
-        ys[i] = y
-        phis[i] = phi
+        which = signal[i]
+        vel_gain = gain[i] if scale_vel[i] else 1.0
+        totals = base_totals.copy()
+        volume_sums = base_volume_sums.copy()
+        if which >= 0:
+            for j in READS[which]:
+                if j >= 0:
+                    _integrand(j, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, which, gain[i], bias[i],
+                               vel_gain, column)
+                    _window_sums(column, t, n, totals[:, j])
+            if which == X or which == P_A or which == P_B:
+                _volume_sums(x, p_a, p_b, n, has_pa, has_pb, c, which, gain[i], bias[i], volume_sums)
+        if scale_vel[i]:
+            _integrand(1, x, v, vel, p_a, p_b, p_s, x_sp, has_pa, has_pb, c, which, gain[i], bias[i],
+                       vel_gain, column)
+            _window_sums(column, t, n, totals[:, 1])
+        _assemble(t, x, vel, n, has_x, has_v, c, which, gain[i], bias[i], vel_gain, totals, volume_sums,
+                  ys[i], phis[i])
     return ys, phis
 
 
