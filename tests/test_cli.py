@@ -124,3 +124,37 @@ def test_out_and_csv_together_write_what_each_alone_writes(tmp_path):
     assert both.returncode == alone.returncode == only.returncode == 0, both.stderr
     assert (tmp_path / "both.csv").read_bytes() == (tmp_path / "alone.csv").read_bytes()
     assert (tmp_path / "both.mcap").read_bytes() == (tmp_path / "alone.mcap").read_bytes()
+
+
+def test_the_quick_exit_commands_are_commands():
+    """A renamed command would silently lose the quick exit (cli.QUICK_EXIT_COMMANDS)."""
+    from hydrofdi.cli import QUICK_EXIT_COMMANDS, build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command_name")
+    assert QUICK_EXIT_COMMANDS <= set(sub.choices)
+
+
+def test_a_quick_exit_keeps_the_output_and_the_exit_code(tmp_path, capsys):
+    """The commands that end with os._exit flush first: a pipe gets what the command
+    prints in-process (main() does not exit), the file written is whole, and an error
+    still exits 2 with its message."""
+    from hydrofdi.cli import main
+
+    assert main(["scenarios"]) == 0
+    in_process = capsys.readouterr().out
+    proc = subprocess.run(f"{sys.executable} -m hydrofdi.cli scenarios | cat", shell=True,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout == in_process and in_process.count("\n") > 20
+    out = tmp_path / "run.mcap"
+    proc = cli("simulate", "--duration", "1", "--out", str(out))
+    assert proc.returncode == 0 and proc.stdout.startswith(f"wrote {out}")
+    assert len(read(out)[2]) == 1001  # every sample of 1 s at 1 kHz, and the file ends whole
+    proc = cli("analyze", "--json", "--quiet", str(tmp_path / "none.mcap"))
+    assert proc.returncode == 2 and "no such file" in proc.stderr
+
+
+def test_a_reader_that_goes_away_early_gets_no_traceback():
+    proc = subprocess.run(f"{sys.executable} -m hydrofdi.cli scenarios | head -n 1", shell=True,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and len(proc.stdout.splitlines()) == 1
+    assert "Traceback" not in proc.stderr, proc.stderr

@@ -290,7 +290,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command (``argv`` without the program name; sys.argv's when None)."""
+    return _run(build_parser().parse_args(argv))
+
+
+# Commands that leave nothing to release when they return (no server, cluster, child
+# process or temporary directory): the installed command ends them with os._exit once
+# their output is flushed. That skips the interpreter's teardown of numba's code
+# generator, 0.25 s of every run (issue 13).
+QUICK_EXIT_COMMANDS = frozenset({"analyze", "simulate", "scenarios", "observer-check"})
+
+
+def entry() -> None:
+    """The installed ``hydrofdi`` command and ``python -m hydrofdi.cli``."""
+    args = build_parser().parse_args()
+    code = _run(args)
+    if args.command_name not in QUICK_EXIT_COMMANDS:
+        sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, ValueError):  # a reader gone (`| head`) or the stream closed
+            pass
+    os._exit(code)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
     except HydroFDIError as error:
@@ -310,4 +335,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
