@@ -54,9 +54,10 @@ variable                        meaning (default)
                                 (``auto``: one per core, none on one core; ``0``:
                                 every monitor in the server process)
 ``HYDROFDI_STREAMS_IN_SERVER``  streams whose monitors run in the server process
-                                before the monitor processes take the next (``8``);
-                                as many rigs' own streams (ingest, MQTT) more keep
-                                theirs there whenever they start (no round trip)
+                                before the monitor processes take the next (``2``)
+``HYDROFDI_RIGS_IN_SERVER``     rigs' own streams (ingest, MQTT) whose monitors run
+                                in the server whenever they start (``8``; no round
+                                trip to a busy monitor process)
 ``HYDROFDI_CONFIG``             a TOML file with the same settings in lower case
                                 without the prefix (``data_dir = "/data"``,
                                 ``streams = ["sim:demo"]``, ``record = true``, ...);
@@ -84,7 +85,7 @@ MAX_SPEED = 100.0  # x real time, for simulated and replayed streams (the total 
 _KEYS = ("data_dir", "max_upload_mb", "streams", "record", "ingest_token", "web_dir", "api_token",
          "allowed_origins", "allow_open", "max_streams", "max_sim_load", "ingest_idle_s", "analyses_max_gb",
          "mqtt_url", "mqtt_username", "mqtt_password", "mqtt_topics", "foxglove_port", "foxglove_host",
-         "monitor_processes", "streams_in_server")
+         "monitor_processes", "streams_in_server", "rigs_in_server")
 DEFAULT_MQTT_TOPICS = ("hydrofdi/rigs/+/samples",)
 DEFAULT_FOXGLOVE_PORT = 8765
 
@@ -163,7 +164,8 @@ class Settings:
     foxglove_port: int = DEFAULT_FOXGLOVE_PORT  # 0: no Foxglove server
     foxglove_host: str = "127.0.0.1"
     monitor_processes: int = field(default_factory=auto_monitor_processes)
-    streams_in_server: int = 8
+    streams_in_server: int = 2
+    rigs_in_server: int = 8
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
@@ -220,6 +222,8 @@ class Settings:
             out["monitor_processes"] = _processes(values["monitor_processes"])
         if "streams_in_server" in values:
             out["streams_in_server"] = _count("streams_in_server", values["streams_in_server"])
+        if "rigs_in_server" in values:
+            out["rigs_in_server"] = _count("rigs_in_server", values["rigs_in_server"])
         return cls(**out)  # type: ignore[arg-type]
 
 

@@ -84,11 +84,13 @@ def test_hardening_settings(tmp_path: Path) -> None:
 def test_monitor_process_settings() -> None:
     cores = len(os.sched_getaffinity(0))
     defaults = Settings.from_env({})
-    assert defaults.monitor_processes == (cores if cores > 1 else 0) and defaults.streams_in_server == 8
+    assert defaults.monitor_processes == (cores if cores > 1 else 0)
+    assert (defaults.streams_in_server, defaults.rigs_in_server) == (2, 8)
     assert Settings.from_env({"HYDROFDI_MONITOR_PROCESSES": "auto"}).monitor_processes == defaults.monitor_processes
-    settings = Settings.from_env({"HYDROFDI_MONITOR_PROCESSES": "0", "HYDROFDI_STREAMS_IN_SERVER": "3"})
-    assert (settings.monitor_processes, settings.streams_in_server) == (0, 3)
+    settings = Settings.from_env({"HYDROFDI_MONITOR_PROCESSES": "0", "HYDROFDI_STREAMS_IN_SERVER": "3",
+                                  "HYDROFDI_RIGS_IN_SERVER": "1"})
+    assert (settings.monitor_processes, settings.streams_in_server, settings.rigs_in_server) == (0, 3, 1)
     for name, bad in (("HYDROFDI_MONITOR_PROCESSES", "many"), ("HYDROFDI_MONITOR_PROCESSES", "-1"),
-                      ("HYDROFDI_STREAMS_IN_SERVER", "2.5")):
+                      ("HYDROFDI_STREAMS_IN_SERVER", "2.5"), ("HYDROFDI_RIGS_IN_SERVER", "-2")):
         with pytest.raises(ParameterError, match=name):
             Settings.from_env({name: bad})

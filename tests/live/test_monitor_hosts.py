@@ -50,6 +50,21 @@ def hosts():
     hosts.close()
 
 
+def test_played_streams_leave_the_server_sooner_than_rigs() -> None:
+    """The first ``in_server`` streams and up to ``rigs_in_server`` rigs' own streams keep
+    their monitors in the server; no process starts for the answer (host_for only picks)."""
+    placing = MonitorHosts(2, in_server=2, rigs_in_server=3)
+    try:
+        assert placing.host_for(0) is None and placing.host_for(1) is None
+        assert placing.host_for(2) in placing.hosts and placing.host_for(100) in placing.hosts
+        assert placing.host_for(100, rigs_in_server=2) is None  # a rig: 2 rigs' monitors are there
+        assert placing.host_for(100, rigs_in_server=3) in placing.hosts
+        assert MonitorHosts(0).host_for(100) is None  # no processes: every monitor in the server
+        assert not any(host.monitors or host._process for host in placing.hosts)
+    finally:
+        placing.close()
+
+
 def _batches(samples: dict[str, np.ndarray], stop_s: float):
     n = int(np.searchsorted(samples["t"], stop_s))
     for i in range(0, n, BATCH):
@@ -157,12 +172,12 @@ def test_a_tick_cancelled_while_in_the_host_leaves_the_others_answered(demo, hos
 
 
 def test_a_rigs_monitor_stays_in_the_server_however_many_played_streams_run(tmp_path: Path) -> None:
-    """With one stream's room in the server: the first played stream's monitor runs there,
-    the second's in the monitor process, a rig's (ingest) in the server again; a second
-    rig's goes to the process, the room for rigs being taken."""
+    """With one stream's room in the server and one rig's: the first played stream's monitor
+    runs there, the second's in the monitor process, a rig's (ingest) in the server again;
+    a second rig's goes to the process, the room for rigs being taken."""
     async def placements() -> list[bool]:
         settings = Settings(data_dir=tmp_path / "data", streams=(), record=False, streams_in_server=1,
-                            monitor_processes=1)
+                            rigs_in_server=1, monitor_processes=1)
         manager = StreamManager(settings)
         await manager.start(())
         try:

@@ -188,8 +188,10 @@ def test_a_looped_simulation_keeps_its_pressures_at_the_seam(tmp_path: Path, mon
 def test_idle_ingest_streams_are_removed_and_limits_hold(tmp_path: Path, monkeypatch) -> None:
     _seam_scenario(tmp_path)
     monkeypatch.setenv("HYDROFDI_SCENARIO_DIR", str(tmp_path))
+    # Every monitor in the server: a monitor process starting for the third stream takes
+    # longer than the quiet stream's 0.3 s of idleness, and this test is about the limits.
     settings = Settings(data_dir=tmp_path / "data", streams=(), ingest_idle_s=0.3, max_streams=3,
-                        max_sim_load=30_000)
+                        max_sim_load=30_000, monitor_processes=0)
 
     async def run() -> None:
         manager = StreamManager(settings)

@@ -3,8 +3,8 @@
 Every stream runs one asyncio task, its source's ``run``
 (:mod:`hydrofdi.live.sources`); which source a ``HYDROFDI_STREAMS`` spec
 means is the table :data:`~hydrofdi.live.sources.SOURCES`. The monitors of
-the first ``streams_in_server`` streams run in the server process, and those
-of up to as many rigs' own streams (ingest, MQTT) whenever they start; those of
+the first ``streams_in_server`` (2) streams run in the server process, and those
+of up to ``rigs_in_server`` (8) rigs' own streams (ingest, MQTT) whenever they start; those of
 the streams beyond, in ``monitor_processes`` processes of their own
 (:mod:`hydrofdi.live.monitor_hosts`), so that many streams use every core.
 The heavy ticks of monitors in the server run in one pool of worker threads,
@@ -55,7 +55,8 @@ class StreamManager:
         self._played_hz: dict[str, float] = {}  # speed x sample rate of simulated and replayed streams
         self._context = SourceContext()
         self._executor = ThreadPoolExecutor(MONITOR_THREADS, thread_name_prefix="hydrofdi-monitor")
-        self.hosts = MonitorHosts(settings.monitor_processes, settings.streams_in_server)
+        self.hosts = MonitorHosts(settings.monitor_processes, settings.streams_in_server,
+                                  settings.rigs_in_server)
         self._sweeper: asyncio.Task | None = None
         self.on_new_stream: list[Callable[[Stream], None]] = []  # integrations: attach their listeners
 

@@ -4,12 +4,17 @@ A monitor's work is Python and numpy in small pieces (in-process, about 1.3 ms
 a call plus 5 µs a sample), and one process runs Python on one core at a
 time: 100 streams at 1 kHz need more than one core.
 :class:`MonitorHosts` places each new monitor: while fewer than
-``in_server`` streams run, in the server process (the usual few streams pay
-no round trip and no process); beyond, in one of ``processes`` host processes
-(spawned when first needed), the one holding the fewest monitors. A rig's own
-stream (ingest, MQTT) keeps its monitor in the server while fewer than
-``in_server`` rigs' monitors are there, however many played streams run: its
-latency is what the server's event loop gives, not a busy host's queue.
+``in_server`` (2) streams run, in the server process (one or two streams pay
+no round trip and start no process); beyond, in one of ``processes`` host
+processes (spawned when first needed), the one holding the fewest monitors. A
+rig's own stream (ingest, MQTT) keeps its monitor in the server while fewer than
+``rigs_in_server`` (8) rigs' monitors are there, however many played streams
+run: its latency is what the server's event loop gives, not a busy host's queue.
+Played streams are not latency-bound, and every monitor kept in the server is
+work on its event loop: at 100 streams on 2 cores, with the first 8 played
+streams' monitors there, the loop was late by more than 20 ms at 0.6-3.7 % of
+its wake-ups and a rig's p99 latency was 80-764 ms; with one, 0.1-0.7 % and
+43-164 ms (three runs each, alternated).
 
 A :class:`RemoteMonitor` stands in for the :class:`~hydrofdi.monitor.monitor.Monitor`
 in the server. It validates batches itself (an :class:`~hydrofdi.monitor.contract.Intake`
@@ -64,7 +69,8 @@ from hydrofdi.monitor.monitor import Monitor
 log = logging.getLogger("hydrofdi.live")
 PARENT_CHECK_S = 1.0
 _STOP = (-1, -1, None)  # the sender's last item: before any request
-DEFAULT_STREAMS_IN_SERVER = 8
+DEFAULT_STREAMS_IN_SERVER = 2
+DEFAULT_RIGS_IN_SERVER = 8
 # A host yields the cores to the server (its event loop, the rigs' monitors, the viewers) when
 # both want them. At 100 streams on 2 cores, nice 5 left the event loop waiting for a core: 5-30 %
 # of its wake-ups came over 20 ms late, and a rig's p99 latency was 155-318 ms; at nice 19 (and
@@ -397,23 +403,26 @@ def _block(kept: dict[str, np.ndarray]) -> tuple[tuple[str, ...], np.ndarray]:
 
 class MonitorHosts:
     """Where new monitors run: in the server while fewer than ``in_server`` streams run,
-    or, for a rig's own stream, while fewer than ``in_server`` rigs' monitors are there;
-    else in the least-loaded of ``processes`` host processes (none: always in the server)."""
+    or, for a rig's own stream, while fewer than ``rigs_in_server`` rigs' monitors are
+    there; else in the least-loaded of ``processes`` host processes (none: always in the
+    server)."""
 
-    def __init__(self, processes: int, in_server: int = DEFAULT_STREAMS_IN_SERVER) -> None:
+    def __init__(self, processes: int, in_server: int = DEFAULT_STREAMS_IN_SERVER,
+                 rigs_in_server: int = DEFAULT_RIGS_IN_SERVER) -> None:
         self.in_server = in_server
+        self.rigs_in_server = rigs_in_server
         self.hosts = [MonitorHost(i) for i in range(processes)]
         self._keys = itertools.count(1)
 
     def host_for(self, streams_running: int, rigs_in_server: int | None = None) -> MonitorHost | None:
         """The host for one more monitor when ``streams_running`` streams run (None: the server).
         ``rigs_in_server``, given for a rig's own stream (ingest, MQTT), is how many rigs'
-        monitors the server holds: below ``in_server`` the rig's goes there too, however many
+        monitors the server holds: below ``self.rigs_in_server`` the rig's goes there too, however many
         played streams run, so its ticks pay no round trip to a busy host (at 100 played
         streams a round trip took 41 ms on average, 140 ms at worst)."""
         if not self.hosts or streams_running < self.in_server:
             return None
-        if rigs_in_server is not None and rigs_in_server < self.in_server:
+        if rigs_in_server is not None and rigs_in_server < self.rigs_in_server:
             return None
         return min(self.hosts, key=lambda host: host.monitors)
 
