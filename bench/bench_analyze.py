@@ -57,6 +57,10 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
+    # Byte-compiled as the install scripts leave it (scripts/run.sh): without .pyc files, and
+    # with PYTHONDONTWRITEBYTECODE set, every run would compile hydrofdi's sources again.
+    subprocess.run([sys.executable, "-c", "import compileall, hydrofdi; compileall.compile_dir(hydrofdi.__path__[0], "
+                    "quiet=1)"], check=True, stdout=subprocess.DEVNULL)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "long.mcap"
         make_recording(path, args.minutes)

@@ -7,4 +7,8 @@ python3 -m venv .venv
 . .venv/bin/activate
 python -m pip install -q --upgrade pip >/dev/null
 python -m pip install -q -e .
+# Byte-compiled as pip does for an installed wheel: an editable install has no .pyc, and
+# where PYTHONDONTWRITEBYTECODE is set Python compiles hydrofdi's sources at every start
+# (0.35 s of a 4 s `hydrofdi analyze`, issue 13).
+python -m compileall -q server/hydrofdi >/dev/null
 exec hydrofdi serve "$@"
