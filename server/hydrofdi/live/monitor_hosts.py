@@ -12,9 +12,9 @@ rig's own stream (ingest, MQTT) keeps its monitor in the server while fewer than
 run: its latency is what the server's event loop gives, not a busy host's queue.
 Played streams are not latency-bound, and every monitor kept in the server is
 work on its event loop: at 100 streams on 2 cores, with the first 8 played
-streams' monitors there, the loop was late by more than 20 ms at 0.6-3.7 % of
+streams' monitors there, the loop was late by more than 20 ms at 0.6-7.8 % of
 its wake-ups and a rig's p99 latency was 80-764 ms; with one, 0.1-0.7 % and
-43-164 ms (three runs each, alternated).
+43-164 ms (four runs each, alternated).
 
 A :class:`RemoteMonitor` stands in for the :class:`~hydrofdi.monitor.monitor.Monitor`
 in the server. It validates batches itself (an :class:`~hydrofdi.monitor.contract.Intake`
@@ -417,9 +417,9 @@ class MonitorHosts:
     def host_for(self, streams_running: int, rigs_in_server: int | None = None) -> MonitorHost | None:
         """The host for one more monitor when ``streams_running`` streams run (None: the server).
         ``rigs_in_server``, given for a rig's own stream (ingest, MQTT), is how many rigs'
-        monitors the server holds: below ``self.rigs_in_server`` the rig's goes there too, however many
-        played streams run, so its ticks pay no round trip to a busy host (at 100 played
-        streams a round trip took 41 ms on average, 140 ms at worst)."""
+        monitors the server holds: below ``self.rigs_in_server`` the rig's goes there too,
+        however many played streams run, so its ticks pay no round trip to a busy host (at
+        100 played streams a round trip took 41 ms on average, 140 ms at worst)."""
         if not self.hosts or streams_running < self.in_server:
             return None
         if rigs_in_server is not None and rigs_in_server < self.rigs_in_server:
