@@ -214,7 +214,8 @@ def _rows_variants(t, x, v, vel, p_a, p_b, p_s, x_sp, n, has_x, has_v, has_pa, h
                    signal, gain, bias, scale_vel):
     """The balances for each variant i: signal ``signal[i]`` (index into SIGNALS, −1 for
     none) read as ``gain[i]·s + bias[i]``; ``scale_vel[i]`` scales the velocity estimate
-    too (a position gain where v is fitted from x).
+    too (a position gain where v is fitted from x). ``c`` = [m, A_a, A_b, V̄_a, V̄_b, w,
+    p_r, Δp_t].
 
     The sums of the signals as they are are made once; a variant sums again only the
     integrands that read its signal and takes the others from them (the same numbers:
