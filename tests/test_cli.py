@@ -142,7 +142,7 @@ def test_a_quick_exit_keeps_the_output_and_the_exit_code(tmp_path, capsys):
 
     assert main(["scenarios"]) == 0
     in_process = capsys.readouterr().out
-    proc = subprocess.run(f"{sys.executable} -m hydrofdi.cli scenarios | cat", shell=True,
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", f"{sys.executable} -m hydrofdi.cli scenarios | cat"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout == in_process and in_process.count("\n") > 20
     out = tmp_path / "run.mcap"
@@ -154,7 +154,9 @@ def test_a_quick_exit_keeps_the_output_and_the_exit_code(tmp_path, capsys):
 
 
 def test_a_reader_that_goes_away_early_gets_no_traceback():
-    proc = subprocess.run(f"{sys.executable} -m hydrofdi.cli scenarios | head -n 1", shell=True,
+    """`true` reads nothing and exits before the command prints: every write, the quick
+    exit's last flush too, meets a closed pipe. pipefail makes the exit code the command's."""
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", f"{sys.executable} -m hydrofdi.cli scenarios | true"],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0 and len(proc.stdout.splitlines()) == 1
+    assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
