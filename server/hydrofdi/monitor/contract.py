@@ -112,7 +112,7 @@ def clean(arrays: dict[str, np.ndarray], n: int, last_t_s: float,
     block = np.vstack([arrays[name] for name in carried])
     bound = limits.bound if limits else {}
     bounds = np.array([bound.get(name, np.inf) for name in carried])
-    t = block[carried.index("t")] if "t" in carried else np.asarray(arrays["t"], dtype=float)
+    t = block[carried.index("t")]  # always carried: a stream's fields are fixed with t among them
     keep = np.empty(block.shape[1], dtype=np.bool_)
     counts["nan"], counts["out_of_range"], counts["non_increasing_t"] = _judge(block, bounds, t, float(last_t_s),
                                                                                keep)
