@@ -34,6 +34,15 @@ def test_every_number_reads_back_to_the_same_double():
     assert np.array_equal(np.signbit(back[:, 0]), np.signbit(a))  # -0.0 stays negative
 
 
+def test_the_longest_number_last_in_the_text_is_copied_whole():
+    """The last number of a block is followed by the text's spare bytes, not its end."""
+    longest = -2.2250738585072014e-308  # 24 bytes, a whole move
+    numbers = NumberText({"t": np.array([0.0, 1.0]), "x": np.array([0.5, longest])})
+    assert _parsed(numbers.csv(["t", "x"])) == [["0.0", "0.5"], ["1.0", repr(longest)]]
+    records, sizes = numbers.records({"t": "t", "x": "x"}, 1, np.arange(2), np.arange(2))
+    assert bytes(records)[-int(sizes[-1]) + 31:] == b'{"t":1.0,"x":-2.2250738585072014e-308}'
+
+
 def test_nan_and_infinity_are_written_nan_and_labels_close_each_row():
     a = np.array([1.5, np.nan, np.inf, -np.inf, 2.0])
     labels = np.array(["NORMAL", "FAULT", "FAULT", "CALIBRATING", "NORMAL"])

@@ -71,8 +71,15 @@ def chunk(start_ns: int, end_ns: int, content: bytes, compressed: bytes, compres
           crc: int | None = None) -> bytes:
     """``crc``: ``zlib.crc32(content)`` if already known (computed here otherwise)."""
     crc = zlib.crc32(content) if crc is None else crc
-    fixed = struct.pack("<QQQI", start_ns, end_ns, len(content), crc)
-    return record(CHUNK, fixed + pack_str(compression) + _U64.pack(len(compressed)) + compressed)
+    return chunk_head(start_ns, end_ns, len(content), crc, compression, len(compressed)) + compressed
+
+
+def chunk_head(start_ns: int, end_ns: int, content_size: int, crc: int, compression: str,
+               compressed_size: int) -> bytes:
+    """A Chunk record up to its compressed bytes, which follow it in the file (so a large
+    chunk is not copied to be framed)."""
+    fixed = struct.pack("<QQQI", start_ns, end_ns, content_size, crc) + pack_str(compression)
+    return RECORD_HEAD.pack(CHUNK, len(fixed) + 8 + compressed_size) + fixed + _U64.pack(compressed_size)
 
 
 def message_index(channel_id: int, pairs: bytes) -> bytes:
@@ -130,6 +137,13 @@ def compress(content: bytes, compression: str) -> bytes:
     if compression == "lz4":
         return lz4.frame.compress(content)
     return content
+
+
+def compress_parts(parts: list, compression: str) -> tuple[bytes, int, int]:
+    """(compressed, CRC-32, size) of the content that is ``parts`` (bytes-like) joined. The
+    join is here so that it runs on the thread that compresses, not the writer's."""
+    content = b"".join(parts)
+    return compress(content, compression), zlib.crc32(content), len(content)
 
 
 # --------------------------------------------------------------------------- unpacking

@@ -26,6 +26,7 @@ from hydrofdi.model.compiled import njit
 
 MESSAGE = 0x05
 HEAD_BYTES = 31  # opcode 1, length 8, channel 2, sequence 4, log time 8, publish time 8
+_SPARE = " " * MOVE_BYTES
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -38,10 +39,10 @@ def _copy(out, pos, source, at, size):
 
 @njit(cache=True, nogil=True)
 def _tokens(text, starts, lengths):
-    """Where each number of the ``[[a,b],[c,d]]`` block starts in ``text`` and how many
-    bytes it has, into ``starts`` and ``lengths`` (rows x columns)."""
+    """Where each number of the ``[[[a,b],[c,d]],"..."]`` block starts in ``text`` and how
+    many bytes it has, into ``starts`` and ``lengths`` (rows x columns)."""
     n_rows, n_cols = starts.shape
-    i = 2
+    i = 3
     for r in range(n_rows):
         for c in range(n_cols):
             start = i
@@ -130,9 +131,13 @@ class NumberText:
         self.names = list(columns)
         block = np.column_stack([np.asarray(columns[k], np.float64).reshape(-1) for k in self.names])
         self._block = block
-        self._text = _padded(orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY))
-        self._starts = np.empty(block.shape, np.int64)
-        self._lengths = np.empty(block.shape, np.int64)
+        # The block, then a string as long as a move: room for ``_copy`` after the last number,
+        # without copying the text into a larger buffer.
+        self._text = np.frombuffer(orjson.dumps([block, _SPARE], option=orjson.OPT_SERIALIZE_NUMPY), np.uint8)
+        # Offsets in 4 bytes while they fit (the writer's blocks are far below 2 GB of text),
+        # lengths in 1 (at most 24 bytes a number): 5 bytes a number, not 16, to fill and read.
+        self._starts = np.empty(block.shape, np.int32 if len(self._text) < 2**31 else np.int64)
+        self._lengths = np.empty(block.shape, np.uint8)
         if block.size:
             _tokens(self._text, self._starts, self._lengths)
 

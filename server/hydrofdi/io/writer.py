@@ -397,12 +397,12 @@ class RecordingWriter:
     def _finish_chunk(self) -> None:
         if not self._index:
             return
-        content = b"".join(self._parts)
+        parts = self._parts
         if self._pool is None:
-            self._write_chunk(content, _packed(content, self.compression), self._chunk_span, self._index)
+            self._write_chunk(rec.compress_parts(parts, self.compression), self._chunk_span, self._index)
         else:  # compress and check-sum on the background thread (both release the GIL)
-            future = self._pool.submit(_packed, content, self.compression)
-            self._pending.append((future, content, self._chunk_span, self._index))
+            future = self._pool.submit(rec.compress_parts, parts, self.compression)
+            self._pending.append((future, self._chunk_span, self._index))
             while len(self._pending) > self._compress_ahead:
                 self._write_pending()
         self._new_chunk()
@@ -412,8 +412,8 @@ class RecordingWriter:
         if future is None:
             self._write_copied(*rest)
         else:
-            content, span, index = rest
-            self._write_chunk(content, future.result(), span, index)
+            span, index = rest
+            self._write_chunk(future.result(), span, index)
 
     def _write_copied(self, chunk: SourceChunk, record: bytes, indexes: bytes) -> None:
         chunk_offset = self._offset
@@ -425,13 +425,16 @@ class RecordingWriter:
             chunk.compression, chunk.compressed_size, chunk.uncompressed_size))
         self._file.flush()
 
-    def _write_chunk(self, content: bytes, packed: tuple[bytes, int], span: list[int],
+    def _write_chunk(self, packed: tuple[bytes, int, int], span: list[int],
                      index: dict[int, list[tuple[np.ndarray | list[int], np.ndarray | list[int]]]]) -> None:
+        """The Chunk record of ``packed`` (compressed, CRC-32 and size of its content), then its
+        Message Index records."""
         start, end = span
         chunk_offset = self._offset
-        compressed, crc = packed
-        record = rec.chunk(start, end, content, compressed, self.compression, crc=crc)
-        self._write(record)
+        compressed, crc, content_size = packed
+        self._write(rec.chunk_head(start, end, content_size, crc, self.compression, len(compressed)))
+        self._write(compressed)
+        record_length = self._offset - chunk_offset
         index_offsets, index_start = {}, self._offset
         for cid, pieces in sorted(index.items()):
             pairs = np.column_stack([np.concatenate([np.asarray(t, np.int64) for t, _ in pieces]),
@@ -439,8 +442,8 @@ class RecordingWriter:
             index_offsets[cid] = self._offset
             self._write(rec.message_index(cid, pairs.astype("<u8").tobytes()))
         self._chunk_indexes.append(rec.chunk_index(
-            start, end, chunk_offset, len(record), index_offsets, self._offset - index_start,
-            self.compression, len(compressed), len(content)))
+            start, end, chunk_offset, record_length, index_offsets, self._offset - index_start,
+            self.compression, len(compressed), content_size))
         self._file.flush()
 
     def _write_summary(self) -> None:
@@ -456,11 +459,6 @@ class RecordingWriter:
 def _widen(span: list[int], first_ns: int, last_ns: int) -> None:
     """Make ``span`` ([first, last] log time, or [] for none yet) cover first_ns..last_ns."""
     span[:] = [min(span[0], first_ns), max(span[1], last_ns)] if span else [first_ns, last_ns]
-
-
-def _packed(content: bytes, compression: str) -> tuple[bytes, int]:
-    """(compressed chunk, CRC-32 of its content)."""
-    return rec.compress(content, compression), zlib.crc32(content)
 
 
 def _checked_log_times(log_time_ns: np.ndarray | None, n: int) -> np.ndarray | None:
