@@ -18,9 +18,9 @@ COPY pyproject.toml README.m[d] ./
 COPY server ./server
 COPY recordings ./recordings
 COPY web ./web
-# Editable, so the package finds recordings/ and web/ beside it and numba can
-# write its cache next to the sources; byte-compiled, since PYTHONDONTWRITEBYTECODE
-# would otherwise have Python compile the sources at every start.
+# Editable, so the package finds recordings/ and web/ beside it (numba caches its
+# kernels under ~/.cache/hydrofdi/numba, keyed by their sources); byte-compiled, since
+# PYTHONDONTWRITEBYTECODE would otherwise have Python compile the sources at every start.
 RUN pip install -e . \
     && python -m compileall -q server/hydrofdi \
     && python -c "import hydrofdi.api.app"
