@@ -53,13 +53,17 @@ def pack(params: Params) -> np.ndarray:
     return np.array([float(getattr(params, name)) for name in PARAM_FIELDS])
 
 
-@njit(cache=True, error_model="numpy")
+# The kernels that other kernels call (the observer's, the integrator's) are inlined by numba
+# itself. Left to LLVM, a caller inlines them only when both compile in one go; a callee that
+# came from numba's cache is called as it is, and rounds differently
+# (tests/observe/test_observer_compile_order.py).
+@njit(cache=True, error_model="numpy", inline="always")
 def signed_sqrt(dp: float, dp_transition: float) -> float:
     """Regularised sign(ΔP)·√|ΔP| (see module docstring), Pa -> √Pa."""
     return dp / math.sqrt(math.sqrt(dp * dp + dp_transition * dp_transition))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def valve_flows(x_sp: float, p_a: float, p_b: float, p: np.ndarray) -> tuple[float, float]:
     """Orifice flows (eqs. 6.1, 6.2) in m³/s.
 
@@ -76,13 +80,13 @@ def valve_flows(x_sp: float, p_a: float, p_b: float, p: np.ndarray) -> tuple[flo
     return q_a, q_b
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def chamber_volumes(x: float, p: np.ndarray) -> tuple[float, float]:
     """Chamber volumes V_a = V̄_a + A_a x, V_b = V̄_b − A_b x (eqs. 6.5, 6.6), m³."""
     return p[V_A0] + p[A_A] * x, p[V_B0] - p[A_B] * x
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def derivative_terms(v: float, p_a: float, p_b: float, x_sp: float, x: float, u: float,
                      p: np.ndarray) -> tuple[float, float, float, float]:
     """(v̇, ṗ_a, ṗ_b, ẋ_sp) of eqs. 6.7-6.10 and 6.14, without allocating.
@@ -99,7 +103,7 @@ def derivative_terms(v: float, p_a: float, p_b: float, x_sp: float, x: float, u:
     return dv, dp_a, dp_b, dx_sp
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def derivative_into(y: np.ndarray, u: float, p: np.ndarray, clamped: bool, dy: np.ndarray) -> None:
     """dy/dt of the plant (eqs. 6.7-6.10, 6.14) written into ``dy``, y = [v, p_a, p_b, x_sp, x].
 
