@@ -160,3 +160,30 @@ def test_a_reader_that_goes_away_early_gets_no_traceback():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
+
+
+FREED_MEMORY = """
+import resource, sys
+import numpy as np
+from hydrofdi.cli import keep_freed_memory
+if sys.argv[1] == "keep":
+    assert keep_freed_memory()
+def cycle():
+    block = np.empty(20 << 20, np.uint8)
+    block[::4096] = 1  # every page written
+    del block
+cycle()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+cycle()
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_analyze_hands_a_freed_block_to_the_next_without_fresh_pages():
+    """A second 20 MB block after the first is freed: the kernel maps (and zeroes) new
+    pages for it by default, none after ``keep_freed_memory`` (which ``analyze`` calls)."""
+    faults = {mode: int(subprocess.run([sys.executable, "-c", FREED_MEMORY, mode], capture_output=True,
+                                       text=True, check=True).stdout)
+              for mode in ("default", "keep")}
+    assert faults["default"] > 100 and faults["keep"] < 10, faults
