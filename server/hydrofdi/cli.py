@@ -314,10 +314,11 @@ def keep_freed_memory() -> bool:
 
     An analysis reads, decodes and writes a recording in blocks of several MB each, on
     several threads. By default glibc maps each such block afresh (above its mmap
-    threshold) and gives each thread an arena of its own that it trims; the kernel then
-    zeroes about a GB of new pages for a 10-minute file with its outputs (issue 13). For
-    commands that end when their work does (``analyze``). False where the C library has
-    no ``mallopt`` (not glibc): nothing changes there."""
+    threshold) and gives each thread an arena of its own that it trims, and the kernel
+    zeroes new pages for every block: 1.0 s of the 4.3 s of CPU that the outputs of a
+    10-minute file took, 0.54 s of 3.0 s with this (perf, issue 13). For commands that
+    end when their work does (``analyze``). False where the C library has no
+    ``mallopt`` (not glibc): nothing changes there."""
     import ctypes
 
     try:

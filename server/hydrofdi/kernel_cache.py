@@ -1,10 +1,10 @@
 """numba's on-disk cache, kept apart for each version of hydrofdi's compiled kernels.
 
 numba checks a cached kernel against its own source file only (that file's size
-and modification time). A kernel whose callee lives in another file (``io/rows.py``
-calls the moves of ``io/moves.py``, the monitor's stages call ``detect/``'s kernels)
-would load the machine code compiled before that callee changed: after a ``git
-pull`` or an upgrade in place, old code can run without any sign of it.
+and modification time). A kernel whose callee lives in another file (the observer
+and the integrator call ``model/plant.py``'s kernels, ``io/rows.py`` the moves of
+``io/moves.py``) would load the machine code compiled before that callee changed:
+after a ``git pull`` or an upgrade in place, old code can run without any sign of it.
 
 So the cache directory is keyed by a fingerprint of the contents of every module
 that holds or builds kernels (``KERNEL_MODULES``): numba caches under
