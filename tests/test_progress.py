@@ -42,10 +42,11 @@ def _on_a_terminal(*args: str) -> tuple[int, str]:
 
 def test_simulate_and_analyze_show_a_bar_on_a_terminal(tmp_path):
     out = tmp_path / "long.mcap"
-    # 600 s: long enough to take over a second (60 s did until the simulator was compiled).
-    code, shown = _on_a_terminal("simulate", "--duration", "600", "--command", "square:0.3:2.1577:0.4635",
+    # 30 min: long enough for both to take over a second (60 s did until the simulator was
+    # compiled, 10 min until the observer was inlined: its analysis now takes under a second).
+    code, shown = _on_a_terminal("simulate", "--duration", "1800", "--command", "square:0.3:2.1577:0.4635",
                                  "--out", str(out))
-    assert code == 0 and "simulating 600 s [" in shown and "100%" in shown
+    assert code == 0 and "simulating 1800 s [" in shown and "100%" in shown
     code, shown = _on_a_terminal("analyze", str(out))
     assert code == 0 and f"analysing {out} [" in shown and "100%" in shown
 
