@@ -103,3 +103,17 @@ def test_csv_of_chosen_columns_and_long_labels_is_what_pythons_csv_reads_back():
         want[~np.isfinite(want)] = np.nan  # infinity is written nan, as NaN is
         assert np.array_equal(back, want, equal_nan=True)
         assert np.array_equal(np.signbit(back[np.isfinite(back)]), np.signbit(want[np.isfinite(want)]))
+
+
+def test_each_number_is_found_where_the_text_has_it():
+    """The 8-byte search for each number's end, against splitting orjson's text on its
+    delimiters, for numbers of every length at every offset within a word."""
+    rng = np.random.default_rng(3)
+    columns = _awkward_columns(rng, 4001)
+    numbers = NumberText(columns)
+    text = bytes(numbers._text).decode()
+    rows = text[3:text.index("]]")].split("],[")
+    expected = [row.split(",") for row in rows]
+    found = [[text[int(s):int(s) + int(n)] for s, n in zip(starts, lengths)]
+             for starts, lengths in zip(numbers._starts, numbers._lengths)]
+    assert found == expected

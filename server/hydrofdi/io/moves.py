@@ -1,4 +1,4 @@
-"""Unaligned byte moves for the compiled text kernels (``rows.py``).
+"""Unaligned byte moves and loads for the compiled text kernels (``rows.py``).
 
 numba compiles ``for b in range(24): out[pos + b] = source[at + b]`` to byte-by-byte
 loads and stores: it cannot tell that ``out`` and ``source`` do not overlap. These
@@ -8,6 +8,10 @@ Message record is written in 0.22x the time (issue 13 goal 2). Both write past
 what they mean to (the bytes after are written again later), so every buffer
 they touch has ``MOVE_BYTES`` to spare at its end. Little-endian CPUs only, as
 MCAP's integers are little-endian.
+
+``load_u64`` reads 8 bytes at any offset as one integer, and ``trailing_zeros``
+counts an integer's zero bits from the lowest: with them the text pass looks for
+the end of a number 8 bytes at a time (``rows._tokens``).
 """
 
 from __future__ import annotations
@@ -52,5 +56,29 @@ def store_u64(typing_context, out, out_at, value):
         to = builder.bitcast(builder.gep(out_array.data, [args[1]]), llvm_ir.IntType(64).as_pointer())
         builder.store(args[2], to, align=1)
         return context.get_dummy_value()
+
+    return signature, codegen
+
+
+@intrinsic
+def load_u64(typing_context, source, at):
+    """The 8 bytes ``source[at:at + 8]`` (uint8 array) as one little-endian uint64."""
+    signature = types.uint64(source, types.intp)
+
+    def codegen(context, builder, sig, args):
+        source_array = context.make_array(sig.args[0])(context, builder, args[0])
+        start = builder.bitcast(builder.gep(source_array.data, [args[1]]), llvm_ir.IntType(64).as_pointer())
+        return builder.load(start, align=1)
+
+    return signature, codegen
+
+
+@intrinsic
+def trailing_zeros(typing_context, value):
+    """The zero bits of a non-zero uint64 below its lowest one bit (LLVM's cttz)."""
+    signature = types.uint64(types.uint64)
+
+    def codegen(context, builder, sig, args):
+        return builder.cttz(args[0], llvm_ir.Constant(llvm_ir.IntType(1), 1))  # 1: never called with 0
 
     return signature, codegen

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import orjson
-from hydrofdi.io.moves import MOVE_BYTES, move_24, store_u64
+from hydrofdi.io.moves import MOVE_BYTES, load_u64, move_24, store_u64, trailing_zeros
 from hydrofdi.model.compiled import njit
 
 MESSAGE = 0x05
@@ -37,19 +37,34 @@ def _copy(out, pos, source, at, size):
         out[pos + b] = source[at + b]
 
 
+_ONES = np.uint64(0x0101010101010101)
+_HIGH_BITS = np.uint64(0x8080808080808080)
+_COMMAS = np.uint64(0x2C2C2C2C2C2C2C2C)  # ',' in every byte
+_BRACKETS = np.uint64(0x5D5D5D5D5D5D5D5D)  # ']' in every byte
+
+
 @njit(cache=True, nogil=True)
 def _tokens(text, starts, lengths):
     """Where each number of the ``[[[a,b],[c,d]],"..."]`` block starts in ``text`` and how
-    many bytes it has, into ``starts`` and ``lengths`` (rows x columns)."""
+    many bytes it has, into ``starts`` and ``lengths`` (rows x columns).
+
+    A number runs to the next ',' or ']', looked for 8 bytes at a time: in ``w ^ COMMAS``
+    a comma is a zero byte, and ``(z - ONES) & ~z & HIGH_BITS`` marks the lowest zero byte
+    of ``z`` truly (higher marks may be false; only the lowest is used). The spare string
+    after the block keeps every load inside the text."""
     n_rows, n_cols = starts.shape
     i = 3
     for r in range(n_rows):
         for c in range(n_cols):
             start = i
-            byte = text[i]
-            while byte != 44 and byte != 93:  # a number runs to the next ',' or ']'
-                i += 1
-                byte = text[i]
+            while True:
+                word = load_u64(text, i)
+                commas, brackets = word ^ _COMMAS, word ^ _BRACKETS
+                ends = ((commas - _ONES) & ~commas | (brackets - _ONES) & ~brackets) & _HIGH_BITS
+                if ends:
+                    i += np.int64(trailing_zeros(ends) >> np.uint64(3))  # the byte it is in
+                    break
+                i += 8
             starts[r, c] = start
             lengths[r, c] = i - start
             i += 1
