@@ -48,7 +48,7 @@ def _tokens(text, starts, lengths):
     """Where each number of the ``[[[a,b],[c,d]],"..."]`` block starts in ``text`` and how
     many bytes it has, into ``starts`` and ``lengths`` (rows x columns).
 
-    A number runs to the next ',' or ']', looked for 8 bytes at a time: in ``w ^ COMMAS``
+    A number runs to the next ',' or ']', looked for 8 bytes at a time: in ``word ^ COMMAS``
     a comma is a zero byte, and ``(z - ONES) & ~z & HIGH_BITS`` marks the lowest zero byte
     of ``z`` truly (higher marks may be false; only the lowest is used). The spare string
     after the block keeps every load inside the text."""
