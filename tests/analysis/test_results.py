@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from hydrofdi.analysis import analyze_file, write_results_csv, write_results_mcap
+from hydrofdi.analysis import analyze_file, write_results, write_results_csv, write_results_mcap
 from hydrofdi.io import open_recording, write_recording
 from hydrofdi.io import recording_metadata as recording
 from hydrofdi.model.commands import parse_command
@@ -186,3 +186,28 @@ def test_a_recording_whose_t_starts_below_0_keeps_its_log_times(tmp_path):
     write_results_mcap(analysis, out)
     logs = [log for log, _ in _messages(out)["/fdi/detector"]]
     assert logs[0] == 10**9 - 10**8 and logs == sorted(logs)
+
+
+def test_results_written_over_a_run_before_are_those_of_a_fresh_write(wall_clock_recording, tmp_path):
+    """The files of a run before are replaced by new files (io/replacing.py), byte for byte
+    what a first run writes, with no partial file left."""
+    analysis = analyze_file(str(wall_clock_recording), keep_traces=True)
+    fresh, again = tmp_path / "fresh", tmp_path / "again"
+    fresh.mkdir(), again.mkdir()
+    write_results(analysis, fresh / "results.mcap", fresh / "results.csv")
+    (again / "results.mcap").write_bytes(b"the results of a run before" * 100_000)
+    (again / "results.csv").write_bytes(b"t,v\r\n" * 100_000)
+    write_results(analysis, again / "results.mcap", again / "results.csv")
+    for name in ("results.mcap", "results.csv"):
+        assert (again / name).read_bytes() == (fresh / name).read_bytes(), name
+    assert sorted(p.name for p in again.iterdir()) == ["results.csv", "results.mcap"]
+
+
+def test_results_that_cannot_be_written_leave_no_partial_file(wall_clock_recording, tmp_path):
+    analysis = analyze_file(str(wall_clock_recording), keep_traces=True)
+    half = len(analysis.traces["t"]) // 2  # a column shorter than t: encoding it fails
+    broken = dataclasses.replace(analysis, traces={**analysis.traces,
+                                                   "statistic": analysis.traces["statistic"][:half]})
+    with pytest.raises(ValueError):
+        write_results(broken, tmp_path / "results.mcap", tmp_path / "results.csv")
+    assert list(tmp_path.iterdir()) == []

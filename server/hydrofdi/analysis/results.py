@@ -33,6 +33,7 @@ import numpy as np
 
 from hydrofdi.io import FIELDS, RecordingWriter
 from hydrofdi.io.chunk_copy import SourceChunks
+from hydrofdi.io.replacing import replacing
 from hydrofdi.io.rows import EncodedRows, NumberText
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
@@ -86,11 +87,16 @@ def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path |
     messages (``analysis.source_chunks``), its chunks are copied as they are
     (``io/chunk_copy.py``), with its ``/rig/fault``; otherwise the samples as read are
     encoded again. The CSV has one row per sample (:func:`write_results_csv`). Both files
-    are opened before anything is written, so a path that cannot be written fails first."""
+    are opened before anything is written, so a path that cannot be written fails first.
+    Each is written as a new file that replaces the one at its path when it is complete
+    (``io/replacing.py``); a write that fails leaves no part of it."""
     traces = analysis.traces
     with contextlib.ExitStack() as stack:
-        csv = _CsvRows(traces, stack.enter_context(open(csv_path, "wb"))) if csv_path else None
-        mcap = _McapRows(analysis, mcap_path, stack) if mcap_path else None
+        # Each file is written under a new name and renamed into place when whole (io/replacing.py).
+        csv_file = stack.enter_context(replacing(csv_path)) if csv_path else None
+        mcap_file = stack.enter_context(replacing(mcap_path)) if mcap_path else None
+        csv = _CsvRows(traces, stack.enter_context(open(csv_file, "wb"))) if csv_file else None
+        mcap = _McapRows(analysis, mcap_file, stack) if mcap_file else None
         columns = list(dict.fromkeys((csv.numeric if csv else []) + (mcap.columns if mcap else [])))
         n = len(traces.get("t", ()))
 

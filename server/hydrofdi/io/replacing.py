@@ -1,0 +1,75 @@
+"""Write a file that replaces another as a new file, moved into place when it is whole.
+
+``hydrofdi analyze --out results.mcap --csv results.csv``, run again, replaces the results
+of the run before. Opened with truncation, the old file would cost the command its time
+on ext4, waiting on the disk twice (issue 13 goal 2, a 10-minute recording's 350 MB of
+outputs, ``bench/bench_analyze.py``):
+
+- freeing the old file's blocks: 0.16-0.21 s in ``submit_bio_wait``;
+- closing the file written again: ext4's ``auto_da_alloc`` (there for programs that
+  rewrite a file in place, so that a crash does not leave it empty) then starts writing
+  all of it back, and the closing thread waits on the disk's queue: 0.3 s.
+
+:func:`replacing` instead writes ``.<name>.partial-<pid>`` in the same folder, removes
+the old file on a background thread meanwhile (waiting on the disk, not on a core), and
+renames the new file into place when it is complete, over no file. Readers never see a
+file half written under the name; the data reaches the disk as any written file's does.
+When writing fails, the partial file is removed. The old file is gone from the start,
+as it was with truncation.
+
+A path that is not a regular file (``/dev/null``, a pipe), a file with more than one
+name (hard links), or a folder this user cannot write in is written in place, as
+before. A symbolic link keeps pointing at the file it names, which is replaced.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import stat
+import threading
+from collections.abc import Iterator
+
+
+@contextlib.contextmanager
+def replacing(path: str | os.PathLike[str]) -> Iterator[str]:
+    """Yield the path to write instead of ``path``; when the block ends without an error,
+    that file becomes ``path``. See the module docstring."""
+    target = os.path.realpath(path)
+    try:
+        old = os.stat(target)
+    except FileNotFoundError:
+        old = None
+    except OSError:
+        yield os.fspath(path)  # e.g. a folder on the way cannot be searched: as before
+        return
+    folder = os.path.dirname(target)
+    in_place = old is not None and (not stat.S_ISREG(old.st_mode) or old.st_nlink > 1)
+    if in_place or not os.access(folder, os.W_OK | os.X_OK):
+        yield os.fspath(path)
+        return
+    partial = os.path.join(folder, f".{os.path.basename(target)}.partial-{os.getpid()}")
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(partial)  # left by a run of the same process id that died
+    # The caller creates it: opening an existing file (even an empty one) for writing
+    # truncates it, which is what turns on the write-back at close.
+    if old is not None:
+        threading.Thread(target=_remove, args=(target, old), name="hydrofdi-remove-old",
+                         daemon=True).start()
+    try:
+        yield partial
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(partial)
+        raise
+    if old is not None:
+        os.chmod(partial, stat.S_IMODE(old.st_mode))
+    os.rename(partial, target)
+
+
+def _remove(path: str, old: os.stat_result) -> None:
+    """Remove the file at ``path`` if it is still the one ``old`` describes."""
+    with contextlib.suppress(OSError):
+        now = os.stat(path)
+        if (now.st_dev, now.st_ino) == (old.st_dev, old.st_ino):
+            os.unlink(path)
