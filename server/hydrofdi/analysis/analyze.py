@@ -21,11 +21,11 @@ from hydrofdi.io import METADATA_NAME, open_recording
 from hydrofdi.io.chunk_copy import SourceChunks
 from hydrofdi.io.recording_metadata import params_for
 from hydrofdi.analysis.priors import prior_samples
-from hydrofdi.analysis.results import with_log_times
+from hydrofdi.analysis.collect import RunArrays
 from hydrofdi.model.params import Params
 from hydrofdi.model.reference import reference_samples
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
-from hydrofdi.monitor.frame import Frame, concatenate
+from hydrofdi.monitor.frame import Frame
 from hydrofdi.monitor.monitor import Monitor
 
 BATCH_SAMPLES = 65536
@@ -75,20 +75,19 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
         params = _checked_rate(params, first, "sample_rate_hz" in recording.metadata, warnings)
         monitor = _new_monitor(params, detector, options, calibration_s)
         _calibrate(monitor, path, recording, first, calibration_path, channel_map)
-        inputs: list[dict[str, np.ndarray]] | None = [] if keep_traces else None
         rest = itertools.chain([first] if first is not None else [], batches)
-        frames = _run(monitor, rest, recording, progress, inputs)
+        frames, collected = _run(monitor, rest, recording, progress, keep_traces)
     if not monitor.calibrations and monitor.calibrated_detector and frames:
         # Too short to calibrate, and the file did not say so up front: rerun on priors.
+        if collected is not None:
+            collected.close()
         monitor = _new_monitor(params, detector, options, calibration_s)
         _calibrate_on_prior(monitor, recording, first)
-        inputs = [] if keep_traces else None
-        frames = _run(monitor, recording.iter_batches(BATCH_SAMPLES, log_times=keep_traces),
-                      recording, progress, inputs)
+        frames, collected = _run(monitor, recording.iter_batches(BATCH_SAMPLES, log_times=keep_traces),
+                                 recording, progress, keep_traces)
     warnings = recording.warnings + warnings + monitor.warnings
     result = json_safe(_summary(monitor, frames, params, recording, warnings))
-    traces = concatenate(frames) if keep_traces else {}
-    samples = with_log_times(traces, inputs) if keep_traces else {}
+    traces, samples = collected.finish() if collected is not None else ({}, {})
     chunks = recording.own_chunks(samples["log_time_ns"]) if "log_time_ns" in samples else None
     if progress:
         progress(1.0)
@@ -164,17 +163,25 @@ def _calibrate_on_prior(monitor: Monitor, recording, first: dict | None) -> None
     monitor.calibrate_from(samples, prior=True, prior_noise=noise)
 
 
-def _run(monitor: Monitor, batches, recording, progress, inputs: list | None = None) -> list[Frame]:
-    """Frames of every batch; the batches as read (with log times) go to ``inputs`` if given."""
+def _run(monitor: Monitor, batches, recording, progress, keep_traces: bool = False
+         ) -> tuple[list[Frame], RunArrays | None]:
+    """Frames of every batch, and with ``keep_traces`` the run's arrays gathered as it goes
+    (each frame with its batch as read, log times included; ``collect.py``)."""
     frames = []
-    for batch in batches:
-        if inputs is not None:
-            inputs.append(batch)
-            batch = {k: v for k, v in batch.items() if k != "log_time_ns"}
-        frames.append(monitor.process(batch))
-        if progress:
-            progress(min(recording.progress, 0.999))
-    return frames
+    collected = RunArrays(recording.message_count) if keep_traces else None
+    try:
+        for batch in batches:
+            frames.append(monitor.process({k: v for k, v in batch.items() if k != "log_time_ns"}
+                                          if collected is not None else batch))
+            if collected is not None:
+                collected.add(frames[-1], batch)
+            if progress:
+                progress(min(recording.progress, 0.999))
+    except BaseException:
+        if collected is not None:
+            collected.close()
+        raise
+    return frames, collected
 
 
 def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, warnings) -> dict:

@@ -127,29 +127,30 @@ def _unpickled(layout: list[tuple[str, str | None, str]], block: np.ndarray, fir
     return Frame(fired=fired, state=state, events=events, dropped=dropped, **fields)
 
 
+def trace_columns(frame: Frame) -> dict[str, np.ndarray]:
+    """One frame's per-sample arrays as :func:`concatenate` joins them: the numeric
+    :data:`FRAME_KEYS` the frame has, ``t`` and ``alarm``, then ``r_<channel>`` per residual."""
+    columns = frame.columns()
+    out = {key: columns[key] for key in FRAME_KEYS
+           if key not in ("channel", "decision", "thesis_restart") and columns[key] is not None}
+    out.update((f"r_{name}", column) for name, column in frame.residuals.items())
+    return out
+
+
 def concatenate(frames: list[Frame]) -> dict[str, np.ndarray]:
     """Per-sample arrays of a whole run: the numeric :data:`FRAME_KEYS` and ``t``,
     ``alarm``, one ``r_<channel>`` per residual channel, and ``state`` (the decisions)."""
     frames = [f for f in frames if len(f)]
     if not frames:
         return {}
-    columns = [f.columns() for f in frames]
-    out = {}
-    for key in FRAME_KEYS:
-        if key in ("channel", "decision", "thesis_restart") or columns[0][key] is None:
-            continue
-        out[key] = np.concatenate([c[key] for c in columns])
-    for name in frames[0].residuals:
-        out[f"r_{name}"] = np.concatenate([f.residuals[name] for f in frames])
-    out["state"] = _states(frames)
+    parts = [trace_columns(f) for f in frames]
+    out = {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+    out["state"] = np.concatenate([state_column(f.state) for f in frames])
     return out
 
 
-def _states(frames: list[Frame]) -> np.ndarray:
-    """The frames' decisions as one str array. Most frames hold one decision throughout,
+def state_column(state: list[str]) -> np.ndarray:
+    """A frame's decisions as a str array. Most frames hold one decision throughout,
     and numpy fills those without reading 250 str (a 10-minute file: 0.3 s less)."""
-    parts = []
-    for f in frames:
-        kinds = set(f.state)
-        parts.append(np.full(len(f.state), kinds.pop()) if len(kinds) == 1 else np.array(f.state))
-    return np.concatenate(parts)
+    kinds = set(state)
+    return np.full(len(state), kinds.pop()) if len(kinds) == 1 else np.array(state)
