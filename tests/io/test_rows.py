@@ -117,3 +117,11 @@ def test_each_number_is_found_where_the_text_has_it():
     found = [[text[int(s):int(s) + int(n)] for s, n in zip(starts, lengths)]
              for starts, lengths in zip(numbers._starts, numbers._lengths)]
     assert found == expected
+
+
+def test_one_label_throughout_closes_every_row():
+    """A block in one state (most are) takes its label without sorting the labels."""
+    for label in ("normal", "a label that is longer than twenty-four bytes"):
+        labels = np.full(300, label)
+        rows = _parsed(csv_lines([np.arange(300.0)], labels))
+        assert rows == [[f"{float(i)!r}", label] for i in range(300)]

@@ -100,20 +100,22 @@ def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path |
         columns = list(dict.fromkeys((csv.numeric if csv else []) + (mcap.columns if mcap else [])))
         n = len(traces.get("t", ()))
 
-        def encoded(lo: int, hi: int) -> tuple[NumberText, list]:
-            """Block lo..hi encoded, its CSV lines written, its MCAP records made."""
+        def encoded(lo: int, hi: int) -> tuple[NumberText, memoryview | None, list]:
+            """Block lo..hi encoded: its CSV lines and its MCAP records made."""
             numbers = NumberText({name: traces[name][lo:hi] for name in columns})
-            if csv:
-                csv.write(numbers, lo, hi)
-            return numbers, (mcap.encoded(numbers, lo, hi) if mcap else [])
+            lines = csv.lines(numbers, lo, hi) if csv else None
+            return numbers, lines, (mcap.encoded(numbers, lo, hi) if mcap else [])
 
         def written(block_lo: int, done) -> None:
-            numbers, records = done.result()
+            numbers, lines, records = done.result()
+            if csv:
+                csv.handle.write(lines)
             if mcap:
                 mcap.write(numbers, records, block_lo, n)
 
-        # A thread encodes each block while this one writes the block before to the MCAP
-        # file: the compiled passes, the CSV's file write and zstd release the GIL.
+        # A thread encodes each block while this one writes the block before to the files:
+        # the compiled passes, the files' writes and zstd release the GIL. The encoding is
+        # the longest of these, so the writes are not on its thread.
         pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-encode"))
         before = None
         for lo in range(0, n, _BLOCK):
@@ -152,9 +154,10 @@ class _CsvRows:
         self.handle = handle
         handle.write(",".join(columns).encode() + b"\r\n")
 
-    def write(self, numbers: NumberText, lo: int, hi: int) -> None:
+    def lines(self, numbers: NumberText, lo: int, hi: int) -> memoryview:
+        """The CSV lines of rows lo..hi, whose numbers are ``numbers``."""
         labels = self.states[lo:hi] if self.states is not None else None
-        self.handle.write(numbers.csv(self.numeric, labels))
+        return numbers.csv(self.numeric, labels)
 
 
 class _McapRows:

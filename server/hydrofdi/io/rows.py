@@ -208,7 +208,11 @@ class NumberText:
         if labels is None:
             names, label_of_row = [], np.empty(0, np.int64)
         else:
-            names, label_of_row = np.unique(np.asarray(labels, str), return_inverse=True)
+            labels = np.asarray(labels, str)
+            if len(labels) and (labels == labels[0]).all():  # one state throughout, as most blocks
+                names, label_of_row = labels[:1], np.zeros(len(labels), np.int64)  # 0.6 ms, not 8
+            else:
+                names, label_of_row = np.unique(labels, return_inverse=True)
         raw = [str(name).encode() for name in names]
         label_bytes = _padded(b"".join(raw))
         label_starts = np.concatenate(([0], np.cumsum([len(r) for r in raw]))).astype(np.int64)
