@@ -153,6 +153,14 @@ def test_a_quick_exit_keeps_the_output_and_the_exit_code(tmp_path, capsys):
     assert proc.returncode == 2 and "no such file" in proc.stderr
 
 
+def test_simulate_over_a_recording_replaces_it_whole(tmp_path):
+    """The old file is replaced by a new one renamed into place (io/replacing.py)."""
+    out = tmp_path / "run.mcap"
+    out.write_bytes(b"an older recording" * 50_000)
+    assert cli("simulate", "--duration", "1", "--out", str(out)).returncode == 0
+    assert len(read(out)[2]) == 1001 and [p.name for p in tmp_path.iterdir()] == ["run.mcap"]
+
+
 def test_a_reader_that_goes_away_early_gets_no_traceback():
     """`true` reads nothing and exits before the command prints: every write, the quick
     exit's last flush too, meets a closed pipe. pipefail makes the exit code the command's."""

@@ -56,13 +56,15 @@ def _simulate(args: argparse.Namespace) -> int:
         noise = False
     if args.seed is not None:
         seed = args.seed
+    from hydrofdi.io.replacing import replacing
     from hydrofdi.progress import ProgressBar
 
     started = time.perf_counter()
     bar = ProgressBar(sys.stderr, label=f"simulating {duration:g} s")
     result = simulate(params, command, faults, duration, noise=noise, seed=seed,
                       progress=lambda fraction: bar.update(0.9 * fraction))
-    recording.save(result, args.out, {"command": command.text, "seed": str(seed), **extra})
+    with replacing(args.out) as partial:  # a new file, renamed over the old when whole
+        recording.save(result, partial, {"command": command.text, "seed": str(seed), **extra})
     bar.update(1.0)
     bar.close()
     elapsed = time.perf_counter() - started
