@@ -17,9 +17,8 @@ def _write(path: str, data: bytes) -> None:
 
 
 def _removers_done() -> None:
-    for thread in threading.enumerate():
-        if thread.name == "hydrofdi-remove-old":
-            thread.join(10)
+    """The old file's removal ended before the rename: it cannot meet the new file."""
+    assert not [t for t in threading.enumerate() if t.name == "hydrofdi-remove-old"]
 
 
 def test_an_old_file_is_replaced_by_a_new_one_with_its_mode(tmp_path):

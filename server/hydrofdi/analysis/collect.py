@@ -81,7 +81,7 @@ class RunArrays:
             self._copy_batch(batch)
             if len(frame):
                 self._copy_frame(frame, batch)
-        except _Irregular:
+        except (_Irregular, AttributeError, TypeError, ValueError):  # gathered after instead
             self._regular = False
 
     def _copy_batch(self, batch: dict[str, np.ndarray]) -> None:

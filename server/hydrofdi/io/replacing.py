@@ -14,8 +14,10 @@ outputs, ``bench/bench_analyze.py``):
 the old file on a background thread meanwhile (waiting on the disk, not on a core), and
 renames the new file into place when it is complete, over no file. Readers never see a
 file half written under the name; the data reaches the disk as any written file's does.
-When writing fails, the partial file is removed. The old file is gone from the start,
-as it was with truncation.
+When writing fails, the partial file is removed (a process killed outright leaves it,
+hidden, for the next run of its process id to remove). The old file is gone from the
+start, as it was with truncation; the rename waits until it is, so that its removal can
+never meet the new file.
 
 A path that is not a regular file (``/dev/null``, a pipe), a file with more than one
 name (hard links), or a folder this user cannot write in is written in place, as
@@ -53,9 +55,9 @@ def replacing(path: str | os.PathLike[str]) -> Iterator[str]:
         os.unlink(partial)  # left by a run of the same process id that died
     # The caller creates it: opening an existing file (even an empty one) for writing
     # truncates it, which is what turns on the write-back at close.
+    remover = threading.Thread(target=_remove, args=(target, old), name="hydrofdi-remove-old", daemon=True)
     if old is not None:
-        threading.Thread(target=_remove, args=(target, old), name="hydrofdi-remove-old",
-                         daemon=True).start()
+        remover.start()
     try:
         yield partial
     except BaseException:
@@ -64,6 +66,7 @@ def replacing(path: str | os.PathLike[str]) -> Iterator[str]:
         raise
     if old is not None:
         os.chmod(partial, stat.S_IMODE(old.st_mode))
+        remover.join()  # long done for a large file; before the rename, so it cannot remove the new one
     os.rename(partial, target)
 
 
