@@ -106,3 +106,27 @@ def test_a_pipe_is_written_in_place(tmp_path):
         _write(partial, b"streamed")
     reader.join(10)
     assert received == [b"streamed"] and stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_the_rename_waits_for_the_old_files_removal(tmp_path, monkeypatch):
+    """A removal still under way could stat the old file, then unlink the new one renamed
+    over it: the rename waits until the removal has ended."""
+    import time
+
+    import hydrofdi.io.replacing as module
+
+    real_remove = module._remove
+
+    def slow_remove(path, old):
+        time.sleep(0.3)
+        real_remove(path, old)
+
+    monkeypatch.setattr(module, "_remove", slow_remove)
+    path = tmp_path / "results.csv"
+    path.write_bytes(b"old")
+    started = time.perf_counter()
+    with replacing(path) as partial:
+        _write(partial, b"new")
+    assert time.perf_counter() - started >= 0.3
+    time.sleep(0.1)
+    assert path.read_bytes() == b"new"
