@@ -152,3 +152,13 @@ def test_the_server_sends_an_upload_analysis_to_the_dask_cluster(fleet, schedule
         assert {"results.mcap", "results.csv", "traces.npz"} <= {p.name for p in folder.iterdir()}
     finally:
         store.close()
+
+
+def test_the_batch_process_does_not_import_the_monitor():
+    """The process that hands files to the workers needs none of the analysis's compiled
+    kernels: importing them took 1 s of every `hydrofdi batch` (hydrofdi/analysis/__init__.py)."""
+    code = ("import sys, hydrofdi.analysis.batch, hydrofdi.analysis as a; "
+            "print(sorted(m for m in ('hydrofdi.analysis.analyze', 'hydrofdi.monitor.monitor', 'numba') "
+            "if m in sys.modules)); print(a.analyze_file.__module__)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert proc.stdout.splitlines() == ["[]", "hydrofdi.analysis.analyze"]

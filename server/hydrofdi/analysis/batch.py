@@ -54,12 +54,21 @@ def result_json(result: dict) -> str:
 
 
 def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
-                     options: dict | None = None) -> dict:
+                     options: dict | None = None, own_worker: bool = False) -> dict:
     """Analyse ``path`` (a task on a worker); write its files; return its summary row.
 
+    ``own_worker``: the worker is one of the batch's own LocalCluster, whose memory may
+    be kept the way ``analyze`` keeps it (``cli.keep_freed_memory``; Dask has its workers
+    return freed memory at once, and a 2-minute recording took 1.1-1.3 s a file that way
+    against 0.7-0.8 s). A worker of someone else's cluster is left as its owner set it.
     Never raises for a bad recording: the row's ``error`` says what is wrong."""
     from hydrofdi.analysis.analyze import analyze_file
     from hydrofdi.analysis.results import write_results_mcap
+
+    if own_worker:
+        from hydrofdi.cli import keep_freed_memory
+
+        keep_freed_memory()
 
     row = dict.fromkeys(SUMMARY_COLUMNS, "")
     row["file"] = path
@@ -107,7 +116,8 @@ def run_batch(items: Iterable[str], out_dir: str | os.PathLike[str], *, schedule
     names = output_names(paths)
     with _client(scheduler, workers) as client:
         futures = [client.submit(analyze_to_files, path, str(out / f"{name}.json"),
-                                 str(out / f"{name}.results.mcap"), options, pure=False, key=f"analyze-{i}-{name}")
+                                 str(out / f"{name}.results.mcap"), options, scheduler is None,
+                                 pure=False, key=f"analyze-{i}-{name}")
                    for i, (path, name) in enumerate(zip(paths, names))]
         rows = _gather(futures, paths, progress)
     _write_summary(out / "summary.csv", rows)

@@ -85,7 +85,8 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, object]:
 
 def warm_up() -> None:
     """Import what an analysis needs, so the first upload does not wait for it."""
-    import hydrofdi.analysis  # noqa: F401
+    import hydrofdi.analysis.analyze  # noqa: F401
+    import hydrofdi.analysis.results  # noqa: F401
 
 
 class Engine:
