@@ -64,6 +64,7 @@ def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
     Never raises for a bad recording: the row's ``error`` says what is wrong."""
     from hydrofdi.analysis.analyze import analyze_file
     from hydrofdi.analysis.results import write_results_mcap
+    from hydrofdi.io.threads import one_thread
 
     if own_worker:
         from hydrofdi.cli import keep_freed_memory
@@ -73,9 +74,10 @@ def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
     row = dict.fromkeys(SUMMARY_COLUMNS, "")
     row["file"] = path
     try:
-        analysis = analyze_file(path, keep_traces=out_mcap is not None, **(options or {}))
-        if out_mcap is not None:
-            write_results_mcap(analysis, out_mcap)
+        with one_thread():  # the worker's thread, as Dask keeps libraries to (io/threads.py)
+            analysis = analyze_file(path, keep_traces=out_mcap is not None, **(options or {}))
+            if out_mcap is not None:
+                write_results_mcap(analysis, out_mcap)
         if out_json is not None:
             Path(out_json).write_text(result_json(analysis.result) + "\n")
     except HydroFDIError as error:

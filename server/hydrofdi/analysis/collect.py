@@ -21,6 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from hydrofdi.analysis.results import with_log_times
+from hydrofdi.io import threads
 from hydrofdi.monitor.frame import Frame, concatenate, state_column, trace_columns
 
 
@@ -38,19 +39,25 @@ class RunArrays:
         self._filled = self._read = 0
         self._exact = True  # every result's sample found in its own batch so far
         self._regular = True  # every frame and batch fitted the arrays made
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-collect")
+        # On a thread of its own, unless the work must keep to the caller's (io/threads.py).
+        self._pool = (ThreadPoolExecutor(1, thread_name_prefix="hydrofdi-collect")
+                      if threads.available(2) > 1 else None)
         self._tasks: list = []
 
     def add(self, frame: Frame, batch: dict[str, np.ndarray]) -> None:
         """A frame and the batch (as read, with ``log_time_ns``) it was made from."""
         self.frames.append(frame)
         self.batches.append(batch)
-        self._tasks.append(self._pool.submit(self._copy, frame, batch))
+        if self._pool is None:
+            self._copy(frame, batch)
+        else:
+            self._tasks.append(self._pool.submit(self._copy, frame, batch))
 
     def close(self) -> None:
         """Stop gathering (a run abandoned): the helper thread ends after its copies."""
         self._regular = False
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
 
     def finish(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """(traces with ``log_time_ns`` where every result's sample was found, inputs):
@@ -59,7 +66,8 @@ class RunArrays:
             for task in self._tasks:
                 task.result()
         finally:
-            self._pool.shutdown()
+            if self._pool is not None:
+                self._pool.shutdown()
         if not self._regular or self._traces is None:
             traces = concatenate(self.frames)
             return traces, with_log_times(traces, self.batches)

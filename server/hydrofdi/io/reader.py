@@ -41,6 +41,7 @@ import numpy as np
 
 from hydrofdi.errors import ParameterError, RecordingError
 from hydrofdi.io import plan as planning
+from hydrofdi.io import threads
 from hydrofdi.io.channels import FAULT_TOPIC, SAMPLE_TOPIC, Aligner
 from hydrofdi.io.chunk_copy import SourceChunks, copyable_chunks
 from hydrofdi.io.decode import PayloadError, column, decode_objects, decode_one
@@ -225,7 +226,7 @@ class Recording:
         samples of the primary topic (``fastjson.py``), else None: walk it."""
         if not blocks:
             return
-        workers = min(READ_THREADS, len(blocks))
+        workers = min(threads.available(READ_THREADS), len(blocks))
         if workers < 2:
             with self._open() as f:
                 for block in blocks:

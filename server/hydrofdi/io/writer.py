@@ -139,6 +139,8 @@ class RecordingWriter:
 
     def _declare(self, channel_id: int, topic: str, message_encoding: str, schema_id: int,
                  schema_name: str, schema_encoding: str, schema_data: bytes) -> None:
+        while self._pending:  # after the chunks before it, however many are compressed ahead
+            self._write_pending()
         self._topics.append(topic)
         records = b""
         if schema_id:
