@@ -3,11 +3,12 @@
 By default as many as the machine has cores: ``hydrofdi analyze`` reads a file's chunks
 on both cores and writes its results on a few threads. A task on a Dask worker has one
 of the worker's threads, and Dask keeps libraries to it (its workers start with
-``OMP_NUM_THREADS=1``): on a 2-core machine a ``hydrofdi batch`` worker whose analysis
-took 1.4 cores left the second worker 0.6, and 2 workers did 1.43x the work of one,
-not 2x (``bench/bench_batch.py``, 8 recordings of 10 minutes). Code that runs a Dask task
-does it ``with one_thread():``, and the reader, the collector of the run's arrays and the
-results writer then do their work on the caller's thread, byte for byte as before.
+``OMP_NUM_THREADS=1``). On a 2-core machine a ``hydrofdi batch`` worker whose analysis
+took 1.4 cores left the second worker 0.6 (``bench/bench_batch.py``, 2 workers against
+1: 1.43x for 8 recordings of 10 minutes, 1.13x for 8 of 2 minutes; on one thread each:
+1.48x and 1.41x, two workers' command 8.2 s against 9.0 s). Code that runs a Dask task
+does it ``with one_thread():``, and the reader, the collector of the run's arrays and
+the results writer then do their work on the caller's thread, byte for byte as before.
 """
 
 from __future__ import annotations
