@@ -118,8 +118,8 @@ def run_batch(items: Iterable[str], out_dir: str | os.PathLike[str], *, schedule
     names = output_names(paths)
     with _client(scheduler, workers) as client:
         futures = [client.submit(analyze_to_files, path, str(out / f"{name}.json"),
-                                 str(out / f"{name}.results.mcap"), options, scheduler is None,
-                                 pure=False, key=f"analyze-{i}-{name}")
+                                 str(out / f"{name}.results.mcap"), options,
+                                 own_worker=scheduler is None, pure=False, key=f"analyze-{i}-{name}")
                    for i, (path, name) in enumerate(zip(paths, names))]
         rows = _gather(futures, paths, progress)
     _write_summary(out / "summary.csv", rows)
