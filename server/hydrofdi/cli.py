@@ -297,11 +297,12 @@ def main(argv: list[str] | None = None) -> int:
     return _run(build_parser().parse_args(argv))
 
 
-# Commands that leave nothing to release when they return (no server, cluster, child
-# process or temporary directory): the installed command ends them with os._exit once
-# their output is flushed. That skips the interpreter's teardown of numba's code
-# generator, 0.25 s of every run (issue 13).
-QUICK_EXIT_COMMANDS = frozenset({"analyze", "simulate", "scenarios", "observer-check"})
+# Commands that leave nothing to release when they return (no server, child process or
+# temporary directory; ``batch`` has closed its cluster, and multiprocessing's fork server
+# ends when this process does): the installed command ends them with os._exit once their
+# output is flushed. That skips the interpreter's teardown of numba's code generator,
+# 0.25 s of every run, and of ``distributed`` (issue 13).
+QUICK_EXIT_COMMANDS = frozenset({"analyze", "batch", "simulate", "scenarios", "observer-check"})
 
 # glibc's malloc options (malloc.h): one arena for all threads; blocks up to 64 MiB from the
 # heap, not mmap; 1 GiB free before the heap is trimmed, 64 MiB more taken each time it grows.

@@ -162,3 +162,48 @@ def test_the_batch_process_does_not_import_the_monitor():
             "if m in sys.modules)); print(a.analyze_file.__module__)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert proc.stdout.splitlines() == ["[]", "hydrofdi.analysis.analyze"]
+
+
+# Run in a process of its own: the fork server it starts lives as long as its process.
+_OWN_CLUSTER_PROBE = r"""
+import json, os, sys, time
+from hydrofdi.analysis import batch
+
+def preloaded_and_environment():
+    import os, sys
+    names = ("distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results")
+    return [n for n in names if n in sys.modules], os.environ.get("OPENBLAS_NUM_THREADS")
+
+def leave_a_mark_at_teardown(mark):
+    import atexit, os
+    atexit.register(lambda: open(mark, "w").close())  # runs in an interpreter's teardown
+    return os.getpid()
+
+with batch._client(None, 2) as client:
+    seen = list(client.run(preloaded_and_environment).values())
+    pid = client.submit(leave_a_mark_at_teardown, sys.argv[1] + "/mark", pure=False).result()
+deadline = time.monotonic() + 10
+while time.monotonic() < deadline:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        break
+    time.sleep(0.05)
+print(json.dumps({"seen": seen, "marked": os.path.exists(sys.argv[1] + "/mark"),
+                  "gone": time.monotonic() < deadline,
+                  "main_imported_analysis": "hydrofdi.analysis.analyze" in sys.modules}))
+"""
+
+
+def test_own_cluster_workers_start_with_the_analysis_imported_and_end_without_teardown(tmp_path):
+    """The batch's own workers are forked from a server that imported the analysis, in
+    Dask's environment for workers, and a worker
+    that has closed ends without the interpreter's teardown (0.9 s of every batch spawned):
+    an exit hook registered in it never runs."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    proc = subprocess.run([sys.executable, "-c", _OWN_CLUSTER_PROBE, str(tmp_path)], capture_output=True,
+                          text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.splitlines()[-1])
+    assert report["seen"] == [[["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"], "1"]] * 2
+    assert report == {**report, "marked": False, "gone": True, "main_imported_analysis": False}
