@@ -170,9 +170,10 @@ import json, os, sys, time
 from hydrofdi.analysis import batch
 
 def preloaded_and_environment():
-    import os, sys
+    import os, sys, dask
     names = ("distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results")
-    return [n for n in names if n in sys.modules], os.environ.get("OPENBLAS_NUM_THREADS")
+    eased = all(dask.config.get(k) == v for k, v in batch.OWN_CLUSTER_CONFIG.items())
+    return [n for n in names if n in sys.modules], os.environ.get("OPENBLAS_NUM_THREADS"), eased
 
 def leave_a_mark_at_teardown(mark):
     import atexit, os
@@ -197,7 +198,7 @@ print(json.dumps({"seen": seen, "marked": os.path.exists(sys.argv[1] + "/mark"),
 
 def test_own_cluster_workers_start_with_the_analysis_imported_and_end_without_teardown(tmp_path):
     """The batch's own workers are forked from a server that imported the analysis, in
-    Dask's environment for workers, and a worker
+    Dask's environment for workers and with its monitoring eased, and a worker
     that has closed ends without the interpreter's teardown (0.9 s of every batch spawned):
     an exit hook registered in it never runs."""
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
@@ -205,5 +206,5 @@ def test_own_cluster_workers_start_with_the_analysis_imported_and_end_without_te
                           text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout.splitlines()[-1])
-    assert report["seen"] == [[["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"], "1"]] * 2
+    assert report["seen"] == [[["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"], "1", True]] * 2
     assert report == {**report, "marked": False, "gone": True, "main_imported_analysis": False}

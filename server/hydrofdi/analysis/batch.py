@@ -165,7 +165,8 @@ class _client:
         from distributed import Client, LocalCluster
 
         with contextlib.ExitStack() as resources:
-            resources.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": start_method}))
+            resources.enter_context(dask.config.set({**OWN_CLUSTER_CONFIG,
+                                                     "distributed.worker.multiprocessing-method": start_method}))
             cluster = resources.enter_context(LocalCluster(
                 n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                 dashboard_address=None, silence_logs=40))
@@ -176,6 +177,18 @@ class _client:
     def __exit__(self, *exc) -> None:
         self.resources.close()
 
+
+# Dask's monitoring, eased for the batch's own cluster, which has no dashboard. On 8
+# ten-minute recordings with 2 workers, the cluster's own process took 1.3 s of CPU during
+# the run with Dask's defaults (0.25 s with these), and the workers' statistical profiler
+# (100 stacks a second, for the dashboard's profile page) slowed every task: the tasks'
+# sum was 36.0 s against 33.3 s. Memory limits still hold, checked every second.
+OWN_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",  # Dask's 100 ms
+    "distributed.admin.system-monitor.interval": "5s",  # the dashboard's CPU and I/O charts; 500 ms
+    "distributed.admin.tick.interval": "500ms",  # the check for a blocked event loop; 20 ms
+}
 
 # What a worker process of the batch's own cluster imports before it is forked, and the
 # environment it starts with: Dask's own for the processes it spawns
