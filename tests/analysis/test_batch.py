@@ -208,3 +208,21 @@ def test_own_cluster_workers_start_with_the_analysis_imported_and_end_without_te
     report = json.loads(proc.stdout.splitlines()[-1])
     assert report["seen"] == [[["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"], "1", True]] * 2
     assert report == {**report, "marked": False, "gone": True, "main_imported_analysis": False}
+
+
+@pytest.mark.parametrize("status, kept", [("running", True), ("closing", False), ("closed", False)])
+def test_a_heartbeat_cut_off_by_the_workers_closing_is_not_reported(status, kept):
+    """Only the worker's status is read, so a stand-in object holds it."""
+    import logging
+    import types
+
+    from distributed.core import Status
+
+    from hydrofdi.analysis.batch import _ClosingHeartbeat
+
+    worker = types.SimpleNamespace(status=Status[status])
+    record = logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1,
+                               "Failed to communicate with scheduler during heartbeat.", None, None)
+    other = logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, "Compute Failed", None, None)
+    assert _ClosingHeartbeat(worker).filter(record) is kept
+    assert _ClosingHeartbeat(worker).filter(other) is True

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import logging
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -71,6 +72,7 @@ def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
         from hydrofdi.cli import keep_freed_memory
 
         keep_freed_memory()
+        _quiet_the_closing_heartbeat()
 
     row = dict.fromkeys(SUMMARY_COLUMNS, "")
     row["file"] = path
@@ -93,6 +95,33 @@ def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
                first_fault_s=f"{detections[0]['t_s']:.6g}" if detections else "",
                diagnosis=_diagnosis_text(result))
     return row
+
+
+class _ClosingHeartbeat(logging.Filter):
+    """Drops Dask's report of a heartbeat cut off by its own worker's closing."""
+
+    def __init__(self, worker) -> None:
+        super().__init__()
+        self.worker = worker
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from distributed.core import Status
+
+        closing = self.worker.status in (Status.closing, Status.closing_gracefully, Status.closed)
+        return not (closing and record.getMessage().startswith("Failed to communicate with scheduler "
+                                                                "during heartbeat"))
+
+
+def _quiet_the_closing_heartbeat() -> None:
+    """Keep a clean batch's output clean: when the batch closes its cluster, a worker's
+    heartbeat still on its way has its connection closed under it by the worker's own
+    closing, and Dask logs that as an error with a traceback (in 1 of 6 batches of 8
+    ten-minute recordings here). A heartbeat failing while the worker runs is still shown."""
+    from distributed import get_worker
+
+    worker_log = logging.getLogger("distributed.worker")
+    if not any(isinstance(f, _ClosingHeartbeat) for f in worker_log.filters):
+        worker_log.addFilter(_ClosingHeartbeat(get_worker()))
 
 
 def _diagnosis_text(result: dict) -> str:
