@@ -206,7 +206,8 @@ def test_own_cluster_workers_start_with_the_analysis_imported_and_end_without_te
                           text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout.splitlines()[-1])
-    assert report["seen"] == [[["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"], "1", True]] * 2
+    preloaded = ["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"]
+    assert report["seen"] == [[preloaded, "1", True]] * 2
     assert report == {**report, "marked": False, "gone": True, "main_imported_analysis": False}
 
 

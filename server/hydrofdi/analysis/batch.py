@@ -194,8 +194,8 @@ class _client:
         from distributed import Client, LocalCluster
 
         with contextlib.ExitStack() as resources:
-            resources.enter_context(dask.config.set({**OWN_CLUSTER_CONFIG,
-                                                     "distributed.worker.multiprocessing-method": start_method}))
+            method = {"distributed.worker.multiprocessing-method": start_method}
+            resources.enter_context(dask.config.set({**OWN_CLUSTER_CONFIG, **method}))
             cluster = resources.enter_context(LocalCluster(
                 n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                 dashboard_address=None, silence_logs=40))
