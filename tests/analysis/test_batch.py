@@ -114,6 +114,17 @@ def test_batch_on_a_local_cluster_writes_the_same(fleet, tmp_path):
     _check_outputs(fleet, out)
 
 
+def test_the_largest_recording_is_analysed_first(fleet, tmp_path):
+    out = tmp_path / "out"
+    smaller, larger = fleet / "rig2" / "healthy.mcap", fleet / "drop.mcap"
+    assert smaller.stat().st_size < larger.stat().st_size
+    proc = _cli("batch", str(smaller), str(larger), "--out-dir", str(out), "--workers", "1", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    with open(out / "summary.csv", newline="") as handle:
+        assert [Path(r["file"]).name for r in csv.DictReader(handle)] == ["healthy.mcap", "drop.mcap"]
+    assert (out / "drop.json").stat().st_mtime_ns < (out / "healthy.json").stat().st_mtime_ns
+
+
 def test_an_unreachable_scheduler_says_so(fleet, tmp_path):
     proc = _cli("batch", str(fleet), "--out-dir", str(tmp_path), "--scheduler",
                 f"tcp://127.0.0.1:{_free_port()}", "--quiet", timeout=120)

@@ -147,13 +147,30 @@ def run_batch(items: Iterable[str], out_dir: str | os.PathLike[str], *, schedule
     out.mkdir(parents=True, exist_ok=True)
     names = output_names(paths)
     with _client(scheduler, workers) as client:
-        futures = [client.submit(analyze_to_files, path, str(out / f"{name}.json"),
-                                 str(out / f"{name}.results.mcap"), options,
-                                 own_worker=scheduler is None, pure=False, key=f"analyze-{i}-{name}")
-                   for i, (path, name) in enumerate(zip(paths, names))]
-        rows = _gather(futures, paths, progress)
+        futures = {i: client.submit(analyze_to_files, paths[i], str(out / f"{names[i]}.json"),
+                                    str(out / f"{names[i]}.results.mcap"), options,
+                                    own_worker=scheduler is None, pure=False, key=f"analyze-{i}-{names[i]}")
+                   for i in _largest_first(paths)}
+        rows = _gather([futures[i] for i in range(len(paths))], paths, progress)
     _write_summary(out / "summary.csv", rows)
     return rows
+
+
+def _largest_first(paths: list[str]) -> list[int]:
+    """The order in which to hand the recordings out: the largest first (Dask starts tasks
+    in the order submitted). A file's analysis takes a time in proportion to its size, so
+    the last files to finish are short ones and the workers end together: 7 two-minute
+    recordings and one ten-minute one named last took 9.9 s on 2 workers in the order
+    given, and 7.8 s largest first (whole commands, medians of 5 alternated). A file that
+    cannot be read goes last; its task reports why."""
+
+    def size_bytes(i: int) -> int:
+        try:
+            return os.path.getsize(paths[i])
+        except OSError:
+            return -1
+
+    return sorted(range(len(paths)), key=size_bytes, reverse=True)
 
 
 def _gather(futures: list, paths: list[str], progress) -> list[dict]:
