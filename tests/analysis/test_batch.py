@@ -186,6 +186,15 @@ def preloaded_and_environment():
     eased = all(dask.config.get(k) == v for k, v in batch.OWN_CLUSTER_CONFIG.items())
     return [n for n in names if n in sys.modules], os.environ.get("OPENBLAS_NUM_THREADS"), eased
 
+def huge_pages_kb_of_a_touched_block():
+    import re
+    def anon_huge_kb():
+        return int(re.search(r"AnonHugePages:\s+(\d+)", open("/proc/self/smaps_rollup").read()).group(1))
+    before = anon_huge_kb()
+    block = bytearray(64 << 20)  # malloc'd, every page then written
+    block[::4096] = b"\x01" * len(range(0, len(block), 4096))
+    return anon_huge_kb() - before
+
 def leave_a_mark_at_teardown(mark):
     import atexit, os
     atexit.register(lambda: open(mark, "w").close())  # runs in an interpreter's teardown
@@ -193,6 +202,7 @@ def leave_a_mark_at_teardown(mark):
 
 with batch._client(None, 2) as client:
     seen = list(client.run(preloaded_and_environment).values())
+    huge_kb = list(client.run(huge_pages_kb_of_a_touched_block).values())
     pid = client.submit(leave_a_mark_at_teardown, sys.argv[1] + "/mark", pure=False).result()
 deadline = time.monotonic() + 10
 while time.monotonic() < deadline:
@@ -201,7 +211,7 @@ while time.monotonic() < deadline:
     except ProcessLookupError:
         break
     time.sleep(0.05)
-print(json.dumps({"seen": seen, "marked": os.path.exists(sys.argv[1] + "/mark"),
+print(json.dumps({"seen": seen, "huge_kb": huge_kb, "marked": os.path.exists(sys.argv[1] + "/mark"),
                   "gone": time.monotonic() < deadline,
                   "main_imported_analysis": "hydrofdi.analysis.analyze" in sys.modules}))
 """
@@ -220,6 +230,26 @@ def test_own_cluster_workers_start_with_the_analysis_imported_and_end_without_te
     preloaded = ["distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis.results"]
     assert report["seen"] == [[preloaded, "1", True]] * 2
     assert report == {**report, "marked": False, "gone": True, "main_imported_analysis": False}
+    if _transparent_huge_pages() in ("always", "madvise"):
+        assert min(report["huge_kb"]) >= 32 * 1024, report["huge_kb"]  # glibc asked for them
+
+
+def _transparent_huge_pages() -> str:
+    try:
+        text = Path("/sys/kernel/mm/transparent_hugepage/enabled").read_text()
+    except OSError:
+        return "never"
+    return text.split("[", 1)[1].split("]", 1)[0] if "[" in text else "never"
+
+
+@pytest.mark.parametrize("tunables, expected", [
+    (None, "glibc.malloc.hugetlb=1"), ("", "glibc.malloc.hugetlb=1"),
+    ("glibc.malloc.check=3", "glibc.malloc.check=3:glibc.malloc.hugetlb=1"),
+    ("glibc.malloc.hugetlb=0", "glibc.malloc.hugetlb=0")])
+def test_the_workers_malloc_tunables_keep_the_users_own(tunables, expected):
+    from hydrofdi.analysis.batch import with_malloc_huge_pages
+
+    assert with_malloc_huge_pages(tunables) == expected
 
 
 @pytest.mark.parametrize("status, kept", [("running", True), ("closing", False), ("closed", False)])

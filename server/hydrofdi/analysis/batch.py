@@ -246,6 +246,24 @@ WORKER_PRELOAD = ("distributed", "hydrofdi.analysis.analyze", "hydrofdi.analysis
 WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                       "PYTHONHASHSEED": "6640"}
 
+# glibc's malloc asks the kernel for transparent huge pages (2 MB) where the system gives
+# them on request (``/sys/kernel/mm/transparent_hugepage/enabled`` "madvise", Debian's
+# default): read when a process starts, so it is given to the fork server. A worker's first
+# ten-minute recording touched 70 000 fresh 4 kB pages, 7 000 with it. The time saved is
+# within this machine's noise: 4 ten-minute files in one process took 14.3 s of CPU against
+# 14.9 s (means of 3 alternated), ``analyze --json`` of one 2.38 s against 2.57 s (medians
+# of 8), 8 of them on 2 workers 17.7 s against 17.8 s (medians of 3).
+MALLOC_HUGE_PAGES = "glibc.malloc.hugetlb=1"
+
+
+def with_malloc_huge_pages(tunables: str | None) -> str:
+    """``GLIBC_TUNABLES`` with :data:`MALLOC_HUGE_PAGES` added, unless it sets hugetlb itself."""
+    if not tunables:
+        return MALLOC_HUGE_PAGES
+    if "glibc.malloc.hugetlb=" in tunables:
+        return tunables
+    return f"{tunables}:{MALLOC_HUGE_PAGES}"
+
 
 def _start_worker_server() -> str:
     """Start multiprocessing's fork server, importing :data:`WORKER_PRELOAD`; the start
@@ -267,6 +285,7 @@ def _start_worker_server() -> str:
         return "spawn"
     multiprocessing.get_context("forkserver").set_forkserver_preload(list(WORKER_PRELOAD))
     os.environ.update(WORKER_ENVIRONMENT)  # copied by the server as it starts, here
+    os.environ["GLIBC_TUNABLES"] = with_malloc_huge_pages(os.environ.get("GLIBC_TUNABLES"))
     multiprocessing.forkserver.ensure_running()
     return "forkserver"
 
