@@ -252,7 +252,7 @@ WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_
 # ten-minute recording touched 70 000 fresh 4 kB pages, 7 000 with it. The time saved is
 # within this machine's noise: 4 ten-minute files in one process took 14.3 s of CPU against
 # 14.9 s (means of 3 alternated), ``analyze --json`` of one 2.38 s against 2.57 s (medians
-# of 8), 8 of them on 2 workers 17.7 s against 17.8 s (medians of 3).
+# of 8), 8 such files on 2 workers 17.7 s against 17.8 s (medians of 3).
 MALLOC_HUGE_PAGES = "glibc.malloc.hugetlb=1"
 
 
