@@ -32,12 +32,11 @@ from pathlib import Path
 PLAIN_WORKER = """
 import sys
 from pathlib import Path
-from hydrofdi.analysis.batch import analyze_to_files
+from hydrofdi.analysis.batch import analyze_to_files, output_names
 from hydrofdi.cli import keep_freed_memory
 keep_freed_memory()
 out = Path(sys.argv[1])
-for path in sys.argv[2:]:
-    name = Path(path).name.removesuffix(".mcap")
+for path, name in zip(sys.argv[2:], output_names(sys.argv[2:])):
     row = analyze_to_files(path, str(out / f"{name}.json"), str(out / f"{name}.results.mcap"))
     assert not row["error"], row
 """
@@ -64,10 +63,9 @@ def plain_commands(fleet: Path, out: Path, processes: int) -> list[list[str]]:
 
 def plain_environment() -> dict[str, str]:
     """The environment a batch gives its own workers (batch._start_worker_server)."""
-    from hydrofdi.analysis.batch import WORKER_ENVIRONMENT, with_malloc_huge_pages
+    from hydrofdi.analysis.batch import worker_environment
 
-    return {**os.environ, **WORKER_ENVIRONMENT,
-            "GLIBC_TUNABLES": with_malloc_huge_pages(os.environ.get("GLIBC_TUNABLES"))}
+    return {**os.environ, **worker_environment()}
 
 
 def run_seconds(commands: list[list[str]], env: dict[str, str] | None = None) -> float:

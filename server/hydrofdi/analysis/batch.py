@@ -256,6 +256,12 @@ WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_
 MALLOC_HUGE_PAGES = "glibc.malloc.hugetlb=1"
 
 
+def worker_environment() -> dict[str, str]:
+    """What the own workers' environment adds to this process's: :data:`WORKER_ENVIRONMENT`
+    and :data:`MALLOC_HUGE_PAGES` in ``GLIBC_TUNABLES``."""
+    return {**WORKER_ENVIRONMENT, "GLIBC_TUNABLES": with_malloc_huge_pages(os.environ.get("GLIBC_TUNABLES"))}
+
+
 def with_malloc_huge_pages(tunables: str | None) -> str:
     """``GLIBC_TUNABLES`` with :data:`MALLOC_HUGE_PAGES` added, unless it sets hugetlb itself."""
     if not tunables:
@@ -284,8 +290,7 @@ def _start_worker_server() -> str:
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return "spawn"
     multiprocessing.get_context("forkserver").set_forkserver_preload(list(WORKER_PRELOAD))
-    os.environ.update(WORKER_ENVIRONMENT)  # copied by the server as it starts, here
-    os.environ["GLIBC_TUNABLES"] = with_malloc_huge_pages(os.environ.get("GLIBC_TUNABLES"))
+    os.environ.update(worker_environment())  # copied by the server as it starts, here
     multiprocessing.forkserver.ensure_running()
     return "forkserver"
 
