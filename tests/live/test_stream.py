@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import time
 
 import numpy as np
 import orjson
@@ -128,6 +129,28 @@ def test_detector_switch_and_observer_restart() -> None:
 
     state = asyncio.run(run())
     assert state["detector"] == "cusum" and stream.monitor.options["shift"] == 0.5
+
+
+def test_a_detector_switch_answers_with_the_state_of_the_switch() -> None:
+    """A tick that judged between the switch (in a worker thread) and the coroutine's return
+    showed in the answer: the server's PUT once answered with a threshold, not ``None``."""
+    stream = Stream("rig", "ingest", lambda det, opts: Monitor(PARAMS, det, opts, calibration_s=0.5,
+                                                               startup_s=0.1), None)
+
+    async def run() -> tuple[dict, dict]:
+        for start in range(0, 240, 20):  # 1.2 s: calibrated, and judging
+            await stream.accept(_batch(0.005 * start, 20))
+            await stream.tick()
+        await stream.accept(_batch(1.2, 20))
+        switch = asyncio.ensure_future(stream.set_detector("cusum", {"shift": 0.5}))
+        await asyncio.sleep(0)  # the switch is handed to a worker thread
+        time.sleep(0.5)  # and finishes there, while the loop cannot resume it yet
+        await stream.tick()  # inline (a light tick, no await gives way): the new detector judges
+        return await switch, stream.state()
+
+    answer, after = asyncio.run(run())
+    assert answer["detector"] == "cusum" and answer["statistic"] is None and answer["threshold"] is None
+    assert after["threshold"] is not None, "the tick did judge with the new detector"
 
 
 def test_frame_body_is_the_json_of_frame_to_json():

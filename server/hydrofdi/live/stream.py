@@ -178,7 +178,11 @@ class Stream:
                 self._state = self.monitor.state()
             finally:
                 self._lock.release()
-        state = {**self._state, "error": self.error, "calibration_note": self.calibration_note}
+        return self._described(self._state)
+
+    def _described(self, monitor_state: dict) -> dict:
+        """``monitor_state`` as the stream reports it (with ``error``; no judgement yet from a new detector)."""
+        state = {**monitor_state, "error": self.error, "calibration_note": self.calibration_note}
         if self._new_detector:
             state["statistic"] = state["threshold"] = None
         if self.stopped:
@@ -249,9 +253,9 @@ class Stream:
     async def set_detector(self, name: str, options: dict | None = None) -> dict:
         """Switch the detector (ParameterError for a bad name or option); returns the new state,
         whose ``statistic`` and ``threshold`` are ``None`` until the new detector judged a tick.
-        Runs in a worker thread (building a detector may take a while), never beside a tick."""
-        await self._offload(self._set_detector, name, options)
-        return self.state()
+        Runs in a worker thread (building a detector may take a while), never beside a tick.
+        The state is the one taken in the switch: a tick may judge before this coroutine resumes."""
+        return await self._offload(self._set_detector, name, options)
 
     def stop(self, reason: str) -> None:
         """Stop for good (the source failed): say why in the state and to the viewers."""
@@ -282,10 +286,11 @@ class Stream:
         self.monitor.restart_observer(from_first_sample=not at_estimate,
                                       pause=not (at_estimate and measured_v))
 
-    def _set_detector(self, name: str, options: dict | None) -> None:
+    def _set_detector(self, name: str, options: dict | None) -> dict:
         self.monitor.set_detector(name, options)
         self._new_detector = True
         self._state = self.monitor.state()
+        return self._described(self._state)
 
     def _accept(self, batch: dict) -> Accepted:
         with self._queue:
