@@ -40,7 +40,7 @@ from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
 
 _SLICE = 8192  # samples per block of the MCAP file: its topics interleave in time
-_BLOCK = 8 * _SLICE  # samples encoded as text at once, for the MCAP file and the CSV
+_BLOCK = _SLICE  # samples encoded as text at once, for the MCAP file and the CSV (8 slices: slower)
 # CSV columns: the frame's per-sample keys a file analysis keeps, then its residuals and state.
 _CSV_KEYS = [k for k in FRAME_KEYS if k not in ("alarm", "thesis_restart", "channel", "decision")]
 
