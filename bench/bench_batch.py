@@ -1,6 +1,6 @@
 """Throughput of ``hydrofdi batch`` on a local Dask cluster: 2 workers against 1.
 
-    python bench/bench_batch.py [--files 8 16] [--minutes 2 10] [--runs 2]
+    python bench/bench_batch.py [--files 8 16] [--minutes 2 10] [--runs 6]
 
 For each count of ``--files`` and length of ``--minutes``, simulates a fleet of
 recordings, then runs the whole ``hydrofdi batch`` command on it with
@@ -80,11 +80,12 @@ def run_seconds(commands: list[list[str]], env: dict[str, str] | None = None) ->
 
 def time_fleet(fleet: Path, out: Path, runs: int, plain: bool) -> dict[str, list[float]]:
     """Whole-command seconds of ``batch`` with 1 and 2 workers (and of the plain processes),
-    alternated, ``runs`` each."""
+    alternated, ``runs`` each: 1 then 2, then 2 then 1, and so on, so that a machine growing
+    slower or faster over a run does not favour either."""
     seconds: dict[str, list[float]] = {}
     env = plain_environment()
-    for _ in range(runs):
-        for count in (1, 2):
+    for run in range(runs):
+        for count in ((1, 2) if run % 2 == 0 else (2, 1)):
             (out / f"batch{count}").mkdir(parents=True, exist_ok=True)
             seconds.setdefault(f"batch{count}", []).append(
                 run_seconds(batch_command(fleet, out / f"batch{count}", count)))
@@ -95,15 +96,24 @@ def time_fleet(fleet: Path, out: Path, runs: int, plain: bool) -> dict[str, list
     return seconds
 
 
-def pair_ratio(seconds: dict[str, list[float]], kind: str) -> float:
-    return statistics.median(one / two for one, two in zip(seconds[f"{kind}1"], seconds[f"{kind}2"]))
+def pair_ratios(seconds: dict[str, list[float]], kind: str) -> list[float]:
+    """One worker's seconds over two workers', run by run (each pair timed back to back)."""
+    return [one / two for one, two in zip(seconds[f"{kind}1"], seconds[f"{kind}2"])]
+
+
+def ratio_text(seconds: dict[str, list[float]], kind: str) -> str:
+    ratios = pair_ratios(seconds, kind)
+    return f"{statistics.median(ratios):.2f} (pairs {' '.join(f'{r:.2f}' for r in sorted(ratios))})"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--files", type=int, nargs="+", default=[8])
     parser.add_argument("--minutes", type=float, nargs="+", default=[2.0, 10.0])
-    parser.add_argument("--runs", type=int, default=2)
+    parser.add_argument("--runs", type=int, default=6,
+                        help="pairs per fleet; on a shared 2-vCPU machine one worker's batch of 8 "
+                             "ten-minute recordings took 22.6-33.8 s over 8 runs in 7 minutes, so "
+                             "the ratio is the median of many pairs")
     parser.add_argument("--no-plain", dest="plain", action="store_false",
                         help="leave out the plain processes (the machine's own two-core ratio)")
     args = parser.parse_args()
@@ -127,10 +137,10 @@ def main() -> None:
                 one, two = statistics.median(seconds["batch1"]), statistics.median(seconds["batch2"])
                 without = (f"; {(one - fixed_s[1]) / (two - fixed_s[2]):.2f} without the start-up and "
                            "shutdown" if two > fixed_s[2] + 1.0 else "")
-                print(f"  batch, 2 workers / 1 worker = {pair_ratio(seconds, 'batch'):.2f} (goal >= 1.7)"
+                print(f"  batch, 2 workers / 1 worker = {ratio_text(seconds, 'batch')} (goal >= 1.7)"
                       f"{without}")
                 if args.plain:
-                    print(f"  plain, 2 processes / 1 = {pair_ratio(seconds, 'plain'):.2f} "
+                    print(f"  plain, 2 processes / 1 = {ratio_text(seconds, 'plain')} "
                           f"(what the machine's two cores give)")
 
 
