@@ -88,13 +88,14 @@ def _stat(pid: int) -> tuple[str, int] | None:
     return fields[0], int(fields[1])
 
 
-def spawned_children(pid: int) -> list[int]:
-    """The pids of the ``multiprocessing`` spawn children of process ``pid``."""
+def spawned_children(pid: int, module: bytes = b"multiprocessing.spawn") -> list[int]:
+    """The pids of the ``multiprocessing`` spawn children of process ``pid`` (of its
+    resource tracker with ``module=b"multiprocessing.resource_tracker"``)."""
     found = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit() and (_stat(int(entry.name)) or ("", 0))[1] == pid:
             try:
-                if b"multiprocessing.spawn" in (entry / "cmdline").read_bytes():
+                if module in (entry / "cmdline").read_bytes():
                     found.append(int(entry.name))
             except OSError:
                 continue

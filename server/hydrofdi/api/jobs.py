@@ -128,9 +128,17 @@ class Engine:
                 return self._local().submit(analyze_upload, str(folder), options)
 
     def close(self) -> None:
+        """Stop the local worker at once (an analysis still running is abandoned: the server
+        is stopping) and let go of its pool. uvicorn ends the process with the signal that
+        stopped it, so no exit handler runs after this: a pool still referenced here left
+        its 5 semaphores to multiprocessing's resource tracker, which warned of them on
+        every stop."""
         with self._lock:
             if self._pool is not None:
-                self._pool.shutdown(wait=False, cancel_futures=True)
+                for process in list((self._pool._processes or {}).values()):  # no public way before 3.14
+                    process.terminate()
+                self._pool.shutdown(wait=True, cancel_futures=True)
+                self._pool = None
             if self._client is not None:
                 self._client.close()
 
