@@ -37,6 +37,7 @@ from hydrofdi.api.access import RAW_SEND
 from hydrofdi.errors import ParameterError
 from hydrofdi.live.limits import LimitReached
 from hydrofdi.live.manager import StreamManager
+from hydrofdi.live.stream import Stream
 from hydrofdi.live.sources.ingest import decode_payload, hello_problem
 from hydrofdi.monitor.contract import DROP_REASONS
 
@@ -222,47 +223,70 @@ async def ingest_socket(websocket: WebSocket, stream_id: str) -> None:
             await websocket.send_denial_response(JSONResponse({"detail": str(error)}, status_code=429))
             return
     await websocket.accept()
-    stream = None
-    hello: tuple[object, object] = (None, None)  # the preset and rate this rig said, for a restart
+    session = _IngestSession(websocket, manager, stream_id)
     try:
         while True:
             message = await websocket.receive()
             if message["type"] == "websocket.disconnect":
                 return
             data = _decode(message)
-            if isinstance(data, str):
-                await _send(websocket, _ack(0, error=data))
-                continue
-            try:
-                if data.get("type") == "hello":
-                    problem = hello_problem(data)
-                    if problem:
-                        await _send(websocket, _error(problem))
-                        continue
-                    stream = await manager.ingest(stream_id, data.get("preset"), data.get("sample_rate_hz"))
-                    hello = (data.get("preset"), data.get("sample_rate_hz"))
-                    await _send(websocket, _ack(0))
-                    continue
-                if stream is None or stream.stopped:
-                    stream = await manager.ingest(stream_id, *hello)
-            except ParameterError as error:
-                await _send(websocket, _error(str(error)))
-                await _close(websocket, 1008, "refused: see the error message")
-                return
-            except LimitReached as error:
-                await _send(websocket, _error(str(error)))
-                await _close(websocket, TRY_AGAIN_LATER, "the server is at a limit: see the error message")
-                return
-            outcome = await stream.accept(data)
-            await _send(websocket, _ack(outcome.accepted, outcome.dropped, outcome.error))
-            if stream.stopped:
-                await _close(websocket, 1011, "the stream stopped: see the error message")
+            # Nothing of a message outlives its handling: an idle socket waiting for the next
+            # one must not keep the last one's decoded lists (tens of MB for a 4 MB batch).
+            del message
+            keep_open = await session.handle(data)
+            del data
+            if not keep_open:
                 return
     except TimeoutError:
         await _close_stalled(websocket, f"ingest client too slow: an ack was stuck for {STALL_S:g} s")
     except SEND_ERRORS:
         return
 
+
+
+class _IngestSession:
+    """One ingest socket's stream and the hello it was given (kept for a restart)."""
+
+    def __init__(self, websocket: WebSocket, manager: StreamManager, stream_id: str) -> None:
+        self.websocket = websocket
+        self.manager = manager
+        self.stream_id = stream_id
+        self.stream: Stream | None = None
+        self.hello: tuple[object, object] = (None, None)  # the preset and rate this rig said
+
+    async def handle(self, data: dict | str) -> bool:
+        """Take one decoded message and answer it; False when the socket was closed."""
+        websocket = self.websocket
+        if isinstance(data, str):
+            await _send(websocket, _ack(0, error=data))
+            return True
+        try:
+            if data.get("type") == "hello":
+                problem = hello_problem(data)
+                if problem:
+                    await _send(websocket, _error(problem))
+                    return True
+                self.stream = await self.manager.ingest(self.stream_id, data.get("preset"),
+                                                        data.get("sample_rate_hz"))
+                self.hello = (data.get("preset"), data.get("sample_rate_hz"))
+                await _send(websocket, _ack(0))
+                return True
+            if self.stream is None or self.stream.stopped:
+                self.stream = await self.manager.ingest(self.stream_id, *self.hello)
+        except ParameterError as error:
+            await _send(websocket, _error(str(error)))
+            await _close(websocket, 1008, "refused: see the error message")
+            return False
+        except LimitReached as error:
+            await _send(websocket, _error(str(error)))
+            await _close(websocket, TRY_AGAIN_LATER, "the server is at a limit: see the error message")
+            return False
+        outcome = await self.stream.accept(data)
+        await _send(websocket, _ack(outcome.accepted, outcome.dropped, outcome.error))
+        if self.stream.stopped:
+            await _close(websocket, 1011, "the stream stopped: see the error message")
+            return False
+        return True
 
 def _decode(message: Mapping[str, Any]) -> dict | str:
     """The JSON object of a message, or why it is not one (the rule MQTT shares)."""
