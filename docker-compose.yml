@@ -2,6 +2,8 @@
 #   docker compose up --build   and open http://localhost:8000/?token=<the token>
 # The container listens on 0.0.0.0, so the server refuses to start without
 # HYDROFDI_API_TOKEN (every write and the ingest socket need it; reads do not).
+# Reached by a name other than localhost or an IP address (http://rig-lab:8000),
+# list that name in HYDROFDI_ALLOWED_HOSTS in .env: other names get 400.
 services:
   hydrofdi:
     build: .

@@ -31,8 +31,9 @@ export function detailOf(text, status) {
 }
 
 // ── API token ───────────────────────────────────────────────────────────
-// A server started with HYDROFDI_API_TOKEN wants it on every write, upload
-// and WebSocket. The page takes it from its own address (`/?token=...`),
+// A server started with HYDROFDI_API_TOKEN wants it on every write and
+// upload (the page's sockets are reads: they need none, and a URL is what
+// logs and proxies keep, so it never goes into one). The page takes it from its own address (`/?token=...`),
 // keeps it in sessionStorage (this tab only) and takes it out of the address
 // bar, so it does not end up in bookmarks or screenshots. No token: nothing
 // is added anywhere.
@@ -63,11 +64,10 @@ export function apiToken() { return TOKEN; }
 /** Headers that carry the token (empty without one). */
 export function authHeaders() { return TOKEN ? { Authorization: `Bearer ${TOKEN}` } : {}; }
 
-/** A WebSocket URL for `path` on this server, with `?token=` when there is one. */
+/** A WebSocket URL for `path` on this server (never with the token: see above). */
 export function socketUrl(path) {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const url = `${proto}//${location.host}${path}`;
-  return TOKEN ? `${url}${path.includes("?") ? "&" : "?"}token=${encodeURIComponent(TOKEN)}` : url;
+  return `${proto}//${location.host}${path}`;
 }
 
 /** The server's words for an error, plus how to give a token when it asked for one. */

@@ -151,3 +151,59 @@ def test_two_origin_headers_are_refused_whichever_comes_last(guarded: Server) ->
 
     # uvicorn's WebSocket layer answers 400 to a repeated Origin before the guard's 403
     assert asyncio.run(socket(["https://evil.example", f"http://{host}"])) in (400, 403)
+
+
+def test_dns_rebinding_gets_nothing(guarded: Server, server: Server) -> None:
+    """A page of evil.example re-pointed at this server sends Host (and Origin) evil.example:
+    every request is refused, reads and sockets too; names in HYDROFDI_ALLOWED_HOSTS pass."""
+    port = server.url.rpartition(":")[2]
+    rebound = {"Host": f"evil.example:{port}", "Origin": f"http://evil.example:{port}"}
+    with httpx.Client(base_url=server.url, timeout=30) as c:
+        start = c.post("/api/streams", json={"scenario": "demo"}, headers=rebound)
+        assert start.status_code == 400, start.text
+        assert "HYDROFDI_ALLOWED_HOSTS" in start.json()["detail"]
+        assert c.get("/api/streams", headers=rebound).status_code == 400, "reads too"
+        assert _upload(c, rebound).status_code == 400
+        assert c.get("/api/streams", headers={"Host": f"localhost:{port}"}).status_code == 200
+        assert c.get("/api/streams", headers={"Host": f"127.0.0.1:{port}"}).status_code == 200
+        assert c.get("/api/streams", headers={"Host": f"[::1]:{port}"}).status_code == 200
+
+    async def socket_status(url: str, headers: dict[str, str]) -> int:
+        try:
+            async with connect(url, origin=headers.get("Origin"), additional_headers={"Host": headers["Host"]}):
+                return 101
+        except InvalidStatus as refused:
+            return refused.response.status_code
+
+    async def sockets() -> list[int]:
+        return [await socket_status(f"{server.ws_url}/ws/streams/short", rebound),
+                await socket_status(f"{server.ws_url}/ws/ingest/rebound", rebound)]
+
+    assert asyncio.run(sockets()) == [400, 400]
+
+
+def test_an_allowed_host_name_is_served(tmp_path) -> None:
+    srv = start_server(tmp_path, {"HYDROFDI_STREAMS": "", "HYDROFDI_ALLOWED_HOSTS": "rig-lab.example,*.lab.example"})
+    try:
+        port = srv.url.rpartition(":")[2]
+        with httpx.Client(base_url=srv.url, timeout=30) as c:
+            for name, status in (("rig-lab.example", 200), ("a.lab.example", 200), ("lab.example.evil", 400)):
+                got = c.get("/api/streams", headers={"Host": f"{name}:{port}"}).status_code
+                assert got == status, (name, got)
+    finally:
+        stop_server(srv)
+
+
+def test_the_token_is_never_written_to_the_log(guarded: Server) -> None:
+    async def ingest() -> None:
+        async with connect(f"{guarded.ws_url}/ws/ingest/logged?token={TOKEN}") as ws:
+            await ws.send(json.dumps({"t": 0.0, "u": 0.0, "x": 0.3}))
+            await asyncio.wait_for(ws.recv(), 10)
+
+    asyncio.run(ingest())
+    with httpx.Client(base_url=guarded.url, timeout=30) as c:
+        c.get(f"/api/streams?token={TOKEN}")
+        c.get("/api/streams?token=rig-token&x=1")
+    log = guarded.log()
+    assert "/ws/ingest/logged" in log and "token=" in log, "the lines are logged"
+    assert TOKEN not in log and "rig-token" not in log, [line for line in log.splitlines() if "token" in line]

@@ -365,7 +365,7 @@ def test_recorded_view_keeps_its_result_after_a_bad_upload(watched_page, server,
     page.screenshot(path=str(SCREENSHOTS / "recorded-kept.png"), full_page=True)
 
 
-# ── the API token: taken from the page's address, sent on writes, uploads, sockets ─
+# ── the API token: taken from the page's address, sent on writes and uploads ─
 
 def _capture(page, pattern, status, body):
     seen = []
@@ -402,7 +402,7 @@ def _sockets_seen(page, sockets):
     return list(sockets)
 
 
-def test_a_token_in_the_address_goes_with_every_write_upload_and_socket(watched_page, server, tmp_path):
+def test_a_token_in_the_address_goes_with_every_write_and_upload_never_a_socket_url(watched_page, server, tmp_path):
     page, watch = watched_page
     watch.allowed_console.append("status of 400")
     sockets = []
@@ -413,7 +413,8 @@ def test_a_token_in_the_address_goes_with_every_write_upload_and_socket(watched_
     assert "token" not in page.url  # out of the address bar (bookmarks, screenshots)
     assert page.evaluate("() => sessionStorage.getItem('hydrofdi.token')") == "s3cr t"
     seen = _sockets_seen(page, sockets)
-    assert seen and all("token=s3cr%20t" in u for u in seen), seen
+    # Viewer sockets are reads: they need no token, and a URL is what logs and proxies keep.
+    assert seen and all("token" not in u for u in seen), seen
     puts, posts = _writes(page, server, tmp_path)
     assert [h.get("authorization") for h in puts] == ["Bearer s3cr t"]
     assert [h.get("authorization") for h in posts] == ["Bearer s3cr t"]
@@ -422,8 +423,9 @@ def test_a_token_in_the_address_goes_with_every_write_upload_and_socket(watched_
     page.reload()
     page.wait_for_function("() => window.hydrofdi && window.hydrofdi.live.ring && window.hydrofdi.live.ring.length > 0",
                            timeout=20000)
-    seen = _sockets_seen(page, sockets)
-    assert seen and all("token=s3cr%20t" in u for u in seen), seen
+    page.click("#tab-live")
+    puts, posts = _writes(page, server, tmp_path)
+    assert [h.get("authorization") for h in puts + posts] == ["Bearer s3cr t"] * 2
 
 
 def test_without_a_token_nothing_is_added(watched_page, server, tmp_path):

@@ -8,6 +8,12 @@
   otherwise). The ingest socket needs the token as ``?token=`` or the same
   header; ``HYDROFDI_INGEST_TOKEN``, when set, is accepted there as well.
   Reads (GET, the viewer sockets) need nothing.
+- **Host**: every request (reads too) must be addressed to a name this
+  server answers to: an IP address, ``localhost``, this machine's own name,
+  or one of ``HYDROFDI_ALLOWED_HOSTS`` (400 otherwise). A page of
+  ``evil.example`` whose name an attacker re-points at this server (DNS
+  rebinding) sends ``Host: evil.example``, and so gets nothing; its Origin
+  matches its Host, so the Origin check alone would let it through.
 - **Origin**: a request that carries an ``Origin`` header comes from a web
   page. A write or a WebSocket from a page is let through only when that
   origin is the server's own (the ``Host`` the request was sent to) or one
@@ -32,8 +38,11 @@ loopback without a token refuses to start unless ``HYDROFDI_ALLOW_OPEN=1``.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import hmac
 import ipaddress
+import socket
 from urllib.parse import parse_qs
 
 import orjson
@@ -61,8 +70,17 @@ class AccessGuard:
         self.app = app
         self.settings = settings
         self.allowed = frozenset(settings.allowed_origins)
+        self.hosts = frozenset(settings.allowed_hosts) | own_names()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] in ("http", "websocket"):
+            problem = self.host_problem(_headers(scope).get("host"))
+            if problem and scope["type"] == "http":
+                await _respond(send, 400, problem, {"type": "http.response.start"}, "http.response.body")
+                return
+            if problem:
+                await _deny(scope, receive, send, 400, problem)
+                return
         if scope["type"] == "http":
             refusal = self._http_refusal(scope)
             if refusal is not None:
@@ -77,6 +95,18 @@ class AccessGuard:
         await self.app(scope, receive, send)
 
     # ---------------------------------------------------------------- the rules
+    def host_problem(self, host_header: str | None) -> str | None:
+        """Why a request addressed to ``host_header`` is refused (None when it is one of ours)."""
+        if host_header is None:
+            return None  # HTTP/1.0 without Host: not a browser, which always sends it
+        name = host_name(host_header)
+        if (not name or is_ip_address(name) or name in self.hosts or "*" in self.hosts
+                or any(name.endswith(pattern[1:]) for pattern in self.hosts if pattern.startswith("*."))):
+            return None
+        return (f"this server does not answer to the name {name!r} (a page whose name was pointed at "
+                "this server, or a proxy that passes its own name): add it to HYDROFDI_ALLOWED_HOSTS "
+                "to allow it")
+
     def origin_problem(self, scope: Scope, headers: dict[str, str]) -> str | None:
         """Why the page this request comes from may not make it (None when it may)."""
         origin = headers.get("origin")
@@ -149,6 +179,33 @@ async def _deny(scope: Scope, receive: Receive, send: Send, status: int, detail:
                        "websocket.http.response.body")
     else:
         await send({"type": "websocket.close", "code": 1008, "reason": detail[:120]})
+
+
+def host_name(host_header: str) -> str:
+    """The name of a ``Host`` header without its port, lower case: ``[::1]:80`` gives ``::1``."""
+    value = host_header.strip().lower()
+    if value.startswith("["):
+        return value[1:].partition("]")[0]
+    name = value.rpartition(":")[0] if value.count(":") == 1 else value
+    return name.rstrip(".")
+
+
+def is_ip_address(name: str) -> bool:
+    """Whether ``name`` is an IPv4 or IPv6 address (no DNS name can be re-pointed at those)."""
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
+
+
+@functools.cache
+def own_names() -> frozenset[str]:
+    """``localhost`` and this machine's own names: the names a browser on the lab's network uses."""
+    names = {"localhost", "*.localhost", socket.gethostname().lower()}
+    with contextlib.suppress(OSError):
+        names.add(socket.getfqdn().lower())
+    return frozenset(n.rstrip(".") for n in names if n)
 
 
 def is_loopback(host: str) -> bool:

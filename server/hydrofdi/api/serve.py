@@ -2,7 +2,8 @@
 
 Before anything starts, the HTTP port is tried the way uvicorn will take it: a port
 another program listens on stops ``serve`` with one line naming the port and the
-flag to change, not a page of start-up log ending in ``[Errno 98]``.
+flag to change, not a page of start-up log ending in ``[Errno 98]``. Its log
+never shows a token or a password (``hydrofdi.api.log_redaction``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import uvicorn
 
 from hydrofdi.api.access import exposure_problem
 from hydrofdi.api.app import create_app
+from hydrofdi.api.log_redaction import log_config
 from hydrofdi.config import Settings
 
 EXIT_REFUSED = 2
@@ -75,4 +77,4 @@ def run(host: str = "127.0.0.1", port: int = 8000, settings: Settings | None = N
     # No permessage-deflate: compressing every frame for every viewer was over half of a
     # 100-stream server's time (py-spy, bench_streams.py); frames are ~10 kB.
     uvicorn.run(app, host=host, port=port, log_level="info", ws_max_size=4 * 1024 * 1024,
-                ws_per_message_deflate=False)
+                ws_per_message_deflate=False, log_config=log_config())

@@ -25,6 +25,7 @@ from hydrofdi.config.values import (
     Text,
     blank_is,
     count,
+    host_names,
     origins,
     port,
     positive,
@@ -79,6 +80,10 @@ class Settings(BaseSettings):
     allowed_origins: Annotated[tuple[str, ...], BeforeValidator(origins)] = Field(
         (), description="web pages besides the server's own that may open its WebSockets and write, "
         "comma-separated `scheme://host[:port]`, `*` for any; other pages get 403")
+    allowed_hosts: Annotated[tuple[str, ...], BeforeValidator(host_names)] = Field(
+        (), description="names besides `localhost`, this machine's own names and IP addresses that "
+        "requests may be addressed to (the `Host` header), comma-separated, `*.domain` for its "
+        "subdomains, `*` for any; others get 400 (what stops DNS rebinding)")
     allow_open: Flag = Field(False, description="`1` lets the server listen on a non-loopback address "
                              "(`--host 0.0.0.0`) without an API token; `0`: it refuses to start")
     max_streams: Annotated[int, positive("a whole number >= 1", whole=True)] = Field(

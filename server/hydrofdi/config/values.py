@@ -106,6 +106,16 @@ def origins(value: object) -> tuple[str, ...]:
     return found
 
 
+def host_names(value: object) -> tuple[str, ...]:
+    """Host names a request may be addressed to, each ``name``, ``*.domain`` or ``*``; lower case."""
+    found = tuple(item.strip().lower().rstrip(".") for item in _items(value))
+    for name in found:
+        if name != "*" and not re.fullmatch(r"(\*\.)?[a-z0-9_]([a-z0-9_.-]*[a-z0-9_])?", name):
+            raise NotAllowed("host names without scheme or port, comma-separated, `*.domain` for "
+                             "its subdomains (or *), e.g. rig-lab.example,*.lab.example", name)
+    return found
+
+
 def topics(value: object) -> tuple[str, ...]:
     """MQTT topic filters; none gives :data:`DEFAULT_MQTT_TOPICS`."""
     found = tuple(_items(value))
