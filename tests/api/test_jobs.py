@@ -42,7 +42,7 @@ def test_retention_removes_the_oldest_finished_first(tmp_path: Path) -> None:
         store.close()
 
 
-def test_delete_cancels_a_queued_analysis_and_refuses_a_running_one(tmp_path: Path) -> None:
+def test_delete_cancels_a_queued_analysis_and_refuses_one_not_yet_started(tmp_path: Path) -> None:
     store = JobStore(tmp_path)
     release = threading.Event()
     try:
@@ -53,8 +53,8 @@ def test_delete_cancels_a_queued_analysis_and_refuses_a_running_one(tmp_path: Pa
         assert store.jobs[job_id].status == "queued"
         store.delete(job_id)
         assert job_id not in store.jobs and not folder.exists()
-        running = _job(store, "running", 10, time.time())
-        with pytest.raises(AnalysisBusy, match="running"):
+        running = _job(store, "running", 10, time.time())  # taken, its worker not started
+        with pytest.raises(AnalysisBusy, match="starting"):
             store.delete(running.id)
         with pytest.raises(NotFoundError):
             store.delete("nope")

@@ -41,6 +41,8 @@ def _done(request: Request, job_id: str) -> Job:
 
 @router.post("", status_code=202, responses={400: {"description": "not MCAP or not multipart"},
                                              413: {"description": "over HYDROFDI_MAX_UPLOAD_MB"},
+                                             507: {"description": "analyses waiting take "
+                                                                  "HYDROFDI_ANALYSES_MAX_GB"},
                                              422: {"description": "unknown preset or detector"}})
 async def upload(request: Request) -> dict:
     """Upload an MCAP recording (multipart field ``file``; optional ``preset``, ``detector``).
@@ -51,17 +53,20 @@ async def upload(request: Request) -> dict:
     jobs = _jobs(request)
     job_id, folder = jobs.new_folder()
     try:
+        charge = jobs.upload_budget(job_id)
         filename, fields = await receive_upload(request, folder / UPLOAD_NAME,
-                                                request.app.state.settings.max_upload_bytes)
+                                                request.app.state.settings.max_upload_bytes, charge)
         options = {k: fields[k] for k in ("preset", "detector") if fields.get(k)}
         if options.get("preset", "thesis-sim") not in PRESETS:
             raise ParameterError("preset", options["preset"], f"one of {', '.join(PRESETS)}")
         if options.get("detector", "monitor") not in DETECTOR_NAMES:
             raise ParameterError("detector", options["detector"], f"one of {', '.join(DETECTOR_NAMES)}")
     except BaseException:
+        jobs.end_upload(job_id)
         shutil.rmtree(folder, ignore_errors=True)
         raise
     jobs.submit(job_id, filename, options)
+    jobs.end_upload(job_id)
     return {"id": job_id}
 
 
@@ -72,9 +77,9 @@ def list_analyses(request: Request) -> list[dict]:
 
 
 @router.delete("/{job_id}", status_code=204, responses={404: {"description": "no such analysis"},
-                                                      409: {"description": "it is running"}})
+                                                      409: {"description": "it is starting: try again"}})
 def delete_analysis(request: Request, job_id: str) -> None:
-    """Delete an analysis and its files; a queued one is cancelled, a running one refused (409)."""
+    """Delete an analysis and its files; a queued one is cancelled, a running one stopped."""
     _jobs(request).delete(job_id)
 
 

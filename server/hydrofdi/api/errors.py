@@ -44,12 +44,23 @@ class NotReadyError(HydroFDIError):
 
 
 class AnalysisBusy(HydroFDIError):
-    """Analysis ``name`` cannot be deleted while it runs."""
+    """Analysis ``name`` is between its thread taking it and its worker starting."""
 
     def __init__(self, name: str) -> None:
         self.name = name
-        super().__init__(f"analysis {name} is running and cannot be deleted now; delete it once "
-                         "GET /api/analyses/{id} says done or failed")
+        super().__init__(f"analysis {name} is starting and cannot be stopped this instant; "
+                         "send the DELETE again in a second")
+
+
+class AnalysesFull(HydroFDIError):
+    """The analyses waiting or running already take the disk kept for analyses."""
+
+    def __init__(self, limit_bytes: int, waiting: int) -> None:
+        self.limit_bytes, self.waiting = limit_bytes, waiting
+        super().__init__(f"no room for this upload: analyses waiting, running or being uploaded ({waiting}) "
+                         f"take the {limit_bytes / 1024**3:.3g} GiB kept for analyses "
+                         "(HYDROFDI_ANALYSES_MAX_GB); upload again when they have finished, or delete "
+                         "queued ones (DELETE /api/analyses/{id})")
 
 
 class MissingAsset(HydroFDIError):
@@ -67,6 +78,7 @@ STATUS: tuple[tuple[type[HydroFDIError], int], ...] = (
     (AnalysisBusy, 409),
     (LimitReached, 429),
     (UploadTooLarge, 413),
+    (AnalysesFull, 507),
     (UploadRefused, 400),
     (ParameterError, 422),
     (SpecError, 422),

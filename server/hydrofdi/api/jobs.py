@@ -15,10 +15,13 @@ the server stopped is marked failed.
 Retention: the folders together take at most ``max_bytes``
 (``HYDROFDI_ANALYSES_MAX_GB``); after every analysis and at start, the oldest
 finished (done or failed) ones are deleted until they fit, never the newest
-one nor one that is queued or running. :meth:`JobStore.delete` removes one
-on request: a queued one is cancelled, a running one refused
-(:class:`~hydrofdi.api.errors.AnalysisBusy`, 409): an analysis in a thread
-cannot be stopped halfway.
+one nor one that is queued or running. Analyses waiting or running and
+uploads still arriving are bounded too: an upload that would take them past
+``max_bytes`` is refused (:class:`~hydrofdi.api.errors.AnalysesFull`, 507),
+at once when they are there already, else as soon as its bytes pass it.
+:meth:`JobStore.delete` removes one on request: a queued one is cancelled, a
+running one stopped (the local worker process is ended and started again for
+the next analysis; on Dask its task is cancelled).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import shutil
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -40,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import orjson
 
-from hydrofdi.api.errors import AnalysisBusy
+from hydrofdi.api.errors import AnalysesFull, AnalysisBusy
 from hydrofdi.errors import HydroFDIError, NotFoundError
 from hydrofdi.runtime import (
     leave_with_parent, pool_processes, run_when_idle, spawned_process_pool, thread_pool,
@@ -132,6 +136,19 @@ class Engine:
                 self._pool = None
                 return self._local().submit(analyze_upload, str(folder), options)
 
+    def cancel(self, future) -> None:
+        """Stop the analysis of ``future`` where it runs: its Dask task is cancelled; the local
+        worker process is ended (the next :meth:`submit` starts a new one)."""
+        with self._lock:
+            if self.scheduler:
+                future.cancel()
+                return
+            if self._pool is not None:
+                for process in pool_processes(self._pool):
+                    process.terminate()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+
     def close(self) -> None:
         """Stop the local worker at once (an analysis still running is abandoned: the server
         is stopping) and let go of its pool. uvicorn ends the process with the signal that
@@ -161,6 +178,8 @@ class Job:
     error: str | None = None
     result: dict | None = None
     created: float = field(default_factory=time.time)  # Unix time of the upload, s
+    upload_bytes: int = 0  # the uploaded file's size, counted while the job waits or runs
+    cancelled: bool = False  # deleted while it ran: its thread cleans up and saves nothing
 
     def to_json(self) -> dict:
         """``{id, status, progress, error, result}`` as ``GET /api/analyses/{id}`` answers."""
@@ -202,6 +221,8 @@ class JobStore:
         root.mkdir(parents=True, exist_ok=True)
         self.jobs: dict[str, Job] = {}
         self._futures: dict[str, Future] = {}
+        self._running: dict[str, object] = {}  # job id -> the engine's future of its analysis
+        self._receiving: dict[str, int] = {}  # job id -> bytes of its upload received so far
         self._lock = threading.Lock()  # the jobs dict and deletions: the loop, request threads, the worker
         self._worker = thread_pool(self.engine.slots, "hydrofdi-analysis")
         self._load()
@@ -214,15 +235,59 @@ class JobStore:
         return [job.summary() for job in jobs]
 
     def delete(self, job_id: str) -> None:
-        """Delete analysis ``job_id`` and its files: NotFoundError if unknown, AnalysisBusy if running."""
+        """Delete analysis ``job_id`` and its files, cancelling it when queued and stopping it
+        when running: NotFoundError if unknown, AnalysisBusy if it cannot be stopped (only in
+        the instant between its thread taking it and its worker starting)."""
         with self._lock:
             job = self.jobs.get(job_id)
             if job is None:
                 raise NotFoundError("analysis", job_id, "see GET /api/analyses")
             future = self._futures.get(job_id)
             if job.status not in FINISHED and not (future is not None and future.cancel()):
-                raise AnalysisBusy(job_id)
+                running = self._running.get(job_id)
+                if running is None:
+                    raise AnalysisBusy(job_id)
+                job.cancelled = True
+                self.engine.cancel(running)
             self._drop(job)
+
+    def upload_budget(self, job_id: str) -> Callable[[int], None]:
+        """The ``charge`` of the upload into ``job_id``'s folder (``receive_upload``): it counts
+        the upload's bytes and raises AnalysesFull once analyses waiting or running and uploads
+        arriving would pass ``max_bytes``; raised at once when they already do. End with
+        :meth:`end_upload`."""
+        if self.max_bytes is None:
+            return lambda n_bytes: None
+        self.enforce_retention()
+        max_bytes = self.max_bytes
+        with self._lock:
+            self._receiving[job_id] = 0
+            waiting = self._waiting_bytes()
+        if waiting >= max_bytes:
+            self.end_upload(job_id)
+            raise AnalysesFull(max_bytes, self._waiting_count())
+
+        def charge(n_bytes: int) -> None:
+            with self._lock:
+                self._receiving[job_id] = self._receiving.get(job_id, 0) + n_bytes
+                waiting = self._waiting_bytes()
+            if waiting > max_bytes:
+                raise AnalysesFull(max_bytes, self._waiting_count())
+        return charge
+
+    def end_upload(self, job_id: str) -> None:
+        """The upload into ``job_id`` is over (submitted or refused): stop counting it as arriving."""
+        with self._lock:
+            self._receiving.pop(job_id, None)
+
+    def _waiting_bytes(self) -> int:
+        """Bytes of analyses waiting or running and of uploads arriving (the lock held)."""
+        waiting = sum(job.upload_bytes for job in self.jobs.values() if job.status not in FINISHED)
+        return waiting + sum(self._receiving.values())
+
+    def _waiting_count(self) -> int:
+        with self._lock:
+            return sum(job.status not in FINISHED for job in self.jobs.values()) + len(self._receiving)
 
     def enforce_retention(self) -> builtins.list[str]:  # in this class, list is the method
         """Delete the oldest finished analyses until all fit in ``max_bytes``; their ids."""
@@ -260,6 +325,7 @@ class JobStore:
     def submit(self, job_id: str, filename: str, options: dict) -> Job:
         """Queue the analysis of ``<folder>/upload.mcap`` with ``options`` (preset, detector)."""
         job = Job(job_id, self.root / job_id, filename, options)
+        job.upload_bytes = (job.folder / UPLOAD_NAME).stat().st_size
         job.save()
         with self._lock:
             self.jobs[job_id] = job
@@ -276,10 +342,21 @@ class JobStore:
         job.save()
         upload = str(job.folder / UPLOAD_NAME)
         try:
-            status, value = self._wait(job, self.engine.submit(job.folder, job.options))
+            running = self.engine.submit(job.folder, job.options)
+            with self._lock:
+                self._running[job.id] = running
+            status, value = self._wait(job, running)
         except Exception as error:  # noqa: BLE001 - a lost worker or cluster fails the job only
-            log.exception("analysis %s could not run", job.id)
+            if not job.cancelled:
+                log.exception("analysis %s could not run", job.id)
             status, value = "crashed", repr(error)
+        finally:
+            with self._lock:
+                self._running.pop(job.id, None)
+        if job.cancelled:  # deleted while it ran: what its worker left goes too
+            shutil.rmtree(job.folder, ignore_errors=True)
+            log.info("analysis %s was deleted while it ran: stopped", job.id)
+            return
         if status == "done":
             assert isinstance(value, dict), "a finished analysis answers its result"
             result = dict(value)

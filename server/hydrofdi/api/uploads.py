@@ -3,13 +3,16 @@
 The body is parsed as it arrives (python-multipart's push parser): the
 ``file`` part goes straight to ``dest`` and is checked against the MCAP magic
 as soon as its first 8 bytes are in (400 otherwise); more than ``limit``
-bytes answers 413. Short text fields (``preset``, ``detector``) are kept. On
+bytes answers 413, and every chunk of the file is charged to the caller's
+disk budget (``charge``, which raises when the disk kept for analyses is
+full). Short text fields (``preset``, ``detector``) are kept. On
 any refusal the partial file is deleted.
 """
 
 from __future__ import annotations
 
 from io import BufferedWriter
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,8 +34,8 @@ FORM_SLACK = 64 * 1024  # bytes of the body beyond the file: headers and text fi
 class _Form:
     """Callbacks of the push parser: one part at a time."""
 
-    def __init__(self, dest: Path, limit: int) -> None:
-        self.dest, self.limit = dest, limit
+    def __init__(self, dest: Path, limit: int, charge: Callable[[int], None]) -> None:
+        self.dest, self.limit, self.charge = dest, limit, charge
         self.fields: dict[str, str] = {}
         self.filename = ""
         self.file_bytes = 0
@@ -88,6 +91,7 @@ class _Form:
         self.file_bytes += len(chunk)
         if self.file_bytes > self.limit:
             raise UploadTooLarge("the file", self.limit)
+        self.charge(len(chunk))
         assert self._file is not None, "the headers of the file part opened it"
         self._file.write(chunk)
 
@@ -109,12 +113,19 @@ class _Form:
         return self._file is not None
 
 
-async def receive_upload(request: Request, dest: Path, limit: int) -> tuple[str, dict[str, str]]:
-    """Write the ``file`` part of a multipart body to ``dest``; returns its file name
-    (without folders) and the text fields.
+def _free(n_bytes: int) -> None:
+    """The budget of an upload whose disk is not bounded."""
 
-    Raises UploadRefused (not multipart, not MCAP, no ``file``: 400) or
-    UploadTooLarge (over ``limit`` bytes: 413); ``dest`` is removed then.
+
+async def receive_upload(request: Request, dest: Path, limit: int,
+                         charge: Callable[[int], None] = _free) -> tuple[str, dict[str, str]]:
+    """Write the ``file`` part of a multipart body to ``dest``; returns its file name
+    (without folders) and the text fields. ``charge(n)`` is called for every ``n`` bytes
+    of the file written; what it raises refuses the upload.
+
+    Raises UploadRefused (not multipart, not MCAP, no ``file``: 400),
+    UploadTooLarge (over ``limit`` bytes: 413) or what ``charge`` raises; ``dest``
+    is removed then.
     """
     kind, options = parse_options_header(request.headers.get("content-type", ""))
     boundary = options.get(b"boundary")
@@ -123,7 +134,7 @@ async def receive_upload(request: Request, dest: Path, limit: int) -> tuple[str,
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit + FORM_SLACK:
         raise UploadTooLarge(f"the upload ({mib(int(declared))})", limit)
-    form = _Form(dest, limit)
+    form = _Form(dest, limit, charge)
     parser = MultipartParser(boundary, form.callbacks())
     received = 0
     try:
