@@ -37,12 +37,20 @@ class RecordingFile:
 
     def __init__(self, path: str, found: Scan, validate_crc: bool = True) -> None:
         self.path, self.scan, self.validate_crc = path, found, validate_crc
+        self._topics: dict[str, str] = {}
+        self._topics_of = 0  # how many channels ``_topics`` was made from
 
     @property
     def topics(self) -> dict[str, str]:
-        """Topic -> message encoding; ``json`` in any case is reported as ``json``."""
-        return {c.topic: "json" if c.encoding.lower() == "json" else c.encoding
-                for c in self.scan.channels.values()}
+        """Topic -> message encoding; ``json`` in any case is reported as ``json``. Made again
+        only when a channel was learnt (channels are only ever added), so asking once a block
+        costs nothing on a file of many channels."""
+        channels = self.scan.channels
+        if self._topics_of != len(channels):
+            self._topics = {c.topic: "json" if c.encoding.lower() == "json" else c.encoding
+                            for c in channels.values()}
+            self._topics_of = len(channels)
+        return self._topics
 
     def open(self) -> BinaryIO:
         """The file, open for reading; RecordingError if it went or is no longer a file."""

@@ -19,6 +19,7 @@ from hydrofdi.io.decode import PayloadError, decode_one, leaf_paths
 from hydrofdi.io.scan import Scan
 
 Source = tuple[str, tuple[str, ...]]  # (topic, path inside the JSON message)
+TOPICS_LISTED = 40  # topics an error message lists, of a file that has more
 _NOT_JSON = ("hydrofdi reads JSON messages only (message encoding json, as Foxglove and "
              "the MCAP CLI write them); convert the topics to JSON, then name the fields "
              "with --map FIELD=TOPIC.PATH, e.g. --map u=/valve/cmd.data")
@@ -61,19 +62,53 @@ def damage_text(sc: Scan) -> str:
     return f"the file is damaged at byte {sc.damaged_at} of {sc.size} ({sc.damage})"
 
 
+class _Unseen:
+    """The sinks of one block for :func:`~hydrofdi.io.blocks.walk`: one, made when its first
+    message comes, for each declared channel whose first message is still wanted. Made on
+    demand, so a block costs its own messages, not the file's channel count."""
+
+    def __init__(self, peek: _Peek) -> None:
+        self.peek = peek
+        self.sinks: dict[int, Sink] = {}
+
+    def _wanted(self, cid: int) -> bool:
+        return cid not in self.peek.first and cid in self.peek.sc.channels
+
+    def get(self, cid: int, default: Sink | None = None) -> Sink | None:
+        if cid in self.sinks:
+            return self.sinks[cid]
+        return self.sinks.setdefault(cid, ([], [])) if self._wanted(cid) else default
+
+    def __contains__(self, cid: object) -> bool:
+        return isinstance(cid, int) and (cid in self.sinks or self._wanted(cid))
+
+    def __getitem__(self, cid: int) -> Sink:
+        sink = self.get(cid)
+        if sink is None:
+            raise KeyError(cid)
+        return sink
+
+    def setdefault(self, cid: int, sink: Sink) -> Sink:
+        return self.sinks.setdefault(cid, sink)
+
+
 class _Peek:
     """First messages of each channel, found by walking blocks from the start.
 
     A message whose bytes are not JSON (``decode.py``) is passed over for the
     next one: the reader drops it, so it must not decide the fields. The first
     such message of a channel is kept in ``unreadable`` to name the problem
-    when no message of the channel can be read.
+    when no message of the channel can be read. Each block costs its own
+    messages, and asking for a topic costs one look-up, however many channels
+    the file declares.
     """
 
     def __init__(self, file: RecordingFile) -> None:
         self.file, self.sc = file, file.scan
         self.first: dict[int, bytes] = {}
         self.unreadable: dict[int, PayloadError] = {}
+        self.first_of_topic: dict[str, int] = {}  # topic -> the channel of its first message
+        self.unreadable_of_topic: dict[str, int] = {}
         self.walked = 0
 
     def until(self, done: Callable[[], bool], max_blocks: int | None = None) -> None:
@@ -83,60 +118,68 @@ class _Peek:
                 if max_blocks is not None and self.walked >= max_blocks:
                     return
                 block = sc.blocks[self.walked]
-                sinks: dict[int, Sink] = {cid: ([], []) for cid in sc.channels if cid not in self.first}
+                sinks = _Unseen(self)
 
                 def on_channel(channel, sinks=sinks):
                     if channel.id not in self.first:
                         sinks.setdefault(channel.id, ([], []))
 
-                self.file.route(block, self.file.load(f, block), sinks, on_channel)
-                for cid, (payloads, _) in sinks.items():
-                    self._keep_first(cid, payloads)
+                self.file.route(block, self.file.load(f, block), sinks, on_channel)  # type: ignore[arg-type]
+                for cid, (payloads, _) in sinks.sinks.items():
+                    if payloads:
+                        self._keep_first(cid, payloads)
                 self.walked += 1
 
     def _keep_first(self, cid: int, payloads: list) -> None:
+        topic = self.sc.channels[cid].topic if cid in self.sc.channels else None
         for payload in payloads:
             try:
                 decode_one(payload, 0)
             except PayloadError as error:
                 if error.unreadable:
                     self.unreadable.setdefault(cid, error)
+                    if topic is not None:
+                        self.unreadable_of_topic.setdefault(topic, cid)
                     continue
             self.first[cid] = bytes(payload)
+            if topic is not None:
+                self.first_of_topic.setdefault(topic, cid)
             return
 
     def has(self, topic: str) -> bool:
-        return any(c.topic == topic and c.id in self.first for c in self.sc.channels.values())
+        return topic in self.first_of_topic
 
     def message(self, topic: str) -> dict | None:
-        for channel in self.sc.channels.values():
-            if channel.topic == topic and channel.id in self.first:
-                try:
-                    return decode_one(self.first[channel.id], 0)
-                except PayloadError as error:
-                    raise RecordingError(self.file.path, f"the first message of {topic} {error}") from None
-        for channel in self.sc.channels.values():
-            if channel.topic == topic and channel.id in self.unreadable:
-                raise RecordingError(self.file.path, f"the first message of {topic} "
-                                     f"{self.unreadable[channel.id]}, and so is every later one "
-                                     "looked at")
+        cid = self.first_of_topic.get(topic)
+        if cid is not None:
+            try:
+                return decode_one(self.first[cid], 0)
+            except PayloadError as error:
+                raise RecordingError(self.file.path, f"the first message of {topic} {error}") from None
+        cid = self.unreadable_of_topic.get(topic)
+        if cid is not None:
+            raise RecordingError(self.file.path, f"the first message of {topic} "
+                                 f"{self.unreadable[cid]}, and so is every later one looked at")
         return None
 
     def found(self) -> list[str]:
-        """What the file offers, for error messages: topics with their fields."""
-        self.until(lambda: all(c in self.first for c in self.sc.channels), max_blocks=32)
+        """What the file offers, for error messages: topics with their fields, the first
+        :data:`TOPICS_LISTED` of them (then how many more)."""
+        self.until(lambda: len(self.first) == len(self.sc.channels), max_blocks=32)
+        topics = self.file.topics
         out = []
-        for topic, encoding in self.file.topics.items():
+        for topic, encoding in list(topics.items())[:TOPICS_LISTED]:
             if encoding != "json":
                 out.append(f"{topic} ({encoding} messages, not JSON)")
                 continue
-            ids = {c.id for c in self.sc.channels.values() if c.topic == topic}
-            if not ids & self.first.keys() and ids & self.unreadable.keys():
+            if not self.has(topic) and topic in self.unreadable_of_topic:
                 out.append(f"{topic} (no message seen is valid JSON)")
                 continue
             obj = self.message(topic)
             fields = " ".join(leaf_paths(obj)) if obj else ""
             out.append(f"{topic} (fields: {fields})" if obj else f"{topic} (no messages seen)")
+        if len(topics) > TOPICS_LISTED:
+            out.append(f"and {len(topics) - TOPICS_LISTED} more topics")
         return out
 
 
