@@ -68,6 +68,7 @@ class StreamManager:
         self._tasks: dict[str, asyncio.Task] = {}
         self._played_hz: dict[str, float] = {}  # speed x sample rate of simulated and replayed streams
         self._starting = 0  # streams past the room check whose monitor is being made
+        self._starting_hz = 0.0  # the simulated load of those streams
         self._context = SourceContext(settings.scenario_dir)
         self._executor = thread_pool(MONITOR_THREADS, "hydrofdi-monitor")
         self.hosts = MonitorHosts(settings.monitor_processes, settings.streams_in_server,
@@ -110,13 +111,15 @@ class StreamManager:
         check_room(self._taken(), self.settings.max_streams)  # others may have started meanwhile
         played_hz = 0.0 if speed is None else speed * info.params.sample_rate_hz
         if played_hz:
-            check_load(self.played_hz(), played_hz, self.settings.max_sim_load)
-        # The slot is taken before the next await: streams starting meanwhile count it.
+            check_load(self.played_hz() + self._starting_hz, played_hz, self.settings.max_sim_load)
+        # The slot and the load are taken before the next await: streams starting meanwhile count them.
         self._starting += 1
+        self._starting_hz += played_hz
         try:
             stream = await self._new_stream(info, urgent=speed is None)
         finally:
             self._starting -= 1
+            self._starting_hz -= played_hz
         self._played_hz[stream.id] = played_hz
         self.sources[stream.id] = source
         task = asyncio.create_task(self._run(source, stream), name=f"stream {stream.id}")
