@@ -24,14 +24,19 @@ services:
     restart: unless-stopped
 
   # The rigs' broker: they publish to hydrofdi/rigs/<id>/samples, hydrofdi publishes
-  # hydrofdi/rigs/<id>/state (retained) and .../events. Anonymous, and so reachable
-  # from this machine only; give it users (mosquitto.conf) before opening the port wider.
+  # hydrofdi/rigs/<id>/state (retained) and .../events. Sessions and queued messages are
+  # kept on a volume across restarts (deploy/mosquitto.conf: persistence on). Anonymous,
+  # and so reachable from this machine only; give it users before opening the port wider.
   mosquitto:
     image: eclipse-mosquitto:2
-    command: mosquitto -c /mosquitto-no-auth.conf
+    command: mosquitto -c /mosquitto/config/mosquitto.conf
     ports:
       - "127.0.0.1:1883:1883"
+    volumes:
+      - ./deploy/mosquitto.conf:/mosquitto/config/mosquitto.conf:ro
+      - mosquitto-data:/mosquitto/data
     restart: unless-stopped
 
 volumes:
   hydrofdi-data:
+  mosquitto-data:

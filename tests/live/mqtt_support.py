@@ -101,3 +101,23 @@ def tls_broker_config(tmp: Path, port: int, user: str, password: str) -> tuple[P
     config.write_text(f"user {getpass.getuser()}\nlistener {port} 127.0.0.1\ncertfile {cert}\nkeyfile {key}\n"
                       f"allow_anonymous false\npassword_file {users}\n")
     return config, cert
+
+
+def persistent_broker_config(tmp: Path, port: int) -> Path:
+    """The shipped ``deploy/mosquitto.conf`` (persistence on, autosave every second) with its
+    listener on ``port`` (loopback) and its persistence file in ``tmp``."""
+    shipped = (Path(__file__).resolve().parents[2] / "deploy" / "mosquitto.conf").read_text()
+    store = tmp / "mosquitto-data"
+    store.mkdir(exist_ok=True)
+    lines = [f"listener {port} 127.0.0.1" if line.startswith("listener ") else
+             f"persistence_location {store}/" if line.startswith("persistence_location ") else line
+             for line in shipped.splitlines()]
+    config = tmp / "mosquitto-persistent.conf"
+    config.write_text("\n".join([f"user {getpass.getuser()}", *lines]) + "\n")
+    return config
+
+
+def kill_broker(broker: Broker) -> None:
+    """``kill -9`` of the broker: nothing saved beyond its last autosave."""
+    broker.process.kill()
+    broker.process.wait()

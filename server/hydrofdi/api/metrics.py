@@ -17,7 +17,9 @@ Per live stream, labels ``stream``, ``source``, ``preset``:
 ==================================================  ==============================================
 
 Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_bad_payloads_total{stream}``,
-``hydrofdi_mqtt_resends_total{stream}`` (with ``HYDROFDI_MQTT_URL``),
+``hydrofdi_mqtt_resends_total{stream}``, ``hydrofdi_mqtt_session_present``,
+``hydrofdi_mqtt_lost_samples_total{stream}`` and ``hydrofdi_mqtt_last_loss_t_seconds{stream,edge}``
+(the span of ``t`` that never came; all with ``HYDROFDI_MQTT_URL``),
 ``hydrofdi_analyses{status}`` (queued, running, done, failed),
 ``hydrofdi_event_loop_lag_seconds`` (a histogram of how late the server's
 event loop woke, :mod:`hydrofdi.api.loop_lag`) and the process metrics of
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -154,6 +157,7 @@ class HydrofdiCollector:
             for stream_id, count in dict(counts).items():
                 metric.add_metric([stream_id], count)
             yield metric
+        yield from _mqtt_losses(bridge)
 
     def _analyses(self) -> Iterator[Metric]:
         jobs = getattr(self.state, "jobs", None)
@@ -196,3 +200,20 @@ def metrics(request: Request) -> Response:
     held back every stream's tick and every viewer's frame (``bench_streams.py``). What it
     reads of the streams is taken whole (``list``, ``dict``) or swapped whole by the loop."""
     return Response(generate_latest(request.app.state.metrics), media_type=CONTENT_TYPE_PLAIN_0_0_4)
+
+
+def _mqtt_losses(bridge: Any) -> Iterator[Metric]:  # noqa: ANN401 - the bridge (only app.py imports it)
+    """Whether the broker kept the session, and the samples that never came over MQTT."""
+    if bridge.session_present is not None:
+        yield GaugeMetricFamily("hydrofdi_mqtt_session_present", "1 if the broker had kept this server's "
+                                "session at the last connect", value=float(bridge.session_present))
+    lost = CounterMetricFamily("hydrofdi_mqtt_lost_samples", "samples that never came over MQTT (a jump "
+                               "in t after a reconnect)", labels=["stream"])
+    span = GaugeMetricFamily("hydrofdi_mqtt_last_loss_t_seconds", "the open span of t of the latest loss: "
+                             "edge=from the last t taken before, edge=to the first t after", labels=["stream", "edge"])
+    for stream_id, loss in dict(bridge.losses.last_loss).items():
+        lost.add_metric([stream_id], bridge.losses.lost_samples.get(stream_id, 0))
+        span.add_metric([stream_id, "from"], loss.from_t_s)
+        span.add_metric([stream_id, "to"], loss.to_t_s)
+    yield lost
+    yield span

@@ -21,14 +21,28 @@ diagnosed fault (``diagnosis.fault``) changes, and at least once a second;
 ``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
 
 The connection runs in the server's event loop (aiomqtt, on paho-mqtt) and
-comes back after the broker went away, waiting 0.5 s, 1 s, 2 s ... up to 30 s
-between tries. The session is persistent (a fixed client id, clean session
-off), so the broker keeps what the rigs published meanwhile and resends what
-was not acknowledged. A message whose samples all lie at or before the
-stream's last accepted ``t`` is such a resend: it is skipped and counted in
+comes back after the broker went away: every 0.1 s, 0.2 s, then 0.5 s while
+the broker's host refuses the connection (a broker restarting: the server is
+subscribed again within about 0.5 s of its return), growing to 30 s only
+while the host does not answer at all.
+
+No sample the broker acknowledged to a rig is lost or processed twice, with a
+broker that keeps sessions (persistence on). The session is persistent (a
+fixed client id, clean session off, QoS 1), so the broker keeps what the rigs
+published while the server was away. A message is acknowledged (PUBACK) only
+once its stream took it, so the broker resends what was under way when the
+connection broke. A message whose samples all lie at or before the latest
+``t`` of the messages its stream took is such a resend: it is skipped and counted in
 :attr:`MqttBridge.duplicates`, never processed twice (``t`` must increase
-anyway). While the broker is away, events wait (the last
-:data:`MAX_QUEUED_EVENTS`) and each stream's latest state replaces the older.
+anyway). What the broker did not keep (persistence off, or a ``kill -9``
+after its last save) is reported: the CONNACK's session-present flag says
+whether it kept the session (:attr:`MqttBridge.session_present`, a warning in
+the log when it did not), and a batch that jumps in ``t`` in the minute
+after a connect makes a ``samples-lost`` event naming the span of ``t``
+that never came (:mod:`~hydrofdi.live.mqtt_losses`), in the
+stream's events, on ``.../events`` and counted for ``/metrics``. While the
+broker is away, events wait (the last :data:`MAX_QUEUED_EVENTS`) and each
+stream's latest state replaces the older.
 
 The bridge works on any :class:`StreamRegistry`, the few things it needs of
 the set of live streams (:class:`~hydrofdi.live.manager.StreamManager` has
@@ -37,7 +51,7 @@ imports aiomqtt. In the server's event loop::
 
     bridge = MqttBridge(streams, Broker.from_url(url, username, password), topics)
     await bridge.start()   # publishes the streams' states, connects, subscribes
-    ...                    # bridge.connected, .bad_payloads, .duplicates: for the metrics
+    ...                    # .connected, .session_present, .bad_payloads, .duplicates, .losses: metrics
     await bridge.close()   # before the streams close
 """
 
@@ -46,6 +60,7 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import logging
+import math
 import socket
 import ssl
 from collections import deque
@@ -58,6 +73,8 @@ import aiomqtt
 import orjson
 
 from hydrofdi.errors import HydroFDIError, ParameterError
+from hydrofdi.live.mqtt_losses import EVENT_TYPE as SAMPLES_LOST
+from hydrofdi.live.mqtt_losses import LossTracker
 from hydrofdi.live.sources.ingest import check_same, decode_payload, hello_problem
 from hydrofdi.live.sources.mqtt import MqttSource, stream_id_of
 from hydrofdi.live.sources.pacing import TICK_S
@@ -71,10 +88,12 @@ log = logging.getLogger("hydrofdi.mqtt")
 DEFAULT_PORTS = {"mqtt": 1883, "mqtts": 8883}
 OUT_PREFIX = "hydrofdi/rigs"
 STATE_PERIOD_S = 1.0  # every stream's state is published at least this often
-BACKOFF_MIN_S, BACKOFF_MAX_S = 0.5, 30.0
+BACKOFF_MIN_S = 0.1  # the first wait after a lost connection
+REFUSED_BACKOFF_MAX_S = 0.5  # the longest wait while the broker's host refuses (the broker restarts)
+BACKOFF_MAX_S = 30.0  # the longest wait while the host does not answer
 MAX_QUEUED_EVENTS = 10_000
-BEHIND_WAIT_S = 5.0  # a stream refusing a batch for being behind is retried this long
-EVENT_TYPES = ("fault-detected", "fault-cleared")
+BEHIND_WAIT_S = 30.0  # a stream refusing a batch for being behind is retried this long (unacknowledged)
+EVENT_TYPES = ("fault-detected", "fault-cleared", SAMPLES_LOST)
 NO_RIG = "?"  # bad_payloads key of messages whose topic names no rig
 URL_RULE = "mqtt://[user:password@]host[:port] or mqtts://... for TLS"
 
@@ -138,11 +157,38 @@ class Broker:
         return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
 
 
-def redelivered(batch: dict, last_t: float | None) -> bool:
-    """Whether every ``t`` of ``batch`` lies at or before ``last_t`` (a resend after a reconnect)."""
+class _AckingClient(aiomqtt.Client):
+    """aiomqtt's client that acknowledges a QoS 1 message only when told (:meth:`ack`) and
+    keeps the CONNACK's session-present flag. aiomqtt 2 has neither; the paho-mqtt client under
+    it has both (``manual_ack_set``, ``ack``, ``ConnectFlags.session_present``)."""
+
+    session_present = False
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._client.manual_ack_set(True)
+
+    def _on_connect(self, client: object, userdata: object, flags: object, reason_code: object,
+                    properties: object = None) -> None:
+        self.session_present = bool(getattr(flags, "session_present", False))
+        super()._on_connect(client, userdata, flags, reason_code, properties)  # type: ignore[arg-type]
+
+    def ack(self, message: aiomqtt.Message) -> None:
+        """The PUBACK of ``message``: the broker forgets it (nothing for QoS 0)."""
+        if message.qos:
+            self._client.ack(message.mid, message.qos)
+
+
+def _times(batch: dict) -> list[float]:
+    """The numbers among the ``t`` of a sample or a batch."""
     t = batch.get("t")
     values = t if isinstance(t, list) else [t]
-    numbers = [x for x in values if isinstance(x, (int, float)) and not isinstance(x, bool)]
+    return [float(x) for x in values if isinstance(x, (int, float)) and not isinstance(x, bool)]
+
+
+def redelivered(batch: dict, last_t: float | None) -> bool:
+    """Whether every ``t`` of ``batch`` lies at or before ``last_t`` (a resend after a reconnect)."""
+    numbers = _times(batch)
     return last_t is not None and bool(numbers) and max(numbers) <= last_t
 
 
@@ -157,8 +203,11 @@ class MqttBridge:
         digest = hashlib.sha1(",".join(sorted(topics)).encode()).hexdigest()[:8]
         self.identifier = identifier or f"hydrofdi-{socket.gethostname()}-{digest}"
         self.connected = False
+        self.session_present: bool | None = None  # whether the broker had kept the session, last connect
+        self.losses = LossTracker()
         self.bad_payloads: dict[str, int] = {}
         self.duplicates: dict[str, int] = {}
+        self._seen_t: dict[str, float] = {}  # stream id -> the latest t of the batches its stream took
         self._hellos: dict[str, tuple[object, object]] = {}  # stream id -> (preset, rate) its rig said
         self._events: deque[tuple[str, bytes]] = deque(maxlen=MAX_QUEUED_EVENTS)
         self._states: dict[str, bytes] = {}  # stream id -> its latest state, to publish
@@ -213,15 +262,25 @@ class MqttBridge:
             self._hellos[stream_id] = hello
             return None
         stream = await self._stream(stream_id, topic)
-        if redelivered(data, stream.state()["last_t_s"]):
+        last_t = self._seen_t.get(stream_id)
+        if redelivered(data, last_t):
             self.duplicates[stream_id] = self.duplicates.get(stream_id, 0) + 1
             return None
+        loss = self.losses.check(stream_id, data, last_t, stream.params.sample_rate_hz)
+        if loss is not None:
+            log.warning("MQTT: stream %s: %s", stream_id, loss.event()["detail"])
+            stream.add_event(loss.event())
+            self._events.append((f"{OUT_PREFIX}/{stream_id}/events", orjson.dumps(loss.event())))
+            self._wake.set()
         outcome = await stream.accept(data)
         waited = 0.0
         while outcome.error and "is behind" in outcome.error and waited < BEHIND_WAIT_S:
             await asyncio.sleep(TICK_S)  # the stream catches up; the broker holds the rest meanwhile
             waited += TICK_S
             outcome = await stream.accept(data)
+        taken = max([last_t if last_t is not None else -math.inf, *_times(data)])
+        if outcome.error is None and taken > -math.inf:
+            self._seen_t[stream_id] = taken
         return outcome.error
 
     async def _stream(self, stream_id: str, topic: str, hello: tuple[object, object] | None = None) -> Stream:
@@ -235,6 +294,7 @@ class MqttBridge:
             await registry.remove(stream_id)
             stream = None
         if stream is None:
+            self._seen_t.pop(stream_id, None)
             return await registry.add(MqttSource(stream_id, topic, preset_name, rate))
         if not isinstance(source, MqttSource):
             raise ParameterError("stream", stream_id, f"an MQTT stream (this one is {stream.source})")
@@ -289,33 +349,55 @@ class MqttBridge:
 
     # ---------------------------------------------------------------- connection
     async def _connect(self) -> None:
-        """Connect, subscribe, receive and send; after a loss, again with growing waits."""
-        delay = BACKOFF_MIN_S
+        """Connect, subscribe, receive and send; after a loss, again with growing waits (module
+        docstring). A message is acknowledged once handled, never before."""
+        delay, tries = BACKOFF_MIN_S, 0
         while True:
+            refused = False
             try:
-                async with aiomqtt.Client(
+                async with _AckingClient(
                         self.broker.host, self.broker.port, username=self.broker.username,
                         password=self.broker.password, identifier=self.identifier, clean_session=False,
                         tls_context=ssl.create_default_context() if self.broker.tls else None) as client:
-                    for topic in self.topics:
-                        await client.subscribe(topic, qos=1)
-                    self.connected, delay = True, BACKOFF_MIN_S
-                    log.info("MQTT: connected to %s as %s, subscribed to %s", self.broker, self.identifier,
-                             ", ".join(self.topics))
+                    await self._subscribe(client)
+                    delay, tries = BACKOFF_MIN_S, 0
                     sender = asyncio.create_task(self._send(client))
                     self._wake.set()
                     try:
                         async for message in client.messages:
                             await self.handle(str(message.topic), bytes(message.payload))
+                            client.ack(message)
                     finally:
                         sender.cancel()
                         await asyncio.gather(sender, return_exceptions=True)
             except aiomqtt.MqttError as error:
-                log.warning("MQTT: no connection to %s (%s); trying again in %g s", self.broker, error, delay)
+                refused = isinstance(error.__context__, ConnectionRefusedError)  # aiomqtt raises "from None"
+                tries += 1
+                if tries & (tries - 1) == 0:  # the 1st, 2nd, 4th ... try: the log stays readable
+                    log.warning("MQTT: no connection to %s (%s); trying again in %g s (try %d)",
+                                self.broker, error, delay, tries)
             finally:
                 self.connected = False
             await asyncio.sleep(delay)
-            delay = min(2 * delay, BACKOFF_MAX_S)
+            delay = min(2 * delay, REFUSED_BACKOFF_MAX_S if refused else BACKOFF_MAX_S)
+
+    async def _subscribe(self, client: _AckingClient) -> None:
+        """Subscribe (QoS 1) and say whether the broker kept the session (CONNACK's flag)."""
+        present, before = client.session_present, self.session_present
+        for topic in self.topics:
+            await client.subscribe(topic, qos=1)
+        self.session_present, self.connected = present, True
+        self.losses.reconnected(present)
+        kept = ("the broker kept this server's session: what the rigs published meanwhile comes now"
+                if present else "a new session")
+        log.info("MQTT: connected to %s as %s, subscribed to %s; %s", self.broker, self.identifier,
+                 ", ".join(self.topics), kept)
+        if before is not None and not present:
+            log.warning("MQTT: the broker %s did not keep this server's session across the reconnect "
+                        "(it runs without persistence, or the session expired): what the rigs published "
+                        "while the server was away is lost, and each stream's next batch reports the span "
+                        "of t lost (event samples-lost). Run the broker with persistence on "
+                        "(deploy/mosquitto.conf).", self.broker)
 
 
 def _said(state: dict) -> tuple:

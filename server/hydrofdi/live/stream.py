@@ -189,6 +189,14 @@ class Stream:
         """The last :data:`EVENTS_KEPT` events, oldest first, as the WebSocket ``event`` messages carry them."""
         return list(self._events)
 
+    def add_event(self, event: dict) -> None:
+        """Keep ``event`` among the stream's events and send it to every viewer: a note of an
+        integration (``samples-lost`` from MQTT), not of the monitor."""
+        self._events.append(event)
+        text = _text({"type": "event", "event": event})
+        for viewer in list(self.viewers):
+            viewer.offer(text, droppable=False)
+
     def idle_s(self) -> float:
         """Seconds since the last accepted sample (since the start when none came)."""
         return time.monotonic() - self._last_sample
