@@ -180,10 +180,11 @@ class _AckingClient(aiomqtt.Client):
 
 
 def _times(batch: dict) -> list[float]:
-    """The numbers among the ``t`` of a sample or a batch."""
+    """The finite numbers among the ``t`` of a sample or a batch."""
     t = batch.get("t")
     values = t if isinstance(t, list) else [t]
-    return [float(x) for x in values if isinstance(x, (int, float)) and not isinstance(x, bool)]
+    return [float(x) for x in values
+            if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)]
 
 
 def redelivered(batch: dict, last_t: float | None) -> bool:
