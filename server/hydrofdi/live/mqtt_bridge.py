@@ -21,10 +21,10 @@ diagnosed fault (``diagnosis.fault``) changes, and at least once a second;
 ``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
 
 The connection runs in the server's event loop (aiomqtt, on paho-mqtt) and
-comes back after the broker went away: every 0.1 s, 0.2 s, then 0.5 s while
-the broker's host refuses the connection (a broker restarting: the server is
-subscribed again within about 0.5 s of its return), growing to 30 s only
-while the host does not answer at all.
+comes back after the broker went away: every 0.1 s, 0.2 s, then 0.25 s
+while the broker's host refuses the connection (a broker restarting: the
+server is subscribed again well within a second of its return), growing to
+30 s only while the host does not answer at all.
 
 No sample the broker acknowledged to a rig is lost or processed twice, with a
 broker that keeps sessions (persistence on). The session is persistent (a
@@ -89,7 +89,7 @@ DEFAULT_PORTS = {"mqtt": 1883, "mqtts": 8883}
 OUT_PREFIX = "hydrofdi/rigs"
 STATE_PERIOD_S = 1.0  # every stream's state is published at least this often
 BACKOFF_MIN_S = 0.1  # the first wait after a lost connection
-REFUSED_BACKOFF_MAX_S = 0.5  # the longest wait while the broker's host refuses (the broker restarts)
+REFUSED_BACKOFF_MAX_S = 0.25  # the longest wait while the broker's host refuses (the broker restarts)
 BACKOFF_MAX_S = 30.0  # the longest wait while the host does not answer
 MAX_QUEUED_EVENTS = 10_000
 BEHIND_WAIT_S = 30.0  # a stream refusing a batch for being behind is retried this long (unacknowledged)
