@@ -17,8 +17,8 @@ Out, for every live stream of this server: ``hydrofdi/rigs/{id}/state``
 (retained, QoS 1) the state object of ``GET /api/streams/{id}/state``, at once
 when its ``state``, ``since_t_s``, ``detector``, ``channel``, ``error`` or
 diagnosed fault (``diagnosis.fault``) changes, and at least once a second;
-``hydrofdi/rigs/{id}/events`` (QoS 1) each ``fault-detected`` and ``fault-cleared`` event as
-``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
+``hydrofdi/rigs/{id}/events`` (QoS 1) each ``fault-detected``, ``fault-cleared`` and
+``samples-lost`` event as ``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
 
 The connection runs in the server's event loop (aiomqtt, on paho-mqtt) and
 comes back after the broker went away: every 0.1 s, 0.2 s, then 0.25 s
@@ -269,9 +269,10 @@ class MqttBridge:
             return None
         loss = self.losses.check(stream_id, data, last_t, stream.params.sample_rate_hz)
         if loss is not None:
-            log.warning("MQTT: stream %s: %s", stream_id, loss.event()["detail"])
-            stream.add_event(loss.event())
-            self._events.append((f"{OUT_PREFIX}/{stream_id}/events", orjson.dumps(loss.event())))
+            event = loss.event()
+            log.warning("MQTT: stream %s: %s", stream_id, event["detail"])
+            stream.add_event(event)
+            self._events.append((f"{OUT_PREFIX}/{stream_id}/events", orjson.dumps(event)))
             self._wake.set()
         outcome = await stream.accept(data)
         waited = 0.0
