@@ -242,16 +242,27 @@ def test_a_broker_without_persistence_is_reported_and_the_span_lost_named(tmp_pa
     broker = start_broker(tmp_path)  # mosquitto -p PORT: sessions in memory only
     server = _server(tmp_path, broker)
 
+    published: list[dict] = []  # what a subscriber to the stream's events topic hears after the restart
+
     def restart(old: Broker) -> Broker:
         stop_broker(old)
-        return start_broker(tmp_path, old.port)
+        new = start_broker(tmp_path, old.port)
+        watcher.on_message = lambda client, userdata, message: published.append(json.loads(message.payload))
+        watcher.connect("127.0.0.1", new.port)
+        watcher.subscribe("hydrofdi/rigs/press3/events", qos=1)
+        watcher.loop_start()
+        return new
 
+    watcher = paho.Client(paho.CallbackAPIVersion.VERSION2)
     try:
         broker, state = _outage(tmp_path, broker, server, "press3", restart)
         lost, metrics = _lost_events(server, "press3"), _metrics(server)
+        wait_until(lambda: published, "the samples-lost event on MQTT")
     finally:
+        watcher.loop_stop()
         stop_broker(broker)
         stop_server(server)
+    assert published == lost
     print(f"without persistence: {state['samples']} of 3500 processed, lost: {lost}")
     # 10-24 were in the broker's memory only; a few of 10-19 may have reached the server's socket
     _assert_the_rest_reported(state, lost, metrics, "press3", kept_at_least=9)
