@@ -69,34 +69,45 @@ def _rates(state, u, c):
 
 
 @njit(cache=True)
-def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, sensor_mask, gains,
-              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, seed):
+def _simulate(n, dt, x0, p0a, p0b, ref, control, c_healthy, c_faulty, active, sensor_mask, gains,
+              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, extra_load, dead_band_v, seed):
     np.random.seed(seed)
-    out = np.empty((n, 7))  # t, u, x, v, p_a, p_b, p_s (measured)
+    out = np.empty((n, 12))  # t, u, x, v, p_a, p_b, p_s (measured), x, v, p_a, p_b, p_s (sensed, no noise)
     state = np.array([x0, 0.0, p0a, p0b, 0.0])
     h = dt / SUBSTEPS
     u = 0.0
+    kp, ki, kff = control[0], control[1], control[2]
+    integral = 0.0
     for k in range(n):
-        c = c_faulty if k >= onset_index else c_healthy
+        c = c_faulty if active[k] else c_healthy
         t = k * dt
         supply = c[0] * (1.0 + ripple * math.sin(2 * math.pi * ripple_hz * t))
         cc = c.copy()
         cc[0] = supply
-        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t)
+        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t) + extra_load[k]
         true = np.array([state[0], state[1], state[2], state[3], supply])
         meas = np.empty(5)
         for j in range(5):
             value = true[j]
-            if k >= onset_index and sensor_mask[j]:
+            if active[k] and sensor_mask[j]:
                 value = value * gains[j] + biases[j]
+            out[k, 7 + j] = value
             meas[j] = value + noise[j] * np.random.randn()
         if encoder > 0:
             meas[0] = encoder * math.floor(meas[0] / encoder + 0.5)
         out[k, 0] = t
         out[k, 2:7] = meas[:5]
-        u = kp * (ref[k] - meas[0])
+        error = ref[k] - meas[0]
+        feed_forward = kff * (ref[min(k + 1, n - 1)] - ref[k]) / dt
+        u = kp * error + ki * integral + feed_forward
+        if abs(u) < 10.0:  # no wind-up while saturated
+            integral += error * dt
         u = max(-10.0, min(10.0, u))
         out[k, 1] = u
+        if abs(u) <= dead_band_v:  # the valve's overlap: no opening below the dead band
+            u = 0.0
+        else:
+            u = u - math.copysign(dead_band_v, u)
         for _ in range(SUBSTEPS):  # classical RK4
             k1 = _rates(state, u, cc)
             k2 = _rates(state + 0.5 * h * k1, u, cc)
@@ -106,12 +117,14 @@ def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, se
     return out
 
 
-def _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m):
+def _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m, spool_factor=1.05,
+               dead_volume_factor=1.0):
     kd = p.discharge_coefficient
     return np.array([
         p.supply_pressure_pa, p.return_pressure_pa, p.viscous_friction_n_s_m * mismatch["friction"],
         coulomb_n, load_n, p.bulk_modulus_pa * mismatch["bulk_modulus"], p.area_a_m2, p.area_b_m2,
-        p.dead_volume_a_m3, p.dead_volume_b_m3, p.mass_kg, p.spool_time_constant_s * 1.05,
+        p.dead_volume_a_m3 * dead_volume_factor, p.dead_volume_b_m3 * dead_volume_factor, p.mass_kg,
+        p.spool_time_constant_s * spool_factor,
         p.spool_gain_m_v, kd * (1 + asymmetry), kd * (1 - asymmetry), kd * (1 + asymmetry / 2), kd,
         p.orifice_gradient_m, 0.0, 0.0, spring_n_m])
 
@@ -121,22 +134,77 @@ PLANT_INDEX = {"supply-pressure": 0, "friction": 2, "bulk-modulus": 5, "cross-po
 SENSOR_INDEX = {"x": 0, "v": 1, "p_a": 2, "p_b": 3, "p_s": 4}
 
 
-def reference(duration_s: float, rate_hz: float, rng: np.random.Generator, stroke_m: float) -> np.ndarray:
+# The harder plant: further from the monitor's model than the default twin (module docstring).
+HARDER = {"coulomb_n": 150.0, "spring_n_m": 1000.0, "sway_n": 300.0, "sway_hz": 0.02, "spool_factor": 1.5,
+          "asymmetry": 0.1, "dead_volume_factor": 1.5, "ripple": 0.02, "ripple_hz": 4.0}
+# Controllers: (kp V/m, ki V/(m·s), kff V/(m/s)) per preset; "p" is the twin's own.
+CONTROLLERS = {"p": {"thesis-sim": (4.0, 0.0, 0.0), "thesis-rig": (3.0, 0.0, 0.0)},
+               "pi-ff": {"thesis-sim": (3.0, 1.5, 2.0), "thesis-rig": (2.5, 1.0, 2.5)}}
+
+
+def reference(duration_s: float, rate_hz: float, rng: np.random.Generator, stroke_m: float,
+              band_hz: tuple[float, float] = (0.05, 0.4), depth: float = 0.3) -> np.ndarray:
     """A random multi-sine position reference inside the middle of the stroke, m."""
     t = np.arange(int(round(duration_s * rate_hz))) / rate_hz
-    freqs = rng.uniform(0.05, 0.4, 3)
+    freqs = rng.uniform(band_hz[0], band_hz[1], 3)
     phases = rng.uniform(0, 2 * np.pi, 3)
     amps = rng.uniform(0.3, 1.0, 3)
     wave = sum(a * np.sin(2 * np.pi * f * t + ph) for a, f, ph in zip(amps, freqs, phases))
-    return stroke_m * (0.5 + 0.3 * wave / amps.sum())
+    return stroke_m * (0.5 + depth * wave / amps.sum())
 
 
-def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | None = None,
+def _duty_changed(ref: np.ndarray, rate_hz: float, rng: np.random.Generator, stroke_m: float,
+                  change_s: float) -> np.ndarray:
+    """``ref`` until ``change_s``, then (blended over 2 s) a faster motion of half the depth."""
+    other = reference(len(ref) / rate_hz, rate_hz, rng, stroke_m, band_hz=(0.2, 0.8), depth=0.15)
+    t = np.arange(len(ref)) / rate_hz
+    blend = np.clip((t - change_s) / 2.0, 0.0, 1.0)
+    return (1 - blend) * ref + blend * other
+
+
+def _load_profile(n: int, rate_hz: float, load_steps: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Extra external force per sample, N: each (t_s, delta_n) adds delta_n from t_s on."""
+    extra = np.zeros(n)
+    for t_s, delta_n in load_steps:
+        extra[int(round(t_s * rate_hz)):] += delta_n
+    return extra
+
+
+def _active(n: int, rate_hz: float, fault: dict) -> np.ndarray:
+    """Samples where the fault acts: from its onset on, or, with ``on_s`` and ``off_s``, in
+    bursts of ``on_s`` every ``on_s + off_s`` (an intermittent fault)."""
+    t = np.arange(n) / rate_hz - fault["onset_s"]
+    if "on_s" in fault:
+        return (t >= 0) & (np.mod(t, fault["on_s"] + fault["off_s"]) < fault["on_s"])
+    return t >= -0.5 / rate_hz
+
+
+def _apply(fault: dict, healthy: np.ndarray, faulty: np.ndarray, mask, gains, biases) -> dict:
+    """Put one fault into the faulty constants or the sensor arrays; its truth."""
+    kind, value = fault["fault"], float(fault["value"])
+    if kind in PLANT_INDEX:
+        i = PLANT_INDEX[kind]
+        faulty[i] = value if kind.endswith("leak") else healthy[i] * value
+        return {"fault": kind, "sensor": None, "value": faulty[i], "onset_s": fault["onset_s"]}
+    j = SENSOR_INDEX[fault["sensor"]]
+    mask[j] = True
+    if fault["parameter"] == "gain":
+        gains[j] = value
+    else:
+        biases[j] = value
+    return {"fault": kind, "sensor": fault["sensor"], "parameter": fault["parameter"], "value": value,
+            "onset_s": fault["onset_s"]}
+
+
+def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | list[dict] | None = None,
              channels: tuple[str, ...] | None = None, mismatch: dict | None = None,
              asymmetry: float = 0.03, coulomb_n: float = 30.0, load_n: float = 200.0,
              ripple: float = 0.005, ripple_hz: float = 37.0,
              spring_n_m: float = 0.0, sway_n: float = 0.0,
-             sway_hz: float = 0.05) -> tuple[dict[str, np.ndarray], dict]:
+             sway_hz: float = 0.05, spool_factor: float = 1.05, dead_volume_factor: float = 1.0,
+             controller: str = "p", dead_band_v: float = 0.0, noise_factor: float = 1.0,
+             load_steps: tuple[tuple[float, float], ...] = (),
+             duty_change_s: float | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring)."""
     p = preset(preset_name)
     rate = p.sample_rate_hz
@@ -146,36 +214,29 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * rate))
     ref = reference(duration_s, rate, rng, p.stroke_m)
-    healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m)
+    if duty_change_s is not None:
+        ref = _duty_changed(ref, rate, rng, p.stroke_m, duty_change_s)
+    healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m, spool_factor,
+                         dead_volume_factor)
     faulty = healthy.copy()
     mask, gains, biases = np.zeros(5, np.bool_), np.ones(5), np.zeros(5)
-    onset = n + 1
-    truth = {"fault": None}
-    if fault:
-        onset = int(round(fault["onset_s"] * rate))
-        kind, value = fault["fault"], float(fault["value"])
-        if kind in PLANT_INDEX:
-            i = PLANT_INDEX[kind]
-            faulty[i] = value if kind.endswith("leak") else healthy[i] * value
-            truth = {"fault": kind, "sensor": None, "value": faulty[i]}
-        else:
-            j = SENSOR_INDEX[fault["sensor"]]
-            mask[j] = True
-            if fault["parameter"] == "gain":
-                gains[j] = value
-            else:
-                biases[j] = value
-            truth = {"fault": kind, "sensor": fault["sensor"], "parameter": fault["parameter"], "value": value}
-        truth["onset_s"] = fault["onset_s"]
-    noise = np.array([0.0, 5e-3, 2e4, 2e4, 2e4])
+    faults = [] if not fault else [fault] if isinstance(fault, dict) else list(fault)
+    active = np.zeros(n, np.bool_)
+    truths = [_apply(f, healthy, faulty, mask, gains, biases) for f in faults]
+    for f in faults[:1]:  # every fault of a list acts where the first does
+        active = _active(n, rate, f)
+    truth = {**truths[0], "others": truths[1:]} if truths else {"fault": None}
+    noise = np.array([0.0, 5e-3, 2e4, 2e4, 2e4]) * noise_factor
     encoder = 0.066e-3
     x0 = float(ref[0])
     p_mid = 0.5 * p.supply_pressure_pa
-    kp = 4.0 if preset_name == "thesis-sim" else 3.0
-    out = _simulate(n, 1.0 / rate, x0, p_mid, p_mid * p.area_a_m2 / p.area_b_m2 * 0.9, ref, kp,
-                    healthy, faulty, onset, mask, gains, biases, noise, encoder, ripple, ripple_hz,
-                    sway_n, sway_hz, seed)
+    control = np.array(CONTROLLERS[controller][preset_name])
+    out = _simulate(n, 1.0 / rate, x0, p_mid, p_mid * p.area_a_m2 / p.area_b_m2 * 0.9, ref, control,
+                    healthy, faulty, active, mask, gains, biases, noise, encoder, ripple, ripple_hz,
+                    sway_n, sway_hz, _load_profile(n, rate, load_steps), dead_band_v, seed)
     columns = {"t": 0, "u": 1, "x": 2, "v": 3, "p_a": 4, "p_b": 5, "p_s": 6}
     samples = {k: out[:, columns[k]].copy() for k in ("t", *channels)}
     truth["healthy"] = {"friction": healthy[2], "bulk-modulus": healthy[5], "supply-pressure": healthy[0]}
+    truth["sensed"] = {"t": out[:, 0].copy(), "u": out[:, 1].copy(),
+                       **{k: out[:, 7 + j].copy() for k, j in SENSOR_INDEX.items() if k in channels}}
     return samples, truth
