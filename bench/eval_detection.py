@@ -64,6 +64,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from eval_variants import CONDITIONS, VARIANTS, covered, feed, new_monitor, onset_of, recording, run_condition  # noqa: E402
 from plant_twin import run_twin  # noqa: E402
 
 from hydrofdi.model.params import preset  # noqa: E402
@@ -97,8 +98,13 @@ def label(fault, sensor, parameter) -> str:
     return fault if sensor is None else f"{fault} {sensor} {parameter}"
 
 
-def cases(seeds=SEEDS) -> list[dict]:
-    """Every (preset, class, size, seed) of the study (module docstring)."""
+def cases(seeds=SEEDS, variants=("twin",)) -> list[dict]:
+    """Every (variant, preset, class, size, seed) of the study (module docstring)."""
+    return [{**c, "variant": v, "spec": {**c["spec"], "onset_s": onset_of(v, ONSET_S)}}
+            for v in variants for c in _cases(seeds)]
+
+
+def _cases(seeds) -> list[dict]:
     out = []
     for name, channels in PRESETS.items():
         for (fault, sensor, parameter), sizes in SIZES.items():
@@ -128,34 +134,27 @@ def within_tolerance(fault: str, parameter: str, estimate: float, truth: float) 
     return 1 / 1.5 <= estimate / truth <= 1.5
 
 
-def monitor_run(name: str, samples: dict[str, np.ndarray]) -> tuple[Monitor, list[dict]]:
-    """Feed ``samples`` to a fresh monitor in batches; the monitor and its events."""
-    monitor = Monitor(preset(name).replace(channels=PRESETS[name]))
-    events = []
-    for lo in range(0, len(samples["t"]), BATCH):
-        events += monitor.process({k: v[lo:lo + BATCH] for k, v in samples.items()}).events
-    return monitor, events
-
-
 def run_case(case: dict) -> dict:
     """One faulty run: detection, delay, early alarms and the first episode's diagnosis."""
-    name = case["preset"]
-    samples, truth = run_twin(name, ONSET_S + AFTER_S, seed=case["seed"], fault=case["spec"])
-    monitor, events = monitor_run(name, samples)
+    name, variant, onset = case["preset"], case.get("variant", "twin"), case["spec"]["onset_s"]
+    samples, truth, rate = recording(variant, name, onset + AFTER_S, case["seed"], case["spec"])
+    monitor = new_monitor(variant, name, rate, case["seed"])
+    events = feed(monitor, samples)
     detected = [e for e in events if e["type"] == "fault-detected"]
-    early = [e for e in detected if e["t_s"] < ONSET_S]
-    after = [e for e in detected if e["t_s"] >= ONSET_S]
+    early = [e for e in detected if e["t_s"] < onset]
+    after = [e for e in detected if e["t_s"] >= onset]
     row = {k: case[k] for k in ("preset", "label", "rank", "size", "seed", "spec")}
+    row["variant"] = variant
     row.update(truth=float(truth["value"]), healthy={k: float(v) for k, v in truth["healthy"].items()},
                early_alarms=len(early), detected=bool(after), delay_s=None, diagnosis=None)
     if not after:
-        cleared = [e["t_s"] for e in events if e["type"] == "fault-cleared" and e["t_s"] < ONSET_S]
+        cleared = [e["t_s"] for e in events if e["type"] == "fault-cleared" and e["t_s"] < onset]
         row["in_fault_at_onset"] = bool(early) and (not cleared or cleared[-1] < early[-1]["t_s"])
         return judge(row)
     first = after[0]
     monitor.diagnosis()  # refresh the episode under way, if it still is
     d = monitor.diagnoses.get(first["sample"]) or first.get("diagnosis")
-    row.update(delay_s=float(first["t_s"] - ONSET_S), channel=first.get("channel"),
+    row.update(delay_s=float(first["t_s"] - onset), channel=first.get("channel"),
                diagnosis={k: d.get(k) for k in ("fault", "sensor", "parameter", "estimate", "interval",
                                                 "summary", "evidence", "window_s", "candidates")})
     return judge(row)
@@ -166,7 +165,8 @@ def judge(row: dict) -> dict:
     tolerance. On p_s, whose reading hardly varies, a gain and a bias are one fault: the other
     parameter counts when the summary names it, its size converted with the healthy supply level."""
     spec, d = row["spec"], row["diagnosis"]
-    row.update(diagnosed="missed", ratio=None, change_ratio=None, class_ok=False, size_ok=False, converted=False)
+    row.update(diagnosed="missed", ratio=None, change_ratio=None, class_ok=False, size_ok=False, converted=False,
+               covered=None)
     if d is None:
         return row
     fault, sensor, parameter = spec["fault"], spec.get("sensor"), spec.get("parameter")
@@ -187,6 +187,7 @@ def judge(row: dict) -> dict:
     base = 1.0 if parameter == "gain" else healthy.get(HEALTHY_KEY.get(fault, ""), 0.0)
     row["change_ratio"] = (est - base) / (t - base)
     row["size_ok"] = within_tolerance(fault, parameter or "", est, t)
+    row["covered"] = None if row["converted"] else covered(d, t)
     return row
 
 
@@ -207,14 +208,15 @@ def _healthy_of(name: str) -> dict:
             "bulk-modulus": p.bulk_modulus_pa * MISMATCH["bulk_modulus"], "supply-pressure": p.supply_pressure_pa}
 
 
-def run_healthy(job: tuple[str, int, float]) -> dict:
-    """A fault-free run of ``minutes``: its false alarms."""
-    name, seed, minutes = job
-    samples, _ = run_twin(name, 60 * minutes, seed=seed)
-    monitor, events = monitor_run(name, samples)
+def run_healthy(job: tuple) -> dict:
+    """A fault-free run of ``minutes`` of a variant: its false alarms."""
+    name, seed, minutes, variant = (*job, "twin")[:4]
+    samples, _, rate = recording(variant, name, 60 * minutes, seed)
+    monitor = new_monitor(variant, name, rate, seed)
+    events = feed(monitor, samples)
     alarms = [e for e in events if e["type"] == "fault-detected"]
     d = [monitor.diagnoses.get(e["sample"], {}) for e in alarms]
-    return {"preset": name, "seed": seed, "minutes": minutes, "alarms": len(alarms),
+    return {"variant": variant, "preset": name, "seed": seed, "minutes": minutes, "alarms": len(alarms),
             "at_s": [round(e["t_s"], 2) for e in alarms], "channels": [e.get("channel") for e in alarms],
             "diagnosed": [label(x.get("fault"), x.get("sensor"), x.get("parameter")) for x in d],
             "budget_per_h": monitor.options.get("false_alarms_per_hour")}
@@ -222,7 +224,8 @@ def run_healthy(job: tuple[str, int, float]) -> dict:
 
 def _task(job):
     kind, payload = job
-    return kind, (run_case(payload) if kind == "case" else run_healthy(payload))
+    run = {"case": run_case, "healthy": run_healthy, "condition": run_condition}[kind]
+    return kind, run(payload)
 
 
 def run_all(jobs: list, processes: int):
@@ -230,9 +233,11 @@ def run_all(jobs: list, processes: int):
     started = time.perf_counter()
     with Pool(processes) as pool:
         for i, (kind, result) in enumerate(pool.imap_unordered(_task, jobs), 1):
-            what = (f"{result['preset']} {result['label']} #{result['rank']} seed {result['seed']}: "
-                    f"{result['diagnosed']}" if kind == "case" else
-                    f"{result['preset']} healthy seed {result['seed']}: {result['alarms']} alarm(s)")
+            what = (f"{result['variant']} {result['preset']} {result['label']} #{result['rank']} seed "
+                    f"{result['seed']}: {result['diagnosed']}" if kind == "case" else
+                    f"{result['preset']} {result['condition']} seed {result['seed']}: {result['alarms']}"
+                    if kind == "condition" else
+                    f"{result['variant']} {result['preset']} healthy seed {result['seed']}: {result['alarms']} alarm(s)")
             print(f"[{i}/{len(jobs)} {time.perf_counter() - started:5.0f} s] {what}", file=sys.stderr, flush=True)
             yield kind, result
 
@@ -376,22 +381,104 @@ def failure_line(r: dict) -> str:
             f"delay {r['delay_s']:.2f} s; top candidates: {cands}; summary: {d['summary']}")
 
 
-def report(rows: list[dict], healthy: list[dict]) -> None:
-    """Print every table of the study."""
+def variant_report(rows: list[dict], healthy: list[dict]) -> list[str]:
+    """The tables of one variant, as printed text."""
+    out = []
     for name in PRESETS:
-        print(f"\n## {name}: confusion matrix (rows true, columns diagnosed; p_a:g = p_a gain, :b = bias)\n")
-        print("\n".join(confusion(rows, name)))
-        print(f"\n## {name}: per class and size (seeds {', '.join(map(str, sorted({r['seed'] for r in rows})))})\n")
-        print("\n".join(per_class(rows, name)))
-    print("\n## Time goals: the smallest sizes within their time (and no early alarm)\n")
-    print("\n".join(goals(rows)))
-    print("\n## Overall\n")
-    print("\n".join(overall(rows)))
-    print("\n## Healthy runs\n")
-    print("\n".join(healthy_table(healthy)))
+        if not any(r["preset"] == name for r in rows):
+            continue
+        out += [f"## {name}: confusion matrix (rows true, columns diagnosed; p_a:g = p_a gain, :b = bias)", ""]
+        out += confusion(rows, name)
+        out += ["", f"## {name}: per class and size (seeds {', '.join(map(str, sorted({r['seed'] for r in rows})))})", ""]
+        out += per_class(rows, name) + [""]
+    out += ["## Time goals: the smallest sizes within their time (and no early alarm)", "", *goals(rows), ""]
+    out += ["## Overall", "", *overall(rows), "", "## Healthy runs", "", *healthy_table(healthy), ""]
     bad = [r for r in rows if not (r["detected"] and r["class_ok"] and r["size_ok"])]
-    print(f"\n## Runs missed, misdiagnosed or out of tolerance ({len(bad)} of {len(rows)})\n")
-    print("\n".join(failure_line(r) for r in bad) or "none")
+    out += [f"## Runs missed, misdiagnosed or out of tolerance ({len(bad)} of {len(rows)})", ""]
+    return out + ([failure_line(r) for r in bad] or ["none"])
+
+
+def _share(k: int, n: int) -> str:
+    return f"{k}/{n} ({k / n:.0%})" if n else "-"
+
+
+def headline(rows: list[dict], healthy: list[dict]) -> list[str]:
+    """Per variant and preset: class right, size right, size error, interval coverage, delay,
+    false alarms per hour (a Markdown table)."""
+    out = ["| variant | preset | faults | detected | class right | size within tolerance | "
+           "size error median | 95 % interval holds truth | delay median / max s | false alarms per hour |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for variant in dict.fromkeys(r.get("variant", "twin") for r in rows):
+        for name in PRESETS:
+            group = [r for r in rows if r.get("variant", "twin") == variant and r["preset"] == name]
+            if not group:
+                continue
+            n = len(group)
+            errors = [abs(r["ratio"] - 1) for r in group if r["ratio"] is not None]
+            cover = [r["covered"] for r in group if r.get("covered") is not None]
+            delays = [r["delay_s"] for r in group if r["detected"]]
+            quiet = [h for h in healthy if h.get("variant", "twin") == variant and h["preset"] == name]
+            minutes = sum(h["minutes"] for h in quiet)
+            alarms = sum(h["alarms"] for h in quiet)
+            rate = f"{alarms / minutes * 60:.2g} ({alarms} in {minutes:g} min)" if minutes else "-"
+            out.append(f"| {variant} | {name} | {n} | {_share(sum(r['detected'] for r in group), n)} | "
+                       f"{_share(sum(r['class_ok'] for r in group), n)} | "
+                       f"{_share(sum(r['size_ok'] for r in group), n)} | "
+                       f"{(f'{np.median(errors):.1%}' if errors else '-')} | {_share(sum(cover), len(cover))} | "
+                       f"{(f'{np.median(delays):.2f} / {max(delays):.2f}' if delays else '-')} | {rate} |")
+    return out
+
+
+def coverage_by_class(rows: list[dict]) -> list[str]:
+    """Per variant and class: how often the 95 % interval holds the truth (Markdown)."""
+    variants = list(dict.fromkeys(r.get("variant", "twin") for r in rows))
+    classes = list(dict.fromkeys(r["label"] for r in rows))
+    out = ["| class | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
+    for lab in classes:
+        cells = []
+        for v in variants:
+            cover = [r["covered"] for r in rows if r["label"] == lab and r.get("variant", "twin") == v
+                     and r.get("covered") is not None]
+            cells.append(f"{sum(cover)}/{len(cover)}" if cover else "-")
+        out.append(f"| {lab} | " + " | ".join(cells) + " |")
+    return out
+
+
+def conditions_table(conditions: list[dict]) -> list[str]:
+    """The runs beside the size table: load steps, duty change, two faults, intermittent."""
+    out = ["| condition | preset | seed | fault-detected at s | operating-change events | delay s | "
+           "faults named | summary |", "|---|---|---|---|---|---|---|---|"]
+    for c in conditions:
+        names = ", ".join(f"{f}: {'yes' if ok else 'NO'}" for f, ok in zip(c.get("faults", []), c.get("named", [])))
+        out.append(f"| {c['condition']} ({c['text']}) | {c['preset']} | {c['seed']} | "
+                   f"{', '.join(map(str, c['alarms'])) or 'none'} | {c['operating_changes']} | "
+                   f"{c.get('delay_s', '-') if c.get('delay_s') is not None else '-'} | {names or '-'} | "
+                   f"{c.get('summary') or '-'} |")
+    return out
+
+
+def report(rows: list[dict], healthy: list[dict], conditions: list[dict] | None = None,
+           command: str = "", markdown: str | None = None) -> None:
+    """Print every table of the study; with ``markdown``, write them there too."""
+    lines = [f"# The diagnosis study: {time.strftime('%Y-%m-%d', time.gmtime())}", "",
+             "Made by `bench/eval_detection.py` (its docstring and `bench/eval_variants.py` give the sizes, "
+             "the variants and the rules) with:", "", f"    {command}", "",
+             "## Per variant", "", *headline(rows, healthy), "",
+             "Size error: |estimate / truth − 1| where class and parameter are right. The interval column "
+             "counts the runs whose diagnosis gave a 95 % interval in the true parameter's terms.", "",
+             "## 95 % interval coverage per class", "", *coverage_by_class(rows), ""]
+    if conditions:
+        lines += ["## Load steps, duty change, two faults, an intermittent fault (twin)", "",
+                  *conditions_table(conditions), ""]
+    for variant in dict.fromkeys(r.get("variant", "twin") for r in rows):
+        lines += [f"## Variant `{variant}`", "", "```text",
+                  *variant_report([r for r in rows if r.get("variant", "twin") == variant],
+                                  [h for h in healthy if h.get("variant", "twin") == variant]), "```", ""]
+    text = "\n".join(lines)
+    print(text)
+    if markdown:
+        with open(markdown, "w") as f:
+            f.write(text)
 
 
 def main() -> None:
@@ -399,6 +486,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="seed 1 only, 2-minute healthy runs")
     parser.add_argument("--healthy-min", type=float, default=10.0)
     parser.add_argument("--processes", type=int, default=2)
+    parser.add_argument("--variants", default="all",
+                        help=f"comma-separated, of {', '.join(VARIANTS)} (default all)")
+    parser.add_argument("--markdown", help="write the tables to this Markdown file (docs/evaluation.md)")
     parser.add_argument("--json", help="write every run's row here")
     parser.add_argument("--findings", help="append each failing run's line to this file as it comes")
     parser.add_argument("--only", help="run only the classes whose label contains this")
@@ -408,32 +498,44 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=5.0, help="--delays: fault-free minutes")
     parser.add_argument("--seed", type=int, default=1, help="--delays: seed")
     args = parser.parse_args()
+    command = "python bench/eval_detection.py " + " ".join(sys.argv[1:])
     if args.delays:
         delays_study(args.minutes, args.seed)
         return
     if args.report:
         with open(args.report) as f:
             saved = json.load(f)
-        report([judge({**r, "spec": r.get("spec") or _spec_of(r)}) for r in saved["rows"]], saved["healthy"])
+        report([judge({**r, "spec": r.get("spec") or _spec_of(r)}) for r in saved["rows"]], saved["healthy"],
+               saved.get("conditions"), saved.get("command", command), args.markdown)
         return
+    variants = tuple(VARIANTS) if args.variants == "all" else tuple(args.variants.split(","))
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        parser.error(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
     seeds = (1,) if args.quick else SEEDS
     minutes = 2.0 if args.quick else args.healthy_min
-    jobs = [("case", c) for c in cases(seeds) if not args.only or args.only in c["label"]]
-    jobs = [("healthy", (name, s, minutes)) for name in PRESETS for s in seeds if not args.only] + jobs
+    jobs = [("case", c) for c in cases(seeds, variants) if not args.only or args.only in c["label"]]
+    if not args.only:
+        jobs = ([("healthy", (name, s, minutes, v)) for v in variants for name in PRESETS for s in seeds]
+                + [("condition", (k, name, s)) for k in CONDITIONS for name in PRESETS for s in seeds] + jobs)
     started = time.perf_counter()
-    rows, healthy = [], []
+    rows, healthy, conditions = [], [], []
     for kind, result in run_all(jobs, args.processes):
-        (rows if kind == "case" else healthy).append(result)
+        {"case": rows, "healthy": healthy, "condition": conditions}[kind].append(result)
         if args.findings and kind == "case" and not (result["detected"] and result["class_ok"] and result["size_ok"]):
             with open(args.findings, "a") as f:
                 f.write(f"- {failure_line(result)}\n")
-    index = {(c["preset"], c["label"], c["rank"], c["seed"]): i for i, c in enumerate(cases(seeds))}
-    rows.sort(key=lambda r: index[(r["preset"], r["label"], r["rank"], r["seed"])])
-    report(rows, healthy)
-    print(f"\n({len(jobs)} runs in {time.perf_counter() - started:.0f} s on {args.processes} processes)")
+    index = {(c["variant"], c["preset"], c["label"], c["rank"], c["seed"]): i
+             for i, c in enumerate(cases(seeds, variants))}
+    rows.sort(key=lambda r: index[(r["variant"], r["preset"], r["label"], r["rank"], r["seed"])])
+    conditions.sort(key=lambda c: (list(CONDITIONS).index(c["condition"]), c["preset"], c["seed"]))
+    elapsed = time.perf_counter() - started
+    report(rows, healthy, conditions, f"{command}   # {len(jobs)} runs in {elapsed:.0f} s on "
+           f"{args.processes} processes", args.markdown)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"rows": rows, "healthy": healthy}, f, indent=1, default=float)
+            json.dump({"rows": rows, "healthy": healthy, "conditions": conditions, "command": command}, f,
+                      indent=1, default=float)
 
 
 # --- the detection-delay study of the default monitor (--delays) ------------------------

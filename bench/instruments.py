@@ -10,8 +10,9 @@ a recording as a rig's transducers and data logger would make it:
 2. **Mains interference**: 50 Hz with its 3rd and 5th harmonics (amplitudes
    1, 1/3, 1/5 of ``mains``) on every analogue channel, picked up on the cable.
 3. **Noise**: white (``white``) plus coloured noise (``coloured``): an AR(1)
-   at the logger rate with pole ``coloured_pole`` (a drift-like, 1/f-ish
-   spectrum below a few Hz), each with its stated standard deviation.
+   at the logger rate whose corner is ``coloured_corner_hz`` (1 Hz: flat
+   below, falling as 1/f² above, a drift-like spectrum), each with its
+   stated standard deviation.
 4. **Sampling**: a logger at ``logger_hz`` whose instants jitter by a
    Gaussian ``jitter_s`` (the time stamps it reports are the instants it
    actually sampled, so they are irregular); no anti-alias filter, so mains
@@ -82,7 +83,7 @@ class Instruments:
                                                              "p_b": 2e4, "p_s": 2e4})
     coloured: dict[str, float] = field(default_factory=lambda: {"x": 10e-6, "v": 2e-3, "p_a": 1e4,
                                                                 "p_b": 1e4, "p_s": 1e4})
-    coloured_pole: float = 0.98
+    coloured_corner_hz: float = 1.0
 
 
 RIG = Instruments()
@@ -154,6 +155,7 @@ def record(sensed: dict[str, np.ndarray], instruments: Instruments = RIG, seed: 
             phase = rng.uniform(0, 2 * np.pi)
             value += amplitude / harmonic * np.sin(2 * np.pi * MAINS_HZ * harmonic * at + phase)
         value += rng.normal(0.0, instruments.white.get(name, 0.0), len(at))
-        value += ar1(len(at), instruments.coloured.get(name, 0.0), instruments.coloured_pole, rng)
+        pole = float(np.exp(-2 * np.pi * instruments.coloured_corner_hz * np.median(np.diff(at))))
+        value += ar1(len(at), instruments.coloured.get(name, 0.0), pole, rng)
         out[name] = quantise(value, instruments.ranges[name], instruments.bits[name])
     return out
