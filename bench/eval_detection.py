@@ -40,11 +40,26 @@ value, but its change ratio is 0).
 Healthy runs: ``--healthy-min`` (10) minutes per preset and seed, every
 ``fault-detected`` a false alarm. Runs go to a pool of ``--processes`` (2).
 
-    python bench/eval_detection.py [--quick] [--json rows.json] [--findings notes.md]
+Variants (``--variants``, default all; ``bench/eval_variants.py``): the
+twin as above, the harder plant, a real rig's instruments (``bench/instruments.py``)
+with PI + feed-forward control and a valve dead band, a 100 Hz logger, noise
+×2, and faults present from the first sample with the monitor calibrated on a
+healthy run of its own. Beside the size table: healthy runs with load steps,
+a spring and a swaying force, a duty change; two faults at once; an
+intermittent sensor fault; and one condition at a time on thesis-sim
+(which part hides which fault). Per variant the tables give the confusion
+matrix, the size error, the 95 % interval coverage (does the diagnosis's
+interval hold the true value), the delay and the false alarms per hour.
+
+    python bench/eval_detection.py [--quick] [--variants twin,harder] [--json rows.json]
+                                   [--markdown docs/evaluation.md] [--findings notes.md]
     python bench/eval_detection.py --report rows.json   # the tables again, no new runs
     python bench/eval_detection.py --delays [--minutes 5] [--seed 1]
 
-``--quick`` runs seed 1 and 2-minute healthy runs only. ``--delays`` runs the
+``--quick`` runs seed 1 and 2-minute healthy runs only (all variants: about
+5 min on 2 cores; run it with ``nice``); ``--markdown`` writes the tables, the
+command and the date to a Markdown file (``docs/evaluation.md`` is made so).
+``--delays`` runs the
 detection-delay study behind the default monitor instead (the monitor's own
 simulator with perturbed parameters, thesis-sized faults; :func:`delays_study`;
 ``docs/decisions/004-default-monitor-block-cusum.md``). Dated output of the
@@ -64,8 +79,19 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from eval_variants import CONDITIONS, VARIANTS, covered, feed, new_monitor, onset_of, recording, run_condition  # noqa: E402
-from plant_twin import run_twin  # noqa: E402
+from eval_variants import (  # noqa: E402
+    ABLATION,
+    ABLATION_FAULTS,
+    CONDITIONS,
+    VARIANTS,
+    covered,
+    feed,
+    new_monitor,
+    onset_of,
+    recording,
+    run_ablation,
+    run_condition,
+)
 
 from hydrofdi.model.params import preset  # noqa: E402
 from hydrofdi.monitor.monitor import Monitor  # noqa: E402
@@ -224,7 +250,7 @@ def run_healthy(job: tuple) -> dict:
 
 def _task(job):
     kind, payload = job
-    run = {"case": run_case, "healthy": run_healthy, "condition": run_condition}[kind]
+    run = {"case": run_case, "healthy": run_healthy, "condition": run_condition, "ablation": run_ablation}[kind]
     return kind, run(payload)
 
 
@@ -236,8 +262,10 @@ def run_all(jobs: list, processes: int):
             what = (f"{result['variant']} {result['preset']} {result['label']} #{result['rank']} seed "
                     f"{result['seed']}: {result['diagnosed']}" if kind == "case" else
                     f"{result['preset']} {result['condition']} seed {result['seed']}: {result['alarms']}"
-                    if kind == "condition" else
-                    f"{result['variant']} {result['preset']} healthy seed {result['seed']}: {result['alarms']} alarm(s)")
+                    if kind == "condition" else f"{result['preset']} ablation {result['ablation']}"
+                    if kind == "ablation" else
+                    f"{result['variant']} {result['preset']} healthy seed {result['seed']}: "
+                    f"{result['alarms']} alarm(s)")
             print(f"[{i}/{len(jobs)} {time.perf_counter() - started:5.0f} s] {what}", file=sys.stderr, flush=True)
             yield kind, result
 
@@ -389,7 +417,8 @@ def variant_report(rows: list[dict], healthy: list[dict]) -> list[str]:
             continue
         out += [f"## {name}: confusion matrix (rows true, columns diagnosed; p_a:g = p_a gain, :b = bias)", ""]
         out += confusion(rows, name)
-        out += ["", f"## {name}: per class and size (seeds {', '.join(map(str, sorted({r['seed'] for r in rows})))})", ""]
+        seeds = ", ".join(map(str, sorted({r["seed"] for r in rows})))
+        out += ["", f"## {name}: per class and size (seeds {seeds})", ""]
         out += per_class(rows, name) + [""]
     out += ["## Time goals: the smallest sizes within their time (and no early alarm)", "", *goals(rows), ""]
     out += ["## Overall", "", *overall(rows), "", "## Healthy runs", "", *healthy_table(healthy), ""]
@@ -457,8 +486,26 @@ def conditions_table(conditions: list[dict]) -> list[str]:
     return out
 
 
+def ablation_table(ablations: list[dict]) -> list[str]:
+    """One condition at a time (thesis-sim): each fault's delay (class right or not), healthy
+    alarms, and what calibration learned (Markdown)."""
+    out = ["| condition | " + " | ".join(f"{f}: delay s" for f in ABLATION_FAULTS) + " | healthy minute: alarms "
+           "| κ | chamber-A balance misfit, m³/s | v block allowance, m/s |",
+           "|---|" + "---|" * (len(ABLATION_FAULTS) + 4)]
+    for a in sorted(ablations, key=lambda a: list(ABLATION).index(a["ablation"])):
+        cells = []
+        for f in ABLATION_FAULTS:
+            r = a["faults"][f]
+            cells.append("missed" if r["delay_s"] is None else
+                         f"{r['delay_s']:.2f}" + ("" if r["right"] else " (wrong class)"))
+        fmt = lambda v, spec: "-" if v is None else format(v, spec)  # noqa: E731
+        out.append(f"| {a['ablation']} | " + " | ".join(cells) + f" | {a['alarms']} | {fmt(a['kappa'], '.3g')} | "
+                   f"{fmt(a['misfit_a'], '.3g')} | {fmt(a['v_allowance'], '.3g')} |")
+    return out
+
+
 def report(rows: list[dict], healthy: list[dict], conditions: list[dict] | None = None,
-           command: str = "", markdown: str | None = None) -> None:
+           command: str = "", markdown: str | None = None, ablations: list[dict] | None = None) -> None:
     """Print every table of the study; with ``markdown``, write them there too."""
     lines = [f"# The diagnosis study: {time.strftime('%Y-%m-%d', time.gmtime())}", "",
              "Made by `bench/eval_detection.py` (its docstring and `bench/eval_variants.py` give the sizes, "
@@ -470,6 +517,11 @@ def report(rows: list[dict], healthy: list[dict], conditions: list[dict] | None 
     if conditions:
         lines += ["## Load steps, duty change, two faults, an intermittent fault (twin)", "",
                   *conditions_table(conditions), ""]
+    if ablations:
+        lines += ["## One condition at a time (thesis-sim, seed 1, the monitor calibrating on the run's start)", "",
+                  *ablation_table(ablations), "",
+                  "The misfit is the healthy calibration's spread of the chamber-A continuity per 0.1 s window "
+                  "(the diagnosis's Σ); κ its long-run variance factor (clipped at 19).", ""]
     for variant in dict.fromkeys(r.get("variant", "twin") for r in rows):
         lines += [f"## Variant `{variant}`", "", "```text",
                   *variant_report([r for r in rows if r.get("variant", "twin") == variant],
@@ -506,7 +558,7 @@ def main() -> None:
         with open(args.report) as f:
             saved = json.load(f)
         report([judge({**r, "spec": r.get("spec") or _spec_of(r)}) for r in saved["rows"]], saved["healthy"],
-               saved.get("conditions"), saved.get("command", command), args.markdown)
+               saved.get("conditions"), saved.get("command", command), args.markdown, saved.get("ablations"))
         return
     variants = tuple(VARIANTS) if args.variants == "all" else tuple(args.variants.split(","))
     unknown = [v for v in variants if v not in VARIANTS]
@@ -517,11 +569,12 @@ def main() -> None:
     jobs = [("case", c) for c in cases(seeds, variants) if not args.only or args.only in c["label"]]
     if not args.only:
         jobs = ([("healthy", (name, s, minutes, v)) for v in variants for name in PRESETS for s in seeds]
-                + [("condition", (k, name, s)) for k in CONDITIONS for name in PRESETS for s in seeds] + jobs)
+                + [("condition", (k, name, s)) for k in CONDITIONS for name in PRESETS for s in seeds]
+                + [("ablation", (k, "thesis-sim", 1)) for k in ABLATION] + jobs)
     started = time.perf_counter()
-    rows, healthy, conditions = [], [], []
+    rows, healthy, conditions, ablations = [], [], [], []
     for kind, result in run_all(jobs, args.processes):
-        {"case": rows, "healthy": healthy, "condition": conditions}[kind].append(result)
+        {"case": rows, "healthy": healthy, "condition": conditions, "ablation": ablations}[kind].append(result)
         if args.findings and kind == "case" and not (result["detected"] and result["class_ok"] and result["size_ok"]):
             with open(args.findings, "a") as f:
                 f.write(f"- {failure_line(result)}\n")
@@ -531,10 +584,11 @@ def main() -> None:
     conditions.sort(key=lambda c: (list(CONDITIONS).index(c["condition"]), c["preset"], c["seed"]))
     elapsed = time.perf_counter() - started
     report(rows, healthy, conditions, f"{command}   # {len(jobs)} runs in {elapsed:.0f} s on "
-           f"{args.processes} processes", args.markdown)
+           f"{args.processes} processes", args.markdown, ablations)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"rows": rows, "healthy": healthy, "conditions": conditions, "command": command}, f,
+            json.dump({"rows": rows, "healthy": healthy, "conditions": conditions, "ablations": ablations,
+                       "command": command}, f,
                       indent=1, default=float)
 
 

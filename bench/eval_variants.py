@@ -65,6 +65,7 @@ VARIANTS: dict[str, Variant] = {
 
 # name: (description, run_twin options, fault spec or list of them or None, seconds)
 CONDITIONS: dict[str, tuple[str, dict, object, float]] = {
+    "load-step-800": ("healthy; an extra 800 N on the rod from 90 s", {"load_steps": ((90.0, 800.0),)}, None, 120.0),
     "load-steps": ("healthy; load +400 N at 30 s, −800 N at 60 s, +400 N at 90 s",
                    {"load_steps": ((30.0, 400.0), (60.0, -800.0), (90.0, 400.0))}, None, 120.0),
     "spring-and-force": ("healthy; a 1000 N/m spring and a 300 N force swaying at 0.02 Hz",
@@ -163,3 +164,75 @@ def run_condition(job: tuple[str, str, int]) -> dict:
                faults=[t["fault"] + (f" {t['sensor']} {t['parameter']}" if t.get("sensor") else "")
                        for t in truths])
     return row
+
+
+# --- one condition at a time: which part of the harder plant or the instruments hides what ----
+QUIET = Instruments(logger_hz=None, jitter_s=0.0, lag_s={}, bits={k: 53 for k in RIG.bits}, mains={},
+                    white=dict(RIG.white), coloured={})
+# name: (run_twin options, instruments or None[, the monitor's spool time constant factor]);
+# QUIET is the twin's white noise, nothing else. The rows with the factor show what learning
+# the spool's time constant in calibration would give.
+ABLATION: dict[str, tuple] = {
+    "twin": ({}, None),
+    "Coulomb friction ×5": ({"coulomb_n": 150.0}, None),
+    "spring + swaying force": ({"spring_n_m": 1000.0, "sway_n": 300.0, "sway_hz": 0.02}, None),
+    "spool ×1.5 slower": ({"spool_factor": 1.5}, None),
+    "spool ×1.5 slower, monitor's τ ×1.5": ({"spool_factor": 1.5}, None, 1.5),
+    "valve asymmetry 10 %": ({"asymmetry": 0.1}, None),
+    "dead volumes ×1.5": ({"dead_volume_factor": 1.5}, None),
+    "pump ripple 2 % at 4 Hz": ({"ripple": 0.02, "ripple_hz": 4.0}, None),
+    "PI + feed-forward": ({"controller": "pi-ff"}, None),
+    "valve dead band 0.2 V": ({"dead_band_v": 0.2}, None),
+    "white noise only (instruments)": ({}, QUIET),
+    "transducer lag": ({}, replace(QUIET, lag_s=RIG.lag_s)),
+    "quantisation": ({}, replace(QUIET, bits=RIG.bits)),
+    "mains 50 Hz + harmonics": ({}, replace(QUIET, mains=RIG.mains)),
+    "coloured noise": ({}, replace(QUIET, coloured=RIG.coloured)),
+    "sampling jitter 0.3 ms": ({}, replace(QUIET, jitter_s=RIG.jitter_s)),
+    "harder plant (all of its conditions)": (HARDER, None),
+    "harder plant, monitor's τ ×1.5": (HARDER, None, 1.5),
+    "instruments variant (all of the above)": (INSTRUMENTED, replace(RIG, logger_hz=None)),
+}
+ABLATION_FAULTS = {
+    "leak 0.15 L/min": {"fault": "cross-port-leak", "value": 0.15 * LPM, "onset_s": 15.0},
+    "friction ×1.5": {"fault": "friction", "value": 1.5, "onset_s": 15.0},
+    "p_a bias 0.1 MPa": {"fault": "pressure-sensor", "sensor": "p_a", "parameter": "bias", "value": 1e5,
+                         "onset_s": 15.0},
+    "x bias 2 mm": {"fault": "position-sensor", "sensor": "x", "parameter": "bias", "value": 2e-3,
+                    "onset_s": 15.0},
+}
+
+
+def _spread(whitening: np.ndarray, k: int) -> float:
+    """Standard deviation of balance ``k`` from the whitening L⁻¹ (Σ = LLᵀ)."""
+    low = np.linalg.inv(whitening)
+    return float(np.sqrt((low @ low.T)[k, k]))
+
+
+def run_ablation(job: tuple[str, str, int]) -> dict:
+    """thesis-sim with one condition: each fault's delay and class, a healthy minute's alarms,
+    and what calibration learned (the chamber-A balance's misfit, κ, the v block allowance)."""
+    key, name, seed = job
+    plant, instruments, spool = (*ABLATION[key], 1.0)[:3]
+    out: dict = {"ablation": key, "preset": name, "seed": seed, "faults": {}}
+    for label, fault in [("healthy", None), *ABLATION_FAULTS.items()]:
+        samples, truth = run_twin(name, 60.0 if fault is None else 30.0, seed=seed, fault=fault, **plant)
+        if instruments is not None:
+            samples = {k: x for k, x in record(truth["sensed"], instruments, seed).items() if k in samples}
+        params = preset(name)
+        params = params.replace(channels=PRESETS[name], spool_time_constant_s=params.spool_time_constant_s * spool)
+        monitor = Monitor(params)
+        events = [e for e in feed(monitor, samples) if e["type"] == "fault-detected"]
+        if fault is None:
+            healthy = monitor.diagnoser.healthy if monitor.diagnoser is not None else None
+            blocks = monitor.calibration_summary()["channels"].get("v", {}).get("blocks") or {}
+            out.update(alarms=len(events), kappa=healthy.kappa if healthy else None,
+                       misfit_a=_spread(healthy.whitening, 1) if healthy else None,
+                       v_allowance=blocks.get("mean_allowance"))
+            continue
+        after = [e for e in events if e["t_s"] >= fault["onset_s"]]
+        monitor.diagnosis()
+        d = (monitor.diagnoses.get(after[0]["sample"]) or after[0].get("diagnosis")) if after else None
+        out["faults"][label] = {"delay_s": after[0]["t_s"] - fault["onset_s"] if after else None,
+                                "right": named(d, truth), "early": len(events) - len(after)}
+    return out

@@ -14,9 +14,10 @@ a recording as a rig's transducers and data logger would make it:
    below, falling as 1/f² above, a drift-like spectrum), each with its
    stated standard deviation.
 4. **Sampling**: a logger at ``logger_hz`` whose instants jitter by a
-   Gaussian ``jitter_s`` (the time stamps it reports are the instants it
-   actually sampled, so they are irregular); no anti-alias filter, so mains
-   folds into the band as real loggers without one fold it.
+   Gaussian ``jitter_s``, truncated at ±0.45 of a period so that its time
+   stamps still increase (they are the instants it actually sampled, so they
+   are irregular); no anti-alias filter, so mains folds into the band as
+   real loggers without one fold it.
 5. **Quantisation**: ``bits`` over each channel's span ``ranges``.
 
 The command ``u`` is digital: it is read as the controller holds it
@@ -132,9 +133,10 @@ def sample_times(t_s: np.ndarray, instruments: Instruments, rng: np.random.Gener
         nominal = t_s.copy()
     else:
         nominal = np.arange(t_s[0], t_s[-1], 1.0 / instruments.logger_hz)
-    times = nominal + rng.normal(0.0, instruments.jitter_s, len(nominal)) if instruments.jitter_s else nominal
-    times = np.clip(times, t_s[0], t_s[-1])
-    return np.maximum.accumulate(times)
+    period = float(np.median(np.diff(nominal)))
+    # a logger's time stamps increase: its jitter stays within ±0.45 of a period
+    jitter = np.clip(rng.normal(0.0, instruments.jitter_s, len(nominal)), -0.45 * period, 0.45 * period)
+    return np.clip(nominal + jitter, t_s[0], t_s[-1])
 
 
 def record(sensed: dict[str, np.ndarray], instruments: Instruments = RIG, seed: int = 1) -> dict[str, np.ndarray]:

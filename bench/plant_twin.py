@@ -19,7 +19,22 @@ Faults: ``{"fault": KIND, "value": V, "onset_s": T}`` with KIND a plant class
 ``cross-port-leak``, ``external-leak``: V in m³/(s·Pa)) or a sensor class
 with ``"sensor"`` (v, x, p_a, p_b, p_s) and ``"parameter"`` (gain: V a
 factor, bias: V in the sensor's SI unit). ``truth`` gives the faulty value
-in the diagnosis's terms (the faulty parameter itself).
+in the diagnosis's terms (the faulty parameter itself). An *intermittent*
+fault adds ``"on_s"`` and ``"off_s"`` (it acts ``on_s`` of every
+``on_s + off_s`` from its onset); a list of faults acts at once, where the
+first acts (``truth`` is the first's, ``truth["others"]`` the rest's).
+``truth["sensed"]`` holds what each sensor senses (the fault applied, no noise):
+``bench/instruments.py`` turns it into a real rig's recording.
+
+Options beyond the default twin: :data:`HARDER` (``run_twin(..., **HARDER)``:
+Coulomb friction ×5, a spring and a slowly swaying force, a spool 1.5 times
+slower than the model's, valve asymmetry 10 %, dead volumes ×1.5, pump ripple
+2 % at 4 Hz); ``controller="pi-ff"`` (PI with velocity feed-forward of the
+reference, anti-wind-up, :data:`CONTROLLERS`); ``dead_band_v`` (the valve opens
+only beyond it: an overlapped spool); ``noise_factor``; ``load_steps``
+(``((t_s, delta_n), ...)``: extra external force from each t_s on);
+``duty_change_s`` (from then on, blended over 2 s, a faster motion of half
+the depth).
 """
 
 from __future__ import annotations
