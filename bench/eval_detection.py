@@ -505,9 +505,11 @@ def ablation_table(ablations: list[dict]) -> list[str]:
 
 
 def report(rows: list[dict], healthy: list[dict], conditions: list[dict] | None = None,
-           command: str = "", markdown: str | None = None, ablations: list[dict] | None = None) -> None:
-    """Print every table of the study; with ``markdown``, write them there too."""
-    lines = [f"# The diagnosis study: {time.strftime('%Y-%m-%d', time.gmtime())}", "",
+           command: str = "", markdown: str | None = None, ablations: list[dict] | None = None,
+           date: str | None = None) -> None:
+    """Print every table of the study (run on ``date``, default today); with ``markdown``,
+    write them there too."""
+    lines = [f"# The diagnosis study: {date or time.strftime('%Y-%m-%d', time.gmtime())}", "",
              "Made by `bench/eval_detection.py` (its docstring and `bench/eval_variants.py` give the sizes, "
              "the variants and the rules) with:", "", f"    {command}", "",
              "## Per variant", "", *headline(rows, healthy), "",
@@ -533,6 +535,19 @@ def report(rows: list[dict], healthy: list[dict], conditions: list[dict] | None 
             f.write(text)
 
 
+def _results_only(argv: list[str]) -> list[str]:
+    """The arguments that decide the results (not where they are written)."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in ("--json", "--findings", "--report"):
+            skip = True
+        elif not arg.startswith(("--json=", "--findings=", "--report=")):
+            out.append(arg)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="seed 1 only, 2-minute healthy runs")
@@ -550,7 +565,7 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=5.0, help="--delays: fault-free minutes")
     parser.add_argument("--seed", type=int, default=1, help="--delays: seed")
     args = parser.parse_args()
-    command = "python bench/eval_detection.py " + " ".join(sys.argv[1:])
+    command = "python bench/eval_detection.py " + " ".join(_results_only(sys.argv[1:]))
     if args.delays:
         delays_study(args.minutes, args.seed)
         return
@@ -558,7 +573,8 @@ def main() -> None:
         with open(args.report) as f:
             saved = json.load(f)
         report([judge({**r, "spec": r.get("spec") or _spec_of(r)}) for r in saved["rows"]], saved["healthy"],
-               saved.get("conditions"), saved.get("command", command), args.markdown, saved.get("ablations"))
+               saved.get("conditions"), saved.get("command", command), args.markdown, saved.get("ablations"),
+               saved.get("date"))
         return
     variants = tuple(VARIANTS) if args.variants == "all" else tuple(args.variants.split(","))
     unknown = [v for v in variants if v not in VARIANTS]
@@ -583,12 +599,12 @@ def main() -> None:
     rows.sort(key=lambda r: index[(r["variant"], r["preset"], r["label"], r["rank"], r["seed"])])
     conditions.sort(key=lambda c: (list(CONDITIONS).index(c["condition"]), c["preset"], c["seed"]))
     elapsed = time.perf_counter() - started
-    report(rows, healthy, conditions, f"{command}   # {len(jobs)} runs in {elapsed:.0f} s on "
-           f"{args.processes} processes", args.markdown, ablations)
+    command = f"{command}   # {len(jobs)} runs in {elapsed:.0f} s on {args.processes} processes"
+    report(rows, healthy, conditions, command, args.markdown, ablations)
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": rows, "healthy": healthy, "conditions": conditions, "ablations": ablations,
-                       "command": command}, f,
+                       "command": command, "date": time.strftime("%Y-%m-%d", time.gmtime())}, f,
                       indent=1, default=float)
 
 
