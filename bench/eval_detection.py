@@ -56,8 +56,8 @@ interval hold the true value), the delay and the false alarms per hour.
     python bench/eval_detection.py --report rows.json   # the tables again, no new runs
     python bench/eval_detection.py --delays [--minutes 5] [--seed 1]
 
-``--quick`` runs seed 1 and 2-minute healthy runs only (all variants: about
-5 min on 2 cores; run it with ``nice``); ``--markdown`` writes the tables, the
+``--quick`` runs seed 1 and 2-minute healthy runs only (all variants, 549
+runs: 7 min 21 s on 2 shared cores; run it with ``nice``); ``--markdown`` writes the tables, the
 command and the date to a Markdown file (``docs/evaluation.md`` is made so).
 ``--delays`` runs the
 detection-delay study behind the default monitor instead (the monitor's own
