@@ -164,7 +164,7 @@ def run_case(case: dict) -> dict:
     """One faulty run: detection, delay, early alarms and the first episode's diagnosis."""
     name, variant, onset = case["preset"], case.get("variant", "twin"), case["spec"]["onset_s"]
     samples, truth, rate = recording(variant, name, onset + AFTER_S, case["seed"], case["spec"])
-    monitor = new_monitor(variant, name, rate, case["seed"])
+    monitor = new_monitor(variant, name, rate, case["seed"], samples)
     events = feed(monitor, samples)
     detected = [e for e in events if e["type"] == "fault-detected"]
     early = [e for e in detected if e["t_s"] < onset]
@@ -238,7 +238,7 @@ def run_healthy(job: tuple) -> dict:
     """A fault-free run of ``minutes`` of a variant: its false alarms."""
     name, seed, minutes, variant = (*job, "twin")[:4]
     samples, _, rate = recording(variant, name, 60 * minutes, seed)
-    monitor = new_monitor(variant, name, rate, seed)
+    monitor = new_monitor(variant, name, rate, seed, samples)
     events = feed(monitor, samples)
     alarms = [e for e in events if e["type"] == "fault-detected"]
     d = [monitor.diagnoses.get(e["sample"], {}) for e in alarms]

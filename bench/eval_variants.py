@@ -18,6 +18,9 @@ logger-100hz       the twin's own samples taken at 100 Hz (every 10th at 1 kHz, 
 noise-x2           the twin with its sensor noise doubled
 calibration-file   the twin with the fault present from the first sample, the monitor
                    calibrated on a healthy run of its own (``analyze --calibration``)
+harder-learned-    the harder plant, the monitor given the spool time constant that fits
+spool              its calibration seconds best (:func:`learned_spool`: what learning it
+                   in calibration would give)
 =================  ==================================================================
 
 :data:`CONDITIONS` are the runs beside the size table, per preset on the
@@ -52,6 +55,7 @@ class Variant:
     instruments: Instruments | None = None
     calibration_file: bool = False
     logger_hz: float | None = None
+    learn_spool: bool = False
 
 
 VARIANTS: dict[str, Variant] = {
@@ -61,7 +65,9 @@ VARIANTS: dict[str, Variant] = {
     "logger-100hz": Variant(logger_hz=100.0),
     "noise-x2": Variant(plant={"noise_factor": 2.0}),
     "calibration-file": Variant(calibration_file=True),
+    "harder-learned-spool": Variant(plant=HARDER, learn_spool=True),
 }
+SPOOL_GRID = (0.7, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5)  # spool time constant / the model's, tried in calibration
 
 # name: (description, run_twin options, fault spec or list of them or None, seconds)
 CONDITIONS: dict[str, tuple[str, dict, object, float]] = {
@@ -100,14 +106,38 @@ def recording(variant: str, name: str, duration_s: float, seed: int, fault=None,
     return samples, truth, rate
 
 
-def new_monitor(variant: str, name: str, rate_hz: float, seed: int) -> Monitor:
+def new_monitor(variant: str, name: str, rate_hz: float, seed: int,
+                samples: dict[str, np.ndarray] | None = None) -> Monitor:
     """The study's monitor for ``variant``: calibrated on a healthy 12 s run of its own where
-    the variant says so (else it calibrates on the run's first seconds)."""
-    monitor = Monitor(preset(name).replace(channels=PRESETS[name], sample_rate_hz=rate_hz))
+    the variant says so (else it calibrates on the run's first seconds), with the spool time
+    constant learned from ``samples``' calibration seconds where it says so."""
+    params = preset(name).replace(channels=PRESETS[name], sample_rate_hz=rate_hz)
+    if VARIANTS[variant].learn_spool and samples is not None:
+        params = params.replace(spool_time_constant_s=params.spool_time_constant_s * learned_spool(params, samples))
+    monitor = Monitor(params)
     if VARIANTS[variant].calibration_file:
         healthy, _, _ = recording(variant, name, 12.0, seed + 1000)
         monitor.calibrate_from(healthy)
     return monitor
+
+
+def learned_spool(params, samples: dict[str, np.ndarray]) -> float:
+    """The spool time constant (as a factor of ``params``') that makes the chamber balances of
+    the calibration seconds fit best: the least sum of their healthy variances over
+    :data:`SPOOL_GRID`. A prototype of learning it in calibration (decision 042)."""
+    head = {k: v[samples["t"] < samples["t"][0] + 11.0] for k, v in samples.items()}
+    best, best_factor = np.inf, 1.0
+    for factor in SPOOL_GRID:
+        monitor = Monitor(params.replace(spool_time_constant_s=params.spool_time_constant_s * factor))
+        feed(monitor, head)
+        healthy = monitor.diagnoser.healthy if monitor.diagnoser is not None else None
+        if healthy is None:
+            continue
+        eqs = monitor.diagnoser.equations
+        misfit = sum(_spread(healthy.whitening, eqs.index(e)) ** 2 for e in ("A", "B") if e in eqs)
+        if misfit < best:
+            best, best_factor = misfit, factor
+    return best_factor
 
 
 def feed(monitor: Monitor, samples: dict[str, np.ndarray]) -> list[dict]:

@@ -18,7 +18,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
-from eval_variants import CONDITIONS, PRESETS, feed, named, run_condition  # noqa: E402
+from eval_variants import CONDITIONS, PRESETS, SPOOL_GRID, feed, learned_spool, named, run_condition  # noqa: E402
 from instruments import RIG, record  # noqa: E402
 from plant_twin import HARDER, run_twin  # noqa: E402
 
@@ -89,6 +89,18 @@ def test_small_leak_on_the_harder_plant_is_found_once_the_spool_is_known():
     monitor, events = _alarms("thesis-sim", samples, spool_factor=HARDER["spool_factor"])
     delay, d = _first_diagnosis(monitor, events, 15.0)
     assert delay is not None and delay <= 10.0 and named(d, truth)
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_spool_time_constant_is_learned_from_the_calibration_seconds(name):
+    """The study's prototype of learning τ: on the harder plant (τ 1.5 times the model's) the
+    chamber balances fit best at 1.5; on the twin (1.05 times) at the grid's 1.0."""
+    params = preset(name).replace(channels=PRESETS[name])
+    harder, _ = run_twin(name, 12.0, seed=2, **HARDER)
+    twin, _ = run_twin(name, 12.0, seed=2)
+    assert HARDER["spool_factor"] in SPOOL_GRID
+    assert learned_spool(params, harder) == HARDER["spool_factor"]
+    assert learned_spool(params, twin) == 1.0
 
 
 @pytest.mark.parametrize("key", ["load-step-800", "spring-and-force", "duty-change"])
