@@ -28,7 +28,7 @@ for the diagnosis object.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,7 @@ from hydrofdi.model.balances import (
 )
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.horizons import EvidenceRing
+from hydrofdi.monitor.intervals import theta_covariance
 from hydrofdi.monitor.hypotheses import (
     Hypothesis,
     Signatures,
@@ -94,11 +95,19 @@ class Healthy:
     windows: int
     alarm_whitening: np.ndarray  # the same for the balances that raise alarms (ALARM_EQUATIONS)
     alarm_kappa: float
+    theta_cov: dict[str, np.ndarray] = field(default_factory=dict)  # per balance, θ₀'s sandwich covariance
 
     def value(self, name: str, default: float) -> float:
         """θ₀'s entry ``name`` averaged over the balances that hold it."""
         found = [float(t[THETA_NAMES[e].index(name)]) for e, t in self.theta.items() if name in THETA_NAMES[e]]
         return float(np.mean(found)) if found else default
+
+    def variance(self, name: str) -> float:
+        """The variance of :meth:`value` ``name`` (the mean of the balances' own, which bounds
+        the variance of their average); 0 where no balance holds it."""
+        found = [float(np.diag(c)[THETA_NAMES[e].index(name)])
+                 for e, c in self.theta_cov.items() if name in THETA_NAMES[e]]
+        return float(np.mean(found)) if found else 0.0
 
 
 def nominal_theta(params: Params, equations: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -113,16 +122,19 @@ def nominal_theta(params: Params, equations: tuple[str, ...]) -> dict[str, np.nd
 
 def fit_healthy(rows: dict[str, tuple[np.ndarray, np.ndarray]], params: Params,
                 equations: tuple[str, ...]) -> Healthy:
-    """θ₀ by ridge-regularised least squares towards the nominal θ, then Σ and κ."""
-    theta = {}
+    """θ₀ by ridge-regularised least squares towards the nominal θ, then Σ and κ, and θ₀'s
+    own sandwich covariance (:func:`~hydrofdi.monitor.intervals.theta_covariance`)."""
+    theta, theta_cov = {}, {}
     for e, start in nominal_theta(params, equations).items():
         y, phi = rows[e]
         scale = np.array([THETA_SCALES[k] for k in THETA_NAMES[e]])
         z = phi * scale
         gram = z.T @ z
         ridge = RIDGE * np.trace(gram) / len(scale) + 1e-300
-        step = np.linalg.solve(gram + ridge * np.eye(len(scale)), z.T @ (y - phi @ start))
+        inverse = np.linalg.inv(gram + ridge * np.eye(len(scale)))
+        step = inverse @ (z.T @ (y - phi @ start))
         theta[e] = start + step * scale
+        theta_cov[e] = theta_covariance(z, y - phi @ theta[e], inverse) * np.outer(scale, scale)
     r = residuals(rows, theta, equations)
     r = r - r.mean(axis=0)
     cov = np.cov(r.T).reshape(len(equations), len(equations))
@@ -137,7 +149,7 @@ def fit_healthy(rows: dict[str, tuple[np.ndarray, np.ndarray]], params: Params,
     if alarm:
         alarm_whitening[np.ix_(alarm, alarm)] = np.linalg.inv(np.linalg.cholesky(cov[np.ix_(alarm, alarm)]))
     return Healthy(theta, whitening, _kappa(r @ whitening.T), len(r), alarm_whitening,
-                   _kappa((r @ alarm_whitening.T)[:, alarm]) if alarm else 1.0)
+                   _kappa((r @ alarm_whitening.T)[:, alarm]) if alarm else 1.0, theta_cov)
 
 
 def _kappa(z: np.ndarray) -> float:

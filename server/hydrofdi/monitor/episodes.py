@@ -120,12 +120,14 @@ class Episodes:
 
     def _end(self, last_alarm_s: float) -> None:
         """The fault cleared: drop from the episode the windows after its last alarm (the
-        alarm-free wait before a clear is not fault evidence); the next episode starts after."""
+        alarm-free wait before a clear is not fault evidence) and after its evidence ends
+        (:meth:`Episode.evidence_end_s`); the next episode starts after the last alarm."""
         episode = self.current
-        if episode is not None and episode.t_last_s is not None and episode.t_last_s > last_alarm_s:
-            for t_end, a_w, gram in self.history:
-                if last_alarm_s < t_end <= episode.t_last_s and episode.windows > 1:
+        cut_s = last_alarm_s if episode is None else episode.evidence_end_s(last_alarm_s)
+        if episode is not None and episode.t_last_s is not None and episode.t_last_s > cut_s:
+            for t_end, a_w, gram in reversed(self.history):
+                if cut_s < t_end <= episode.t_last_s and episode.windows > 1:
                     episode.remove(a_w, gram)
-            first_s = episode.t_first_s if episode.t_first_s is not None else last_alarm_s
-            episode.t_last_s = max(last_alarm_s, first_s + WINDOW_S)
+            first_s = episode.t_first_s if episode.t_first_s is not None else cut_s
+            episode.t_last_s = max(cut_s, first_s + WINDOW_S)
         self._closed_at_s = last_alarm_s

@@ -23,10 +23,10 @@ import numpy as np
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, Healthy, glr
 from hydrofdi.monitor.hypotheses import Hypothesis
+from hydrofdi.monitor.intervals import Z95, quantile_95, robust_variance
 
 SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
-Z95 = 1.959964
 MAX_CANDIDATES = 6
 UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "Pa", "f_d": "N*s/m", "gain": "1"}
 BIAS_UNITS = {"v": "m/s", "x": "m", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa"}
@@ -49,11 +49,17 @@ class Episode:
         # episode without it tells an offset (one window) from a gain (every window).
         self.jump_a = np.zeros(hypotheses)
         self.jump_gram = np.zeros((hypotheses, hypotheses))
+        self.each_t: list[float] = []  # every window's end (s), a and diag J̃ᵀJ̃, for the interval
+        self.each_a: list[np.ndarray] = []
+        self.each_d: list[np.ndarray] = []
 
     def add(self, a: np.ndarray, gram: np.ndarray, t_end_s: float) -> None:
         self.a += a
         self.gram += gram
         self.windows += 1
+        self.each_t.append(t_end_s)
+        self.each_a.append(np.asarray(a, float).copy())
+        self.each_d.append(np.diag(gram).copy())
         self.t_first_s = t_end_s - WINDOW_S if self.t_first_s is None else self.t_first_s
         self.t_last_s = t_end_s
         d = np.diag(gram)
@@ -64,10 +70,35 @@ class Episode:
         self.peak_g = np.where(stronger, d, self.peak_g)
 
     def remove(self, a: np.ndarray, gram: np.ndarray) -> None:
-        """Take a window's sums out again (its peak, if it was one, stays)."""
+        """Take a window's sums out again (its peak, if it was one, stays); the windows taken
+        out are the newest ones."""
         self.a -= a
         self.gram -= gram
         self.windows -= 1
+        if self.each_a:
+            self.each_t.pop()
+            self.each_a.pop()
+            self.each_d.pop()
+
+    def evidence_end_s(self, last_alarm_s: float) -> float:
+        """Where the fault's evidence ends, at or before ``last_alarm_s``: the end of the window
+        at which the strongest hypothesis's g over the episode's windows from its start peaks
+        (the mirror of how the start is found), where the windows after it lower that g by
+        ``TIE_G`` or more and no impulse hypothesis is stronger. The longer horizons go on
+        alarming for a while after a fault ends; the windows of that while are healthy and
+        would pull the estimate towards no fault."""
+        inside = [k for k, t in enumerate(self.each_t) if t <= last_alarm_s + 1e-9]
+        if len(inside) < 2:
+            return last_alarm_s
+        a = np.cumsum(np.array(self.each_a)[inside], axis=0)
+        d = np.cumsum(np.array(self.each_d)[inside], axis=0)
+        g = glr(a, d)
+        g[:, self.impulse] = 0.0
+        best = int(np.argmax(g[-1]))
+        peak = int(np.argmax(g[:, best]))
+        if (glr(self.peak_a, self.peak_g)[self.impulse] >= g[-1, best]).any() or g[peak, best] - g[-1, best] < TIE_G:
+            return last_alarm_s  # an offset's episode, or a tail that does not weaken the evidence
+        return float(self.each_t[inside[peak]])
 
     def without_jump(self) -> tuple[np.ndarray, np.ndarray]:
         """Σ J̃ᵀr̃ and diag Σ J̃ᵀJ̃ over the episode less its strongest impulse window."""
@@ -91,7 +122,37 @@ def _evidence(diagnoser: Diagnoser, episode: Episode) -> tuple[np.ndarray, np.nd
     a = np.where(impulse, episode.peak_a, episode.a)
     d = np.where(impulse, episode.peak_g, np.diag(episode.gram))
     kappa = _healthy(diagnoser).kappa
-    return _ratio(a, d), glr(a, d) / kappa, np.sqrt(_ratio(kappa, d, np.inf))
+    se = np.where(impulse, np.sqrt(_ratio(kappa, d, np.inf)), _standard_error(diagnoser, episode))
+    return _ratio(a, d), glr(a, d) / kappa, se
+
+
+# The part of a size that the signatures' linear model misses, as a fraction of δ̂: a
+# signature is the balances' first-order response at the measured signals, and noise on
+# the regressors (Δp, V Δp) attenuates it (errors in variables). On the twin plant
+# (bench/plant_twin.py, seed 1 of every class and size) the estimates of correctly classed
+# faults were off by up to 4 % of the change (β ÷10, p_b bias 0.5 MPa on the 200 Hz rig:
+# 6.5 %); seeds 2 and 3 are the check (tests/monitor/test_interval_coverage.py).
+MODEL_ERROR = 0.05
+# The θ₀ entry each plant hypothesis moves (its estimate is that entry plus δ̂).
+THETA_ENTRY = {"C_i": "C_i", "C_o": "C_o", "beta": "b", "f_d": "f_d", "p_s": "p_s0"}
+
+
+def _standard_error(diagnoser: Diagnoser, episode: Episode) -> np.ndarray:
+    """Per hypothesis, the standard error of δ̂ that the 95 % interval ±1.96 se takes:
+    :func:`~hydrofdi.monitor.intervals.robust_variance` over the episode's windows plus the
+    variance of the θ₀ entry it moves, scaled by the t quantile of its dof over 1.96."""
+    healthy = _healthy(diagnoser)
+    if not episode.each_a:
+        return np.full(len(diagnoser.hypotheses), np.inf)
+    var, dof = robust_variance(np.array(episode.each_a), np.array(episode.each_d), healthy.kappa)
+    has_p_s = "p_s" in diagnoser.channels
+    calibration = np.array([healthy.variance(THETA_ENTRY[h.parameter])
+                            if h.parameter in THETA_ENTRY and h.sensor is None and (h.parameter != "p_s" or has_p_s)
+                            else 0.0 for h in diagnoser.hypotheses])
+    delta = _ratio(episode.a, np.diag(episode.gram))
+    scale = np.array([quantile_95(x) / Z95 for x in dof])
+    se: np.ndarray = np.sqrt((var + calibration) * scale ** 2 + (MODEL_ERROR * delta) ** 2)
+    return se
 
 
 def _ratio(a: np.ndarray | float, d: np.ndarray, empty: float = 0.0) -> np.ndarray:
