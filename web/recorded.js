@@ -244,8 +244,9 @@ export class RecordedView {
     detections.forEach((d, i) => {
       const tr = document.createElement("tr");
       const cells = [String(i + 1), fmtT(d.t_s), fmtInt(d.sample), channelName(d.channel),
-        // A `balances` detection carries the velocity residual (monitor/fault_state.py).
-        withUnit(fmtNum(d.residual), this.residualUnits[d.channel] ?? (["balances", "thesis-sprt"].includes(d.channel) ? this.residualUnits.v : undefined)),
+        // A `balances` detection carries its own residual and unit (residual_unit), a
+        // thesis-sprt one the velocity residual (monitor/fault_state.py).
+        withUnit(fmtNum(d.residual), d.residual_unit ?? this.residualUnits[d.channel] ?? (d.channel === "thesis-sprt" ? this.residualUnits.v : undefined)),
         fmtNum(d.statistic), fmtNum(d.threshold)];
       cells.forEach((c, j) => {
         const td = document.createElement("td");

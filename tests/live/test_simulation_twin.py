@@ -38,7 +38,7 @@ def test_a_thesis_scenario_is_calibrated_on_its_healthy_twin(tmp_path: Path, nam
     state = asyncio.run(run())
     assert state["state"] == expected, state
     note = state["calibration_note"]
-    assert f"healthy twin of {name}" in note and "as long as one loop" in note  # the banner says so
+    assert f"healthy twin of {name}" in note and "one loop" in note  # the banner says so
 
 
 def test_the_demo_keeps_learning_from_its_own_start(tmp_path: Path) -> None:

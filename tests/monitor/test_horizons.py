@@ -50,14 +50,22 @@ def test_matches_the_formula_whatever_the_batches(batches):
     margin = np.array([0.0, 0.1, 0.0, 0.3, 0.0, 0.05])
     not_impulse = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 1.0])
     ring = np.zeros((2, 2 * HORIZONS[-1], a.shape[1]))
-    nxt, filled, got, start = 0, 0, [], 0
+    nxt, filled, got, start, named, sized = 0, 0, [], 0, [], []
     for size in batches:
-        g = np.empty(size)
+        g, best, sizes = np.empty(size), np.empty(size, np.int64), np.empty(size)
         nxt, filled = largest_g_each(ring, nxt, filled, a[start:start + size], d[start:start + size],
                                      np.array(HORIZONS), margin, not_impulse, 1.7, RECENT_G,
-                                     RECENT_AGREE, g)
+                                     RECENT_AGREE, g, best, sizes)
         got.append(g)
+        named.append(best)
+        sized.append(sizes)
         start += size
     expected = reference(a, d, margin, not_impulse, 1.7)
     np.testing.assert_allclose(np.concatenate(got), expected, rtol=1e-12, atol=0)
     assert expected[150:260].max() > 50 and expected[:150].max() < 20  # the fault shows
+    strong = expected > 50  # the fault's windows name its hypothesis and size it (0.8 added)
+    assert (np.concatenate(named)[strong] == 1).all()
+    # the strongest horizon is the one shown, which favours the larger sums: within a standard
+    # error of a 10-window horizon (1/√(10·1.25) ≈ 0.28) of the size added
+    assert abs(np.median(np.concatenate(sized)[strong]) - 0.8) < 0.28
+    assert (np.concatenate(named)[expected == 0] == -1).all()

@@ -57,7 +57,8 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     ``detector`` (name and options; for ``thesis-sprt`` also ``slope``,
     ``h0``, ``h1``), ``calibration``, ``warnings``, ``dropped``,
     ``channels``, ``detections`` (``{t_s, sample, residual, statistic,
-    threshold, channel, diagnosis}`` in time order: each start of a fault episode, with
+    threshold, channel, diagnosis}``, a ``balances`` one also ``residual_unit`` and
+    ``residual_of``, in time order: each start of a fault episode, with
     the diagnosis of the whole episode, see ``monitor/findings.py``) and
     ``cleared`` (``{t_s, sample}``). Raises ``RecordingError``,
     ``ParameterError`` or ``SpecError`` with a message for the user.
@@ -203,6 +204,7 @@ def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, w
         "warnings": warnings,
         "dropped": dict(monitor.intake.dropped),
         "detections": [{**{k: e[k] for k in ("t_s", "sample", "residual", "statistic", "threshold", "channel")},
+                        **{k: e[k] for k in ("residual_unit", "residual_of") if k in e},
                         "diagnosis": diagnoses.get(e["sample"], e.get("diagnosis"))}
                        for e in events if e["type"] == "fault-detected"],
         "cleared": [{"t_s": e["t_s"], "sample": e["sample"]} for e in events if e["type"] == "fault-cleared"],

@@ -20,6 +20,7 @@ import numpy as np
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import ChannelCalibration, Healthy
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR, detector_options, detector_spec, thesis_options
+from hydrofdi.monitor.diagnosis import BalanceAlarm
 from hydrofdi.monitor.fault_state import FaultState
 from hydrofdi.monitor.residuals import ResidualBatch
 from hydrofdi.monitor.stage import Detection, DetectionStage
@@ -98,14 +99,17 @@ class ActiveDetector:
             return joined(Detection.silent(start), fault.held(n - start))
         return self.stage.run(res, idx, start, offset)
 
-    def merged(self, detection: Detection, t_s: np.ndarray, balance_alarms: list[tuple[float, float]],
+    def merged(self, detection: Detection, t_s: np.ndarray, balance_alarms: list[BalanceAlarm],
                chart: ThesisChartRun, quiet: np.ndarray) -> Detection:
-        """The stage's ``detection`` and the balances' alarms (their (t_s, g)), and with
+        """The stage's ``detection`` and the balances' alarms, and with
         ``thesis_alarms`` the thesis test's "fault" decisions, none where ``quiet``."""
-        detection = merge_alarms(detection, at_times(t_s, [t for t, _ in balance_alarms]) & ~quiet,
-                                 BALANCES_CHANNEL)
+        detection = merge_alarms(detection, at_times(t_s, [a.t_s for a in balance_alarms]) & ~quiet,
+                                 BALANCES_CHANNEL, balance_details(t_s, balance_alarms))
         if self.thesis_alarms:
-            detection = merge_alarms(detection, chart.trace.alarm & ~quiet, THESIS_CHANNEL)
+            trace = chart.trace
+            detection = merge_alarms(detection, trace.alarm & ~quiet, THESIS_CHANNEL,
+                                     {i: {"statistic": float(trace.statistic[i]), "threshold": float(trace.upper[i])}
+                                      for i in np.flatnonzero(trace.alarm).tolist()})
         return detection
 
     def summary(self) -> dict[str, Any]:
@@ -118,8 +122,21 @@ class ActiveDetector:
         return summary
 
 
-def merge_alarms(detection: Detection, extra: np.ndarray, channel: str) -> Detection:
-    """``detection`` with an alarm, fired by ``channel``, where ``extra`` holds and it had none.
+def balance_details(t_s: np.ndarray, alarms: list[BalanceAlarm]) -> dict[int, dict[str, Any]]:
+    """Per sample a balances alarm lands on (the first, of several on one sample), what its
+    event reports: the GLR g and its threshold, the strongest hypothesis's change and unit."""
+    details: dict[int, dict[str, Any]] = {}
+    for alarm in alarms:
+        i = int(np.searchsorted(t_s, alarm.t_s).clip(0, len(t_s) - 1)) if len(t_s) else 0
+        details.setdefault(i, {"statistic": alarm.g, "threshold": alarm.threshold, "residual": alarm.residual,
+                               "residual_unit": alarm.unit, "residual_of": alarm.hypothesis})
+    return details
+
+
+def merge_alarms(detection: Detection, extra: np.ndarray, channel: str,
+                 details: dict[int, dict[str, Any]] | None = None) -> Detection:
+    """``detection`` with an alarm, fired by ``channel``, where ``extra`` holds and it had none;
+    ``details`` (per sample) are what those alarms' events report instead of the stage's.
 
     Example
     -------
@@ -131,9 +148,12 @@ def merge_alarms(detection: Detection, extra: np.ndarray, channel: str) -> Detec
     if not new.any():
         return detection
     fired = list(detection.fired)
+    merged = dict(detection.details)
     for i in np.flatnonzero(new).tolist():
         fired[i] = channel
-    return Detection(detection.statistic, detection.threshold, detection.alarm | new, fired)
+        if details and i in details:
+            merged[i] = details[i]
+    return Detection(detection.statistic, detection.threshold, detection.alarm | new, fired, merged)
 
 
 def at_times(t_s: np.ndarray, times_s: list[float]) -> np.ndarray:
@@ -153,4 +173,5 @@ def joined(first: Detection, second: Detection) -> Detection:
     """Two detections of consecutive samples as one."""
     return Detection(np.concatenate((first.statistic, second.statistic)),
                      np.concatenate((first.threshold, second.threshold)),
-                     np.concatenate((first.alarm, second.alarm)), first.fired + second.fired)
+                     np.concatenate((first.alarm, second.alarm)), first.fired + second.fired,
+                     {**first.details, **{i + len(first.alarm): d for i, d in second.details.items()}})

@@ -203,16 +203,46 @@ def glr(a: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out
 
 
+# The unit of a hypothesis's change δ, by parameter (a bias: its reading's; a gain: relative
+# to the reading; β: the change of b = 1/β).
+CHANGE_UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "1/Pa", "f_d": "N*s/m",
+                "gain": "1"}
+BIAS_UNITS = {"v": "m/s", "x": "m", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa"}
+
+
+def change_unit(hyp: Hypothesis) -> str:
+    """The unit of ``hyp``'s change δ.
+
+    >>> change_unit(Hypothesis("pressure-sensor", "p_a", "bias")), change_unit(Hypothesis("bulk-modulus", None, "beta"))
+    ('Pa', '1/Pa')
+    """
+    return BIAS_UNITS[hyp.sensor] if hyp.parameter == "bias" and hyp.sensor else CHANGE_UNITS[hyp.parameter]
+
+
+@dataclass(frozen=True)
+class BalanceAlarm:
+    """A window whose statistic passed the threshold: its end ``t_s``, the GLR ``g`` and the
+    ``threshold`` (a χ²₁ quantile, :func:`threshold_for`), the ``hypothesis`` whose g it is
+    (:attr:`Hypothesis.key`) and its change δ̂ over that horizon, ``residual`` in ``unit``."""
+
+    t_s: float
+    g: float
+    threshold: float
+    hypothesis: str
+    residual: float
+    unit: str
+
+
 @dataclass(frozen=True)
 class BalanceRun:
     """The windows one :meth:`Diagnoser.run` judged, one row each: their end times (s), the
-    whitened evidence a = J̃ᵀr̃ (W, H) and J̃ᵀJ̃ (W, H, H); and (t_end_s, g) of each window whose
-    largest g passed the threshold (the balances' alarms)."""
+    whitened evidence a = J̃ᵀr̃ (W, H) and J̃ᵀJ̃ (W, H, H); and each window whose largest g
+    passed the threshold (the balances' alarms)."""
 
     t_end_s: np.ndarray
     a: np.ndarray
     gram: np.ndarray
-    alarms: list[tuple[float, float]]
+    alarms: list[BalanceAlarm]
 
     @classmethod
     def nothing(cls, hypotheses: int) -> BalanceRun:
@@ -230,10 +260,12 @@ class Windows:
         self.names = ["t", *[c for c in ("x", "v", "p_a", "p_b", "p_s") if c in channels], "u"]
         self.restart()
 
-    def restart(self) -> None:
-        """Drop the partial window; the next one starts its spool at k_sp·u."""
+    def restart(self, spool_m: float | None = None) -> None:
+        """Drop the partial window; the next one starts its spool at ``spool_m`` where the
+        plant's is known (a run from rest), else at k_sp·u."""
         self._buffer: dict[str, np.ndarray] | None = None
         self._x_sp = 0.0
+        self._spool_m = spool_m
 
     def cut(self, kept: dict[str, np.ndarray],
             v: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray] | None:
@@ -242,7 +274,7 @@ class Windows:
         fresh = {k: np.asarray(kept[k], float) for k in self.names}
         fresh["_v"] = np.asarray(v, float)
         if self._buffer is None:
-            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0])
+            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0]) if self._spool_m is None else self._spool_m
             buf = fresh
         else:
             buffered = self._buffer
@@ -296,13 +328,17 @@ class Diagnoser:
         impulse: np.ndarray = self._not_impulse == 0
         return impulse
 
-    def restart(self) -> None:
+    def restart(self, spool_m: float | None = None) -> None:
         """The stream jumped: drop the partial window and the evidence of the newest
         windows, and skip the windows in which the spool estimate (started at k_sp·u)
-        settles; what was learned stays."""
-        self._windows.restart()
+        settles; what was learned stays. ``spool_m``: the plant starts over from a state
+        whose spool position is known (a thesis run from rest), which the estimate starts
+        from, with nothing to settle (from k_sp·u, the first windows of a run from rest
+        misfit by a g of 10⁵ on a noise-free run)."""
+        self._windows.restart(spool_m)
         self._evidence.clear()
-        self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
+        self._skip = 0 if spool_m is not None else int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s
+                                                               / WINDOW_S))
 
     def adopt(self, other: Diagnoser, alarms: bool) -> None:
         """Take the balances ``other`` learned, if it can fit them (a healthy recording's; or a
@@ -385,8 +421,10 @@ class Diagnoser:
         gram = np.einsum("whe,wge->whg", j, j)
         r, j = raw_r @ h.alarm_whitening.T, raw_j @ h.alarm_whitening.T
         alarm_a, alarm_d = np.einsum("whe,we->wh", j, r), np.einsum("whe,whe->wh", j, j)
-        g_each = self._evidence.push(alarm_a, alarm_d, self._margin, self._not_impulse,
-                                     float(h.alarm_kappa), RECENT_G, RECENT_AGREE)
+        g_each, best, size = self._evidence.push_each(alarm_a, alarm_d, self._margin, self._not_impulse,
+                                                      float(h.alarm_kappa), RECENT_G, RECENT_AGREE)
         passed = (g_each > self.threshold) & self.alarms_enabled
-        alarms = [(float(t), float(g)) for t, g in zip(t_end[passed], g_each[passed])]
+        alarms = [BalanceAlarm(float(t_end[w]), float(g_each[w]), self.threshold, self.hypotheses[best[w]].key,
+                               float(size[w]), change_unit(self.hypotheses[best[w]]))
+                  for w in np.flatnonzero(passed).tolist()]
         return BalanceRun(t_end, a, gram, alarms)

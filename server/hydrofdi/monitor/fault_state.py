@@ -2,7 +2,8 @@
 
 The state turns to ``fault`` at the first alarm (event ``fault-detected``,
 naming the residual channel that fired, or ``balances`` for the diagnosis's balance
-equations, whose event carries the velocity residual) and back to ``normal`` once
+equations, whose event carries their GLR g, its threshold and the strongest hypothesis's
+change in its own unit, ``residual_unit``) and back to ``normal`` once
 ``clear_after_s`` has passed without an alarm (event ``fault-cleared``).
 """
 
@@ -68,7 +69,7 @@ class FaultState:
                 events.append({"type": "fault-detected", "t_s": float(t[i]), "sample": first_index + i,
                                "channel": fired[i], "residual": float(residuals.get(fired[i], residuals["v"])[i]),
                                "statistic": float(detection.statistic[i]),
-                               "threshold": float(detection.threshold[i])})
+                               "threshold": float(detection.threshold[i]), **detection.details.get(i, {})})
             self._last_alarm_t = float(t[i])
             states[i] = "fault"
             cursor = i + 1

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from hydrofdi.model.params import Params
-from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, Healthy, glr
+from hydrofdi.monitor.diagnosis import BIAS_UNITS, WINDOW_S, Diagnoser, Healthy, glr
 from hydrofdi.monitor.hypotheses import Hypothesis
 from hydrofdi.monitor.intervals import Z95, quantile_95, robust_variance
 
@@ -29,7 +29,6 @@ SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which t
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
 MAX_CANDIDATES = 6
 UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "Pa", "f_d": "N*s/m", "gain": "1"}
-BIAS_UNITS = {"v": "m/s", "x": "m", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa"}
 PLANT_CLASSES = ("supply-pressure", "cross-port-leak", "external-leak", "bulk-modulus", "friction")
 
 

@@ -43,11 +43,17 @@ class EvidenceRing:
     def push(self, a: np.ndarray, d: np.ndarray, margin: np.ndarray, not_impulse: np.ndarray,
              kappa: float, recent_g: float, recent_agree: float) -> np.ndarray:
         """Take in windows ``a``, ``d`` (W, H); returns the statistic g of each (W,)."""
-        g_each = np.empty(len(a))
+        return self.push_each(a, d, margin, not_impulse, kappa, recent_g, recent_agree)[0]
+
+    def push_each(self, a: np.ndarray, d: np.ndarray, margin: np.ndarray, not_impulse: np.ndarray,
+                  kappa: float, recent_g: float, recent_agree: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`push`, also returning per window the hypothesis whose g it is (−1 where g
+        is 0) and that hypothesis's size Σa/Σd over the horizon it is on."""
+        g_each, best_each, size_each = np.empty(len(a)), np.empty(len(a), np.int64), np.empty(len(a))
         self._next, self._filled = largest_g_each(
             self._ring, self._next, self._filled, np.ascontiguousarray(a), np.ascontiguousarray(d),
-            self.counts, margin, not_impulse, kappa, recent_g, recent_agree, g_each)
-        return g_each
+            self.counts, margin, not_impulse, kappa, recent_g, recent_agree, g_each, best_each, size_each)
+        return g_each, best_each, size_each
 
 
 @njit(cache=True, nogil=True)
@@ -64,11 +70,12 @@ def _sign(x: float) -> float:
 def largest_g_each(ring: np.ndarray, ring_next: int, ring_filled: int, new_a: np.ndarray,
                    new_d: np.ndarray, horizons: np.ndarray, margin: np.ndarray,
                    not_impulse: np.ndarray, kappa: float, recent_g: float, recent_agree: float,
-                   g_out: np.ndarray) -> tuple[int, int]:
+                   g_out: np.ndarray, best_out: np.ndarray, size_out: np.ndarray) -> tuple[int, int]:
     """Push each row of ``new_a``/``new_d`` (W, H) into ``ring`` (2, 2·size, H; each window
     written at i and i + size so the newest lie contiguous) and write its statistic into
-    ``g_out[w]``. ``horizons`` are window counts, ascending, the second the late one.
-    Returns the ring's (next, filled)."""
+    ``g_out[w]``, the hypothesis it is of into ``best_out[w]`` (−1: none) and that
+    hypothesis's Σa/Σd on its horizon into ``size_out[w]``. ``horizons`` are window counts,
+    ascending, the second the late one. Returns the ring's (next, filled)."""
     size = ring.shape[1] // 2
     hyps = ring.shape[2]
     sums_a = np.zeros((horizons.shape[0], hyps))
@@ -83,6 +90,8 @@ def largest_g_each(ring: np.ndarray, ring_next: int, ring_filled: int, new_a: np
         ring_filled = min(ring_filled + 1, size)
         end = ring_next + size
         best = 0.0
+        best_out[w] = -1
+        size_out[w] = 0.0
         for i in range(horizons.shape[0]):
             count = horizons[i]
             if count > ring_filled:
@@ -108,6 +117,9 @@ def largest_g_each(ring: np.ndarray, ring_next: int, ring_filled: int, new_a: np
                              and _glr(l_a * h_d - h_a * l_d, l_d * h_d * h_d) / kappa < recent_agree)
                     if not holds:
                         g = 0.0
-                best = max(best, g)
+                if g > best:
+                    best = g
+                    best_out[w] = f
+                    size_out[w] = h_a / h_d
         g_out[w] = best
     return ring_next, ring_filled

@@ -137,7 +137,8 @@ class Monitor:
         a plant that starts over from the very state ``initial_estimate`` holds (a thesis
         run from rest): the observer starts there, so it has no transient to wait out."""
         if self.residuals.restart(self.intake.last_t_s, from_first_sample, pause) and self.diagnoser is not None:
-            self.diagnoser.restart()
+            start = self.initial_estimate  # z = [v, p_a, p_b, x_sp]: the plant's spool at the start
+            self.diagnoser.restart(None if from_first_sample or start is None else float(start[3]))
             self.detection.restart()
 
     def process(self, batch: dict[str, Any]) -> Frame:

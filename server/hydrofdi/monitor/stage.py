@@ -9,7 +9,7 @@ held (:func:`held`, :func:`held_names`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -25,6 +25,9 @@ class Detection:
     threshold: np.ndarray  # NaN where nothing is judged yet
     alarm: np.ndarray  # bool
     fired: list[str]  # the channel that alarmed, else the one leading; "" before judging
+    # Per sample index, the fields its fault-detected event reports instead of the stage's
+    # (an alarm another test raised: its own statistic, threshold and residual).
+    details: dict[int, dict[str, Any]] = field(default_factory=dict)
 
     @classmethod
     def silent(cls, n: int) -> Detection:

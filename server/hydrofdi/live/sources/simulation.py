@@ -14,11 +14,13 @@ jumps at a seam (by the run's net travel), and the observer restarts there.
 A thesis scenario (one with a ``figure``, fig8.x) is judged as the thesis
 judged its runs: every pass is the same run from rest (the thesis's runs all
 start so), and the stream is calibrated on the scenario's *healthy twin*, the
-same command, start, noise and seed without its faults (the run itself when
-it has none), instead of on its own first seconds, which for a 2 s scenario
-looping its fault from 0.15 s would learn the fault as healthy. The twin is
-one loop long, shorter than the stream's own calibration window, and the
-banner says so (``SourceInfo.calibration_note``). Any other scenario whose
+same command, start, noise and seed without its faults, run for as long as a stream's own
+calibration window (``calibration_twin``), instead of on its own first
+seconds, which for a 2 s scenario looping its fault from 0.15 s would learn
+the fault as healthy. A twin only one loop long would hold too few 0.1 s
+windows for the balances of the diagnosis, whose faults would then stay
+undiagnosed. The banner says what the stream calibrated on
+(``SourceInfo.calibration_note``). Any other scenario whose
 loop is not longer than that window says so too: its calibration sees the
 whole loop (``pacing.loop_note``).
 """
@@ -63,17 +65,26 @@ def _simulate(scenario: Scenario, initial_state: np.ndarray | None = None) -> _R
     return _Run(run.samples(), run.true_state[-1].copy())
 
 
-def healthy_twin(scenario: Scenario) -> Scenario:
-    """The scenario without its faults: same command, start, noise and seed."""
-    return dataclasses.replace(scenario, faults=())
+def healthy_twin(scenario: Scenario, duration_s: float | None = None) -> Scenario:
+    """The scenario without its faults: same command, start, noise and seed, run for
+    ``duration_s`` (None: as long as the scenario)."""
+    return dataclasses.replace(scenario, faults=(), duration_s=duration_s or scenario.duration_s)
+
+
+def calibration_twin(scenario: Scenario, calibration_span_s: float) -> Scenario:
+    """The healthy twin a thesis stream calibrates on: at least ``calibration_span_s`` long,
+    so that the balances of the diagnosis hold the windows they learn from (a 2 s loop holds
+    too few, and its faults would stay undiagnosed)."""
+    return healthy_twin(scenario, max(scenario.duration_s, calibration_span_s))
 
 
 def twin_note(scenario: Scenario, calibration_span_s: float) -> str:
     """The banner's line about a stream calibrated on ``scenario``'s healthy twin."""
-    what = "the run itself, which has no fault" if not scenario.faults else "the same run without its fault"
-    return (f"calibrated on the healthy twin of {scenario.name} ({what}): {scenario.duration_s:g} s, "
-            f"as long as one loop of this source and shorter than the {calibration_span_s:g} s a stream "
-            "learns from otherwise")
+    what = "it has no fault" if not scenario.faults else "the same run without its fault"
+    twin_s = calibration_twin(scenario, calibration_span_s).duration_s
+    return (f"calibrated on the healthy twin of {scenario.name} ({what}): its command run from rest for "
+            f"{twin_s:g} s, as a stream learns otherwise, where one loop of this source is "
+            f"{scenario.duration_s:g} s")
 
 
 class SimulationSource:
@@ -104,7 +115,7 @@ class SimulationSource:
             return SourceInfo(scenario.name, f"simulator:{scenario.name}", scenario.params, start,
                               calibration_note=note)
         if scenario.name not in self._twins:
-            twin = healthy_twin(scenario)
+            twin = calibration_twin(scenario, CALIBRATION_SPAN_S)
             self._twins[scenario.name] = self._first[scenario.name] if twin == scenario \
                 else await run_in_thread(_simulate, twin)
         note = twin_note(scenario, CALIBRATION_SPAN_S)
