@@ -333,12 +333,11 @@ class Diagnoser:
         windows, and skip the windows in which the spool estimate (started at k_sp·u)
         settles; what was learned stays. ``spool_m``: the plant starts over from a state
         whose spool position is known (a thesis run from rest), which the estimate starts
-        from, with nothing to settle (from k_sp·u, the first windows of a run from rest
-        misfit by a g of 10⁵ on a noise-free run)."""
+        from (from k_sp·u, the third window of a noise-free run from rest misfit by a g of
+        10⁵; from the plant's own spool, by 2)."""
         self._windows.restart(spool_m)
         self._evidence.clear()
-        self._skip = 0 if spool_m is not None else int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s
-                                                               / WINDOW_S))
+        self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
 
     def adopt(self, other: Diagnoser, alarms: bool) -> None:
         """Take the balances ``other`` learned, if it can fit them (a healthy recording's; or a

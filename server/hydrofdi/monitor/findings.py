@@ -23,7 +23,7 @@ import numpy as np
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.diagnosis import BIAS_UNITS, WINDOW_S, Diagnoser, Healthy, glr
 from hydrofdi.monitor.hypotheses import Hypothesis
-from hydrofdi.monitor.intervals import Z95, quantile_95, robust_variance
+from hydrofdi.monitor.intervals import Z95, robust_variance
 
 SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
@@ -139,17 +139,18 @@ THETA_ENTRY = {"C_i": "C_i", "C_o": "C_o", "beta": "b", "f_d": "f_d", "p_s": "p_
 def _standard_error(diagnoser: Diagnoser, episode: Episode) -> np.ndarray:
     """Per hypothesis, the standard error of δ̂ that the 95 % interval ±1.96 se takes:
     :func:`~hydrofdi.monitor.intervals.robust_variance` over the episode's windows plus the
-    variance of the θ₀ entry it moves, scaled by the t quantile of its dof over 1.96."""
+    variance of the θ₀ entry it moves, scaled by its quantile over 1.96, and the model's
+    error ``MODEL_ERROR``."""
     healthy = _healthy(diagnoser)
     if not episode.each_a:
         return np.full(len(diagnoser.hypotheses), np.inf)
-    var, dof = robust_variance(np.array(episode.each_a), np.array(episode.each_d), healthy.kappa)
+    var, quantile = robust_variance(np.array(episode.each_a), np.array(episode.each_d), healthy.kappa)
     has_p_s = "p_s" in diagnoser.channels
     calibration = np.array([healthy.variance(THETA_ENTRY[h.parameter])
                             if h.parameter in THETA_ENTRY and h.sensor is None and (h.parameter != "p_s" or has_p_s)
                             else 0.0 for h in diagnoser.hypotheses])
     delta = _ratio(episode.a, np.diag(episode.gram))
-    scale = np.array([quantile_95(x) / Z95 for x in dof])
+    scale = quantile / Z95
     se: np.ndarray = np.sqrt((var + calibration) * scale ** 2 + (MODEL_ERROR * delta) ** 2)
     return se
 
@@ -171,7 +172,7 @@ def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict[str, Any]:
         if rest_g.max() > diagnoser.threshold:  # evidence beyond the jump: not a plain offset,
             # judge the others without the jump window (a gain fault that jumps in, say)
             delta = np.where(impulse, delta, _ratio(rest_a, rest_d))
-            se = np.where(impulse, se, np.sqrt(_ratio(kappa, rest_d, np.inf)))
+            se = np.where(impulse, se, np.maximum(se, np.sqrt(_ratio(kappa, rest_d, np.inf))))
             g = np.where(impulse, np.minimum(g, 0.5 * rest_g.max()), rest_g)
     order = np.argsort(-g)
     weights = np.exp((g - g.max()) / 2)

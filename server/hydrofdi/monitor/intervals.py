@@ -18,8 +18,9 @@ time. The variance counted here is the larger of
 plus the uncertainty of the calibration itself (θ₀ learned on ~100 windows, its
 own sandwich covariance, :func:`theta_covariance`) where the estimate is a θ
 entry moved by δ̂. The bandwidth grows with the episode (:func:`bandwidth_for`);
-the quantile is Student's t with the dof of the kernel estimate rather than the
-normal's, so a short episode is not over-trusted (:func:`quantile_95`).
+the quantile is the fixed-b one of the kernel estimate rather than the normal's,
+so a short or strongly correlated episode is not over-trusted
+(:func:`fixed_b_quantile_95`).
 
 Example
 -------
@@ -34,7 +35,6 @@ import math
 
 import numpy as np
 
-from scipy.stats import t as student_t
 
 Z95 = 1.959964
 # Bandwidth: the misfit of a window follows the operating point, which a rig's command
@@ -65,24 +65,23 @@ def hac_sum(scores: np.ndarray, bandwidth: int) -> np.ndarray:
     return out
 
 
-def kernel_dof(windows: int, bandwidth: int) -> float:
-    """Degrees of freedom of a Bartlett estimate of W windows at bandwidth L: about
-    W / (0.67 (L+1)) (the variance of the Bartlett estimator, Priestley 1981 §6.2), at
-    least 1; the noise-only variance (L = 0 and W large) tends to the normal."""
-    return max(1.0, windows / (0.67 * (bandwidth + 1)))
+def fixed_b_quantile_95(windows: int, bandwidth: int) -> float:
+    """The two-sided 95 % critical value of δ̂'s t statistic with a Bartlett variance of
+    bandwidth L over W windows, in the fixed-b asymptotics of Kiefer & Vogelsang (2005),
+    whose polynomial fit for the Bartlett kernel is 1.96 + 2.9694 b + 0.4160 b² − 0.5324 b³,
+    b = (L+1)/W: a kernel estimate from few windows is itself uncertain, and biased low
+    on correlated ones, which the normal quantile ignores.
 
-
-def quantile_95(dof: float) -> float:
-    """The two-sided 95 % quantile of Student's t with ``dof`` degrees of freedom.
-
-    >>> round(quantile_95(1e9), 3), round(quantile_95(4), 3)
-    (1.96, 2.776)
+    >>> round(fixed_b_quantile_95(10**9, 0), 3), round(fixed_b_quantile_95(60, 11), 2)
+    (1.96, 2.57)
     """
-    return Z95 if dof > 1e6 else float(student_t.isf(0.025, dof))
+    b = min(1.0, (bandwidth + 1) / max(1, windows))
+    return Z95 + 2.9694 * b + 0.4160 * b**2 - 0.5324 * b**3
 
 
 def robust_variance(a_windows: np.ndarray, d_windows: np.ndarray, kappa: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per hypothesis: Var δ̂ (module docstring) and the dof of its quantile, from the
+    """Per hypothesis: Var δ̂ (module docstring) and the 95 % quantile its interval takes
+    (:func:`fixed_b_quantile_95` where the sandwich counts, else the normal's), from the
     windows' a and d (W, H). Where Σ d = 0 the variance is infinite."""
     a, d = np.atleast_2d(a_windows), np.atleast_2d(d_windows)
     windows = a.shape[0]
@@ -94,8 +93,8 @@ def robust_variance(a_windows: np.ndarray, d_windows: np.ndarray, kappa: float) 
     noise = kappa * total_d
     var = np.full(a.shape[1], np.inf)
     np.divide(np.maximum(sandwich, noise), total_d ** 2, out=var, where=total_d > 0)
-    dof = np.where(sandwich > noise, kernel_dof(windows, bandwidth), np.inf)
-    return var, dof
+    quantile = np.where(sandwich > noise, fixed_b_quantile_95(windows, bandwidth), Z95)
+    return var, quantile
 
 
 def theta_covariance(z: np.ndarray, residual: np.ndarray, regularised_inverse: np.ndarray) -> np.ndarray:
