@@ -20,7 +20,7 @@ import numpy as np
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import ChannelCalibration, Healthy
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR, detector_options, detector_spec, thesis_options
-from hydrofdi.monitor.diagnosis import BalanceAlarm
+from hydrofdi.monitor.balance_alarms import BalanceAlarm
 from hydrofdi.monitor.fault_state import FaultState
 from hydrofdi.monitor.residuals import ResidualBatch
 from hydrofdi.monitor.stage import Detection, DetectionStage

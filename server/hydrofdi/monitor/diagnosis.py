@@ -41,6 +41,7 @@ from hydrofdi.model.balances import (
     window_rows,
 )
 from hydrofdi.model.params import Params
+from hydrofdi.monitor.balance_alarms import BalanceAlarm, BalanceRun, change_unit
 from hydrofdi.monitor.horizons import EvidenceRing
 from hydrofdi.monitor.intervals import theta_covariance
 from hydrofdi.monitor.hypotheses import (
@@ -201,53 +202,6 @@ def glr(a: np.ndarray, d: np.ndarray) -> np.ndarray:
     out = np.zeros(np.shape(a))
     np.divide(np.square(a), d, out=out, where=d > 0)
     return out
-
-
-# The unit of a hypothesis's change δ, by parameter (a bias: its reading's; a gain: relative
-# to the reading; β: the change of b = 1/β).
-CHANGE_UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "1/Pa", "f_d": "N*s/m",
-                "gain": "1"}
-BIAS_UNITS = {"v": "m/s", "x": "m", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa"}
-
-
-def change_unit(hyp: Hypothesis) -> str:
-    """The unit of ``hyp``'s change δ.
-
-    >>> change_unit(Hypothesis("pressure-sensor", "p_a", "bias")), change_unit(Hypothesis("bulk-modulus", None, "beta"))
-    ('Pa', '1/Pa')
-    """
-    return BIAS_UNITS[hyp.sensor] if hyp.parameter == "bias" and hyp.sensor else CHANGE_UNITS[hyp.parameter]
-
-
-@dataclass(frozen=True)
-class BalanceAlarm:
-    """A window whose statistic passed the threshold: its end ``t_s``, the GLR ``g`` and the
-    ``threshold`` (a χ²₁ quantile, :func:`threshold_for`), the ``hypothesis`` whose g it is
-    (:attr:`Hypothesis.key`) and its change δ̂ over that horizon, ``residual`` in ``unit``."""
-
-    t_s: float
-    g: float
-    threshold: float
-    hypothesis: str
-    residual: float
-    unit: str
-
-
-@dataclass(frozen=True)
-class BalanceRun:
-    """The windows one :meth:`Diagnoser.run` judged, one row each: their end times (s), the
-    whitened evidence a = J̃ᵀr̃ (W, H) and J̃ᵀJ̃ (W, H, H); and each window whose largest g
-    passed the threshold (the balances' alarms)."""
-
-    t_end_s: np.ndarray
-    a: np.ndarray
-    gram: np.ndarray
-    alarms: list[BalanceAlarm]
-
-    @classmethod
-    def nothing(cls, hypotheses: int) -> BalanceRun:
-        """No window judged."""
-        return cls(np.zeros(0), np.zeros((0, hypotheses)), np.zeros((0, hypotheses, hypotheses)), [])
 
 
 class Windows:

@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from hydrofdi.monitor.diagnosis import WINDOW_S, BalanceRun, Diagnoser, glr
+from hydrofdi.monitor.balance_alarms import BalanceRun
+from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, glr
 from hydrofdi.monitor.findings import Episode, diagnose
 
 HISTORY_S = 60.0  # how far back an episode's start is searched

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from hydrofdi.model.params import Params
-from hydrofdi.monitor.diagnosis import BIAS_UNITS, WINDOW_S, Diagnoser, Healthy, glr
+from hydrofdi.monitor.balance_alarms import BIAS_UNITS
+from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, Healthy, glr
 from hydrofdi.monitor.hypotheses import Hypothesis
 from hydrofdi.monitor.intervals import Z95, robust_variance
 

@@ -137,8 +137,7 @@ class Monitor:
         a plant that starts over from the very state ``initial_estimate`` holds (a thesis
         run from rest): the observer starts there, so it has no transient to wait out."""
         if self.residuals.restart(self.intake.last_t_s, from_first_sample, pause) and self.diagnoser is not None:
-            start = self.initial_estimate  # z = [v, p_a, p_b, x_sp]: the plant's spool at the start
-            self.diagnoser.restart(None if from_first_sample or start is None else float(start[3]))
+            self.diagnoser.restart(None if from_first_sample else spool_of(self.initial_estimate))
             self.detection.restart()
 
     def process(self, batch: dict[str, Any]) -> Frame:
@@ -239,6 +238,11 @@ class Monitor:
     def calibration_summary(self) -> dict[str, Any]:
         """What calibration learned, per channel, with the thresholds in use."""
         return self.calibration.summary(self.detection.stage)
+
+
+def spool_of(estimate: np.ndarray | None) -> float | None:
+    """The spool position x_sp (m) of an observer state z = [v, p_a, p_b, x_sp], if any."""
+    return None if estimate is None else float(estimate[3])
 
 
 def _probe(monitor: Monitor, samples: Samples, calibration_s: float, same_observer: bool) -> Monitor:
