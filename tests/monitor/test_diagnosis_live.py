@@ -60,3 +60,32 @@ def test_a_live_thesis_fault_is_diagnosed_within_2_s_of_its_first_alarm(tmp_path
         assert e["residual_of"] == fault and e["residual_unit"] == unit
     if fault == "supply-pressure":  # +30 % of the 10 MPa supply
         assert balances[0]["residual"] == pytest.approx(0.3 * preset("thesis-sim").supply_pressure_pa, rel=0.05)
+
+
+def test_a_balances_detection_reads_the_same_in_analyze_and_the_cli(tmp_path: Path) -> None:
+    """A 0.2 MPa p_b bias on the twin plant (``bench/plant_twin.py``) at 12 s of a 200 Hz
+    recording: ``analyze`` lists its balances detection with g, its threshold and the
+    change in Pa, and the CLI prints that statistic and threshold."""
+    import subprocess
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    from plant_twin import run_twin
+
+    from hydrofdi.analysis.analyze import analyze_file
+    from hydrofdi.io.writer import write_recording
+
+    spec = {"fault": "pressure-sensor", "sensor": "p_b", "parameter": "bias", "value": 2e5, "onset_s": 12.0}
+    samples, _ = run_twin("thesis-rig", 18.0, seed=4, fault=spec)
+    path = tmp_path / "bias.mcap"
+    write_recording(path, samples, {"preset": "thesis-rig", "sample_rate_hz": "200"})
+    result = analyze_file(str(path)).result
+    found = [d for d in result["detections"] if d["channel"] == "balances"]
+    assert found, result["detections"]
+    first = found[0]
+    assert first["statistic"] > first["threshold"] > 1.0
+    assert first["residual_of"] == "pressure-sensor/p_b/bias" and first["residual_unit"] == "Pa"
+    assert first["residual"] == pytest.approx(2e5, rel=0.3)
+    printed = subprocess.run([sys.executable, "-m", "hydrofdi.cli", "analyze", str(path)], capture_output=True,
+                             text=True, check=True).stdout
+    assert f"residual balances: statistic {first['statistic']:.4g} >= threshold {first['threshold']:.4g}" in printed

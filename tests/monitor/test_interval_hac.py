@@ -87,3 +87,19 @@ def test_without_misfit_the_interval_is_the_noise_one():
 
 def test_the_bandwidth_grows_with_the_episode_and_stays_inside_it():
     assert [bandwidth_for(w) for w in (1, 2, 8, 150, 6000)] == [0, 1, 6, 16, 55]
+
+
+def test_a_long_episode_keeps_its_sums_in_fewer_rows_and_its_newest_windows_whole():
+    from hydrofdi.monitor.findings import FINE_WINDOWS, KEPT_WINDOWS, Episode
+
+    rng = np.random.default_rng(2)
+    episode = Episode(2, np.zeros(2, bool))
+    a = rng.normal(size=(5000, 2))
+    d = rng.uniform(0.5, 2.0, (5000, 2))
+    for k in range(5000):
+        episode.add(a[k], np.diag(d[k]), 0.1 * (k + 1))
+    assert len(episode.each_t) <= KEPT_WINDOWS and episode.windows == 5000
+    np.testing.assert_allclose(np.sum(episode.each_a, axis=0), a.sum(axis=0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.sum(episode.each_d, axis=0), d.sum(axis=0), rtol=1e-12)
+    np.testing.assert_array_equal(np.array(episode.each_a[-FINE_WINDOWS:]), a[-FINE_WINDOWS:])
+    assert episode.each_t[-1] == episode.t_last_s and sorted(episode.each_t) == episode.each_t

@@ -21,7 +21,8 @@ window to window). Detection: g_f of a relevant change (|δ| beyond
 from the false-alarm budget (:func:`threshold_for`), on the balances of
 ``ALARM_EQUATIONS`` (all but the force balance, which an unknown load moves).
 Diagnosis of an episode: the hypotheses ranked by g_f, scores exp(g_f/2)
-normalised, a 95 % interval δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃). See
+normalised, a 95 % interval that counts the model's error as well as the noise
+(:mod:`hydrofdi.monitor.intervals`; the noise alone gives δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃)). See
 :mod:`hydrofdi.monitor.episodes` for the episodes and :mod:`hydrofdi.monitor.findings`
 for the diagnosis object.
 """

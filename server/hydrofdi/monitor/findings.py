@@ -28,6 +28,7 @@ from hydrofdi.monitor.intervals import Z95, robust_variance
 
 SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
+KEPT_WINDOWS, FINE_WINDOWS = 2000, 200  # rows an episode keeps for its interval; the newest kept single
 MAX_CANDIDATES = 6
 UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "Pa", "f_d": "N*s/m", "gain": "1"}
 PLANT_CLASSES = ("supply-pressure", "cross-port-leak", "external-leak", "bulk-modulus", "friction")
@@ -60,6 +61,8 @@ class Episode:
         self.each_t.append(t_end_s)
         self.each_a.append(np.asarray(a, float).copy())
         self.each_d.append(np.diag(gram).copy())
+        if len(self.each_t) > KEPT_WINDOWS:
+            self._coarsen()
         self.t_first_s = t_end_s - WINDOW_S if self.t_first_s is None else self.t_first_s
         self.t_last_s = t_end_s
         d = np.diag(gram)
@@ -68,6 +71,18 @@ class Episode:
             self.jump_a, self.jump_gram = a.copy(), gram.copy()
         self.peak_a = np.where(stronger, a, self.peak_a)
         self.peak_g = np.where(stronger, d, self.peak_g)
+
+    def _coarsen(self) -> None:
+        """Sum the older windows in pairs, keeping the newest ``FINE_WINDOWS`` as they are: a
+        fault that lasts hours keeps about ``KEPT_WINDOWS`` rows (the sums of a block are those
+        of its windows; the interval's kernel then runs over blocks, the older ones longer)."""
+        old = len(self.each_t) - FINE_WINDOWS
+        pairs = old // 2
+        for name in ("each_a", "each_d"):
+            rows = getattr(self, name)
+            merged = [rows[2 * k] + rows[2 * k + 1] for k in range(pairs)]
+            setattr(self, name, merged + rows[2 * pairs:])
+        self.each_t = [self.each_t[2 * k + 1] for k in range(pairs)] + self.each_t[2 * pairs:]
 
     def remove(self, a: np.ndarray, gram: np.ndarray) -> None:
         """Take a window's sums out again (its peak, if it was one, stays); the windows taken
@@ -131,7 +146,7 @@ def _evidence(diagnoser: Diagnoser, episode: Episode) -> tuple[np.ndarray, np.nd
 # the regressors (Δp, V Δp) attenuates it (errors in variables). On the twin plant
 # (bench/plant_twin.py, seed 1 of every class and size) the estimates of correctly classed
 # faults were off by up to 4 % of the change (β ÷10, p_b bias 0.5 MPa on the 200 Hz rig:
-# 6.5 %); seeds 2 and 3 are the check (tests/monitor/test_interval_coverage.py).
+# 6.5 %); seeds 2 and 3 of the study and tests/monitor/test_interval_coverage.py are the check.
 MODEL_ERROR = 0.05
 # The θ₀ entry each plant hypothesis moves (its estimate is that entry plus δ̂).
 THETA_ENTRY = {"C_i": "C_i", "C_o": "C_o", "beta": "b", "f_d": "f_d", "p_s": "p_s0"}
