@@ -28,7 +28,9 @@ from hydrofdi.monitor.intervals import Z95, robust_variance
 
 SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
-KEPT_WINDOWS, FINE_WINDOWS = 2000, 200  # rows an episode keeps for its interval; the newest kept single
+# Rows an episode keeps for its interval, the newest FINE_WINDOWS single (more than the 12 s an
+# alarm outlasts a fault by, which evidence_end_s may drop): 400 rows cost about 2 ms a diagnosis.
+KEPT_WINDOWS, FINE_WINDOWS = 400, 150
 MAX_CANDIDATES = 6
 UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "Pa", "f_d": "N*s/m", "gain": "1"}
 PLANT_CLASSES = ("supply-pressure", "cross-port-leak", "external-leak", "bulk-modulus", "friction")
