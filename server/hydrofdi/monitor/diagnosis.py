@@ -21,14 +21,15 @@ window to window). Detection: g_f of a relevant change (|δ| beyond
 from the false-alarm budget (:func:`threshold_for`), on the balances of
 ``ALARM_EQUATIONS`` (all but the force balance, which an unknown load moves).
 Diagnosis of an episode: the hypotheses ranked by g_f, scores exp(g_f/2)
-normalised, a 95 % interval δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃). See
+normalised, a 95 % interval that counts the model's error as well as the noise
+(:mod:`hydrofdi.monitor.intervals`; the noise alone gives δ̂ ± 1.96 √(κ / Σ J̃ᵀJ̃)). See
 :mod:`hydrofdi.monitor.episodes` for the episodes and :mod:`hydrofdi.monitor.findings`
 for the diagnosis object.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -41,7 +42,9 @@ from hydrofdi.model.balances import (
     window_rows,
 )
 from hydrofdi.model.params import Params
+from hydrofdi.monitor.balance_alarms import BalanceAlarm, BalanceRun, change_unit
 from hydrofdi.monitor.horizons import EvidenceRing
+from hydrofdi.monitor.intervals import theta_covariance
 from hydrofdi.monitor.hypotheses import (
     Hypothesis,
     Signatures,
@@ -94,11 +97,19 @@ class Healthy:
     windows: int
     alarm_whitening: np.ndarray  # the same for the balances that raise alarms (ALARM_EQUATIONS)
     alarm_kappa: float
+    theta_cov: dict[str, np.ndarray] = field(default_factory=dict)  # per balance, θ₀'s sandwich covariance
 
     def value(self, name: str, default: float) -> float:
         """θ₀'s entry ``name`` averaged over the balances that hold it."""
         found = [float(t[THETA_NAMES[e].index(name)]) for e, t in self.theta.items() if name in THETA_NAMES[e]]
         return float(np.mean(found)) if found else default
+
+    def variance(self, name: str) -> float:
+        """The variance of :meth:`value` ``name`` (the mean of the balances' own, which bounds
+        the variance of their average); 0 where no balance holds it."""
+        found = [float(np.diag(c)[THETA_NAMES[e].index(name)])
+                 for e, c in self.theta_cov.items() if name in THETA_NAMES[e]]
+        return float(np.mean(found)) if found else 0.0
 
 
 def nominal_theta(params: Params, equations: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -113,16 +124,19 @@ def nominal_theta(params: Params, equations: tuple[str, ...]) -> dict[str, np.nd
 
 def fit_healthy(rows: dict[str, tuple[np.ndarray, np.ndarray]], params: Params,
                 equations: tuple[str, ...]) -> Healthy:
-    """θ₀ by ridge-regularised least squares towards the nominal θ, then Σ and κ."""
-    theta = {}
+    """θ₀ by ridge-regularised least squares towards the nominal θ, then Σ and κ, and θ₀'s
+    own sandwich covariance (:func:`~hydrofdi.monitor.intervals.theta_covariance`)."""
+    theta, theta_cov = {}, {}
     for e, start in nominal_theta(params, equations).items():
         y, phi = rows[e]
         scale = np.array([THETA_SCALES[k] for k in THETA_NAMES[e]])
         z = phi * scale
         gram = z.T @ z
         ridge = RIDGE * np.trace(gram) / len(scale) + 1e-300
-        step = np.linalg.solve(gram + ridge * np.eye(len(scale)), z.T @ (y - phi @ start))
+        inverse = np.linalg.inv(gram + ridge * np.eye(len(scale)))
+        step = inverse @ (z.T @ (y - phi @ start))
         theta[e] = start + step * scale
+        theta_cov[e] = theta_covariance(z, y - phi @ theta[e], inverse) * np.outer(scale, scale)
     r = residuals(rows, theta, equations)
     r = r - r.mean(axis=0)
     cov = np.cov(r.T).reshape(len(equations), len(equations))
@@ -137,7 +151,7 @@ def fit_healthy(rows: dict[str, tuple[np.ndarray, np.ndarray]], params: Params,
     if alarm:
         alarm_whitening[np.ix_(alarm, alarm)] = np.linalg.inv(np.linalg.cholesky(cov[np.ix_(alarm, alarm)]))
     return Healthy(theta, whitening, _kappa(r @ whitening.T), len(r), alarm_whitening,
-                   _kappa((r @ alarm_whitening.T)[:, alarm]) if alarm else 1.0)
+                   _kappa((r @ alarm_whitening.T)[:, alarm]) if alarm else 1.0, theta_cov)
 
 
 def _kappa(z: np.ndarray) -> float:
@@ -191,23 +205,6 @@ def glr(a: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True)
-class BalanceRun:
-    """The windows one :meth:`Diagnoser.run` judged, one row each: their end times (s), the
-    whitened evidence a = J̃ᵀr̃ (W, H) and J̃ᵀJ̃ (W, H, H); and (t_end_s, g) of each window whose
-    largest g passed the threshold (the balances' alarms)."""
-
-    t_end_s: np.ndarray
-    a: np.ndarray
-    gram: np.ndarray
-    alarms: list[tuple[float, float]]
-
-    @classmethod
-    def nothing(cls, hypotheses: int) -> BalanceRun:
-        """No window judged."""
-        return cls(np.zeros(0), np.zeros((0, hypotheses)), np.zeros((0, hypotheses, hypotheses)), [])
-
-
 class Windows:
     """Cuts a stream's samples into windows of ``n`` samples (a window's last sample is the
     next one's first) and carries the spool estimate x_sp (eq. 6.9) across them."""
@@ -218,10 +215,12 @@ class Windows:
         self.names = ["t", *[c for c in ("x", "v", "p_a", "p_b", "p_s") if c in channels], "u"]
         self.restart()
 
-    def restart(self) -> None:
-        """Drop the partial window; the next one starts its spool at k_sp·u."""
+    def restart(self, spool_m: float | None = None) -> None:
+        """Drop the partial window; the next one starts its spool at ``spool_m`` where the
+        plant's is known (a run from rest), else at k_sp·u."""
         self._buffer: dict[str, np.ndarray] | None = None
         self._x_sp = 0.0
+        self._spool_m = spool_m
 
     def cut(self, kept: dict[str, np.ndarray],
             v: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray] | None:
@@ -230,7 +229,7 @@ class Windows:
         fresh = {k: np.asarray(kept[k], float) for k in self.names}
         fresh["_v"] = np.asarray(v, float)
         if self._buffer is None:
-            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0])
+            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0]) if self._spool_m is None else self._spool_m
             buf = fresh
         else:
             buffered = self._buffer
@@ -284,11 +283,14 @@ class Diagnoser:
         impulse: np.ndarray = self._not_impulse == 0
         return impulse
 
-    def restart(self) -> None:
+    def restart(self, spool_m: float | None = None) -> None:
         """The stream jumped: drop the partial window and the evidence of the newest
         windows, and skip the windows in which the spool estimate (started at k_sp·u)
-        settles; what was learned stays."""
-        self._windows.restart()
+        settles; what was learned stays. ``spool_m``: the plant starts over from a state
+        whose spool position is known (a thesis run from rest), which the estimate starts
+        from (from k_sp·u, the third window of a noise-free run from rest misfit by a g of
+        10⁵; from the plant's own spool, by 2)."""
+        self._windows.restart(spool_m)
         self._evidence.clear()
         self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
 
@@ -373,8 +375,10 @@ class Diagnoser:
         gram = np.einsum("whe,wge->whg", j, j)
         r, j = raw_r @ h.alarm_whitening.T, raw_j @ h.alarm_whitening.T
         alarm_a, alarm_d = np.einsum("whe,we->wh", j, r), np.einsum("whe,whe->wh", j, j)
-        g_each = self._evidence.push(alarm_a, alarm_d, self._margin, self._not_impulse,
-                                     float(h.alarm_kappa), RECENT_G, RECENT_AGREE)
+        g_each, best, size = self._evidence.push_each(alarm_a, alarm_d, self._margin, self._not_impulse,
+                                                      float(h.alarm_kappa), RECENT_G, RECENT_AGREE)
         passed = (g_each > self.threshold) & self.alarms_enabled
-        alarms = [(float(t), float(g)) for t, g in zip(t_end[passed], g_each[passed])]
+        alarms = [BalanceAlarm(float(t_end[w]), float(g_each[w]), self.threshold, self.hypotheses[best[w]].key,
+                               float(size[w]), change_unit(self.hypotheses[best[w]]))
+                  for w in np.flatnonzero(passed).tolist()]
         return BalanceRun(t_end, a, gram, alarms)
