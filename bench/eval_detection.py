@@ -157,7 +157,7 @@ def run_case(case: dict) -> dict:
     d = monitor.diagnoses.get(first["sample"]) or first.get("diagnosis")
     row.update(delay_s=float(first["t_s"] - ONSET_S), channel=first.get("channel"),
                diagnosis={k: d.get(k) for k in ("fault", "sensor", "parameter", "estimate", "interval",
-                                                "summary", "evidence", "window_s", "candidates")})
+                                                "summary", "evidence", "window_s", "candidates", "others")})
     return judge(row)
 
 

@@ -70,7 +70,7 @@ def _rates(state, u, c):
 
 @njit(cache=True)
 def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, sensor_mask, gains,
-              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, seed):
+              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, seed, extra):
     np.random.seed(seed)
     out = np.empty((n, 7))  # t, u, x, v, p_a, p_b, p_s (measured)
     state = np.array([x0, 0.0, p0a, p0b, 0.0])
@@ -82,14 +82,15 @@ def _simulate(n, dt, x0, p0a, p0b, ref, kp, c_healthy, c_faulty, onset_index, se
         supply = c[0] * (1.0 + ripple * math.sin(2 * math.pi * ripple_hz * t))
         cc = c.copy()
         cc[0] = supply
-        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t)
+        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t) + extra[k, 0]
+        cc[20] = c[20] + extra[k, 1]
         true = np.array([state[0], state[1], state[2], state[3], supply])
         meas = np.empty(5)
         for j in range(5):
             value = true[j]
             if k >= onset_index and sensor_mask[j]:
                 value = value * gains[j] + biases[j]
-            meas[j] = value + noise[j] * np.random.randn()
+            meas[j] = value + noise[j] * extra[k, 2] * np.random.randn()
         if encoder > 0:
             meas[0] = encoder * math.floor(meas[0] / encoder + 0.5)
         out[k, 0] = t
@@ -121,6 +122,35 @@ PLANT_INDEX = {"supply-pressure": 0, "friction": 2, "bulk-modulus": 5, "cross-po
 SENSOR_INDEX = {"x": 0, "v": 1, "p_a": 2, "p_b": 3, "p_s": 4}
 
 
+def _operating_change(change: dict | None, n: int, rate: float, stroke_m: float, ref: np.ndarray,
+                      rng: np.random.Generator) -> np.ndarray:
+    """Per sample: the extra external load (N), the extra spring rate (N/m) and the noise factor
+    of an operating change from ``change["onset_s"]`` on, with any of the keys ``load_n`` (a
+    step), ``ramp_n_s`` (a force growing at this rate), ``spring_n_m`` (a spring about mid-
+    stroke engaged), ``noise`` (a factor on the sensor noise) and ``amplitude``,
+    ``frequency`` (another multi-sine from then on, its swing about mid-stroke and its speed
+    scaled by these factors, blended in over 2 s: another duty cycle; ``ref`` is changed in
+    place)."""
+    extra = np.zeros((n, 3))
+    extra[:, 2] = 1.0
+    if not change:
+        return extra
+    k0 = min(n, int(round(change["onset_s"] * rate)))
+    after = np.arange(n - k0) / rate
+    extra[k0:, 0] = change.get("load_n", 0.0) + change.get("ramp_n_s", 0.0) * after
+    spring = change.get("spring_n_m", 0.0)
+    extra[k0:, 0] -= spring * 0.5 * stroke_m  # no force at mid-stroke
+    extra[k0:, 1] = spring
+    extra[k0:, 2] = change.get("noise", 1.0)
+    if "amplitude" in change or "frequency" in change:
+        fresh = reference(after[-1] * change.get("frequency", 1.0) + 1.0 / rate, rate, rng, stroke_m)
+        speed = change.get("frequency", 1.0)
+        wave = np.interp(after * speed, np.arange(len(fresh)) / rate, fresh) - 0.5 * stroke_m
+        fade = np.clip(after / 2.0, 0.0, 1.0)  # over 2 s from the old motion to the new
+        ref[k0:] = (1 - fade) * ref[k0:] + fade * (0.5 * stroke_m + change.get("amplitude", 1.0) * wave)
+    return extra
+
+
 def reference(duration_s: float, rate_hz: float, rng: np.random.Generator, stroke_m: float) -> np.ndarray:
     """A random multi-sine position reference inside the middle of the stroke, m."""
     t = np.arange(int(round(duration_s * rate_hz))) / rate_hz
@@ -136,8 +166,10 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
              asymmetry: float = 0.03, coulomb_n: float = 30.0, load_n: float = 200.0,
              ripple: float = 0.005, ripple_hz: float = 37.0,
              spring_n_m: float = 0.0, sway_n: float = 0.0,
-             sway_hz: float = 0.05) -> tuple[dict[str, np.ndarray], dict]:
-    """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring)."""
+             sway_hz: float = 0.05, change: dict | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring);
+    ``fault`` may be a list of faults (the truth of the first, its ``others`` the rest), and
+    ``change`` an operating change that is no fault (:func:`_operating_change`)."""
     p = preset(preset_name)
     rate = p.sample_rate_hz
     channels = channels or (("u", "x", "v", "p_a", "p_b", "p_s") if preset_name == "thesis-sim"
@@ -146,27 +178,29 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * rate))
     ref = reference(duration_s, rate, rng, p.stroke_m)
+    extra = _operating_change(change, n, rate, p.stroke_m, ref, rng)
     healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m)
     faulty = healthy.copy()
     mask, gains, biases = np.zeros(5, np.bool_), np.ones(5), np.zeros(5)
     onset = n + 1
-    truth = {"fault": None}
-    if fault:
-        onset = int(round(fault["onset_s"] * rate))
-        kind, value = fault["fault"], float(fault["value"])
+    truth: dict = {"fault": None}
+    for spec in ([fault] if isinstance(fault, dict) else fault or []):  # several: the same onset
+        onset = int(round(spec["onset_s"] * rate))
+        kind, value = spec["fault"], float(spec["value"])
         if kind in PLANT_INDEX:
             i = PLANT_INDEX[kind]
             faulty[i] = value if kind.endswith("leak") else healthy[i] * value
-            truth = {"fault": kind, "sensor": None, "value": faulty[i]}
+            one = {"fault": kind, "sensor": None, "value": faulty[i]}
         else:
-            j = SENSOR_INDEX[fault["sensor"]]
+            j = SENSOR_INDEX[spec["sensor"]]
             mask[j] = True
-            if fault["parameter"] == "gain":
+            if spec["parameter"] == "gain":
                 gains[j] = value
             else:
                 biases[j] = value
-            truth = {"fault": kind, "sensor": fault["sensor"], "parameter": fault["parameter"], "value": value}
-        truth["onset_s"] = fault["onset_s"]
+            one = {"fault": kind, "sensor": spec["sensor"], "parameter": spec["parameter"], "value": value}
+        one["onset_s"] = spec["onset_s"]
+        truth = one if truth["fault"] is None else {**truth, "others": [*truth.get("others", []), one]}
     noise = np.array([0.0, 5e-3, 2e4, 2e4, 2e4])
     encoder = 0.066e-3
     x0 = float(ref[0])
@@ -174,7 +208,7 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | N
     kp = 4.0 if preset_name == "thesis-sim" else 3.0
     out = _simulate(n, 1.0 / rate, x0, p_mid, p_mid * p.area_a_m2 / p.area_b_m2 * 0.9, ref, kp,
                     healthy, faulty, onset, mask, gains, biases, noise, encoder, ripple, ripple_hz,
-                    sway_n, sway_hz, seed)
+                    sway_n, sway_hz, seed, extra)
     columns = {"t": 0, "u": 1, "x": 2, "v": 3, "p_a": 4, "p_b": 5, "p_s": 6}
     samples = {k: out[:, columns[k]].copy() for k in ("t", *channels)}
     truth["healthy"] = {"friction": healthy[2], "bulk-modulus": healthy[5], "supply-pressure": healthy[0]}

@@ -78,6 +78,7 @@ NOISE_FLOOR = 1e-6  # least spread of a balance's residual, as a fraction of its
 # Least relevant changes (relevant_change): fractions of p_s, b = 1/β and f_d; leaks in
 # m³/(s·Pa) (3e-13: 0.02 L/min at 1 MPa); gains; biases in the reading's unit.
 RELEVANT: dict[str, Any] = {"p_s": 0.01, "beta": 0.1, "f_d": 0.1, "C_i": 3e-13, "C_o": 3e-13, "gain": 0.01,
+            "F_0": 100.0,  # N of external load (an operating change, monitor/operating.py)
             "bias": {"v": 2e-3, "x": 0.5e-3, "p_a": 2e4, "p_b": 2e4, "p_s": 2e4}}
 # A window that comes this close to an end of the stroke (fraction of it) is not judged:
 # at an end stop the wall's force enters the force balance.

@@ -6,7 +6,9 @@ An episode is the run of windows that a fault's diagnosis judges
 of the last ``HISTORY_S`` after the previous episode, the start that
 maximises g. Every window judged after that extends it. At ``fault-cleared``
 the alarm-free wait before the clear is taken out again, and the episode
-closes. The event that opens an episode carries its diagnosis so far (the
+closes. A change of the external load is no fault: it opens no episode and
+comes as an ``operating-change`` event (:mod:`hydrofdi.monitor.operating`).
+The event that opens an episode carries its diagnosis so far (the
 windows ended by then); the one that closes it, the final diagnosis.
 :attr:`Episodes.diagnoses` keeps each episode's latest, by the sample of its
 ``fault-detected`` event.
@@ -31,6 +33,7 @@ import numpy as np
 
 from hydrofdi.monitor.diagnosis import WINDOW_S, BalanceRun, Diagnoser, glr
 from hydrofdi.monitor.findings import Episode, diagnose
+from hydrofdi.monitor.operating import LoadWatch
 
 HISTORY_S = 60.0  # how far back an episode's start is searched
 Window = tuple[float, np.ndarray, np.ndarray]  # (t_end_s, a (H,), J̃ᵀJ̃ (H, H)) of one judged window
@@ -48,9 +51,12 @@ class Episodes:
         self._closed_at_s = -math.inf  # the last alarm of the previous episode
         self._sample: int | None = None  # the fault-detected sample of the episode under way
         self._shown: tuple[int, int] | None = None  # (episode, windows) whose diagnosis is in diagnoses
+        self.loads = LoadWatch(diagnoser)  # changes of the external load: no fault (operating.py)
 
     def extend(self, run: BalanceRun) -> None:
-        """Keep the windows the balances judged; the episode under way takes them in."""
+        """Keep the windows the balances judged; the episode under way takes them in, and the
+        load watch judges them (:meth:`operating_events`)."""
+        self.loads.extend(run)
         for k, t_end in enumerate(run.t_end_s.tolist()):
             self.history.append((t_end, run.a[k], run.gram[k]))
             if self.current is not None:
@@ -73,6 +79,11 @@ class Episodes:
                 self.current = None
                 self._sample = None
                 self._shown = None
+
+    def operating_events(self, t_s: np.ndarray, first_index: int) -> list[dict[str, Any]]:
+        """The ``operating-change`` events of the windows taken in since the last call, placed
+        on the batch's times ``t_s`` (``first_index`` the stream index of ``t_s[0]``)."""
+        return self.loads.events(t_s, first_index)
 
     def diagnosis(self) -> dict[str, Any] | None:
         """The diagnosis of the episode under way (None when there is none); made again only

@@ -11,6 +11,13 @@ f_d and p_s are the calibrated healthy value moved by the estimated change.
 Classes whose evidence is within ``TIE_G`` of the best are named in the
 summary as not told apart; where no balance can be closed (no pressures
 recorded) ``fault`` is null and the summary says why.
+
+Every hypothesis is judged with a change of the external load accounted for
+(it is no fault; :func:`hydrofdi.monitor.hypotheses.accounted`), and once the
+best is accounted for too, what is still significant is a second fault:
+``others``, objects with the same keys (``fault``, ``sensor``, ``parameter``,
+``estimate``, ``unit``, ``interval``, ``summary``), strongest first, empty when
+there is none; the ``summary`` names them all (:func:`others`).
 """
 
 from __future__ import annotations
@@ -21,13 +28,22 @@ from typing import Any
 import numpy as np
 
 from hydrofdi.model.params import Params
-from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, Healthy, glr
-from hydrofdi.monitor.hypotheses import Hypothesis
+import copy
+
+from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, Healthy, glr, relevant_change
+from hydrofdi.monitor.hypotheses import LOAD, Hypothesis, accounted, load_index
 
 SAME_SIGNATURE = 0.999  # |cos| of two signatures over the episode above which they are one
 TIE_G = 6.0  # g within this of the best: likelihood ratio below e³ ≈ 20, not told apart
 Z95 = 1.959964
 MAX_CANDIDATES = 6
+MAX_OTHERS = 2  # second faults named beside the first, at most
+# A second fault must be told apart from the first: at least OTHER_APART of its signature's
+# Σ J̃ᵀJ̃ left once the first is accounted for (|cos| ≤ 0.45), and a g beyond the alarm
+# threshold and beyond OTHER_SHARE of the first's (what the first's own model error leaves:
+# on single faults of the twin plant, up to 0.06 of g, mostly below 0.001; a 0.15 L/min
+# leak beside a 0.2 MPa p_b bias had 0.002 to 0.18).
+OTHER_APART, OTHER_SHARE = 0.8, 1e-3
 UNITS = {"p_s": "Pa", "C_i": "m^3/(s*Pa)", "C_o": "m^3/(s*Pa)", "beta": "Pa", "f_d": "N*s/m", "gain": "1"}
 BIAS_UNITS = {"v": "m/s", "x": "m", "p_a": "Pa", "p_b": "Pa", "p_s": "Pa"}
 PLANT_CLASSES = ("supply-pressure", "cross-port-leak", "external-leak", "bulk-modulus", "friction")
@@ -82,7 +98,25 @@ def diagnose(diagnoser: Diagnoser, episode: Episode | None) -> dict[str, Any]:
     if diagnoser.healthy is None or episode is None or not episode.windows:
         return _undiagnosed(diagnoser.channels, "not diagnosed yet: the balances are learned on the "
                             "calibration window and the episode needs one 0.1 s window")
-    return _ranked(diagnoser, episode)
+    return _ranked(diagnoser, _load_accounted(diagnoser, episode))
+
+
+def _load_accounted(diagnoser: Diagnoser, episode: Episode) -> Episode:
+    """The episode's sums with a change of the external load taken out, where that change
+    explains more than any fault does (a load is no fault: the faults are judged on what it
+    leaves); otherwise the episode as it is (``others`` accounts for a load after the first)."""
+    k = load_index(diagnoser.hypotheses)
+    if k is None:
+        return episode
+    g = glr(episode.a, np.diag(episode.gram))
+    if int(np.argmax(np.where(episode.impulse, 0.0, g))) != k:
+        return episode
+    out = copy.copy(episode)
+    out.a, out.gram = accounted(episode.a, episode.gram, k)
+    out.jump_a, out.jump_gram = accounted(episode.jump_a, episode.jump_gram, k)
+    out.peak_a, out.peak_g = episode.peak_a.copy(), episode.peak_g.copy()
+    out.peak_a[k] = out.peak_g[k] = 0.0
+    return out
 
 
 def _evidence(diagnoser: Diagnoser, episode: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -113,6 +147,9 @@ def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict[str, Any]:
             delta = np.where(impulse, delta, _ratio(rest_a, rest_d))
             se = np.where(impulse, se, np.sqrt(_ratio(kappa, rest_d, np.inf)))
             g = np.where(impulse, np.minimum(g, 0.5 * rest_g.max()), rest_g)
+    load = load_index(diagnoser.hypotheses)
+    if load is not None:
+        g[load] = -np.inf  # accounted for, and no fault
     order = np.argsort(-g)
     weights = np.exp((g - g.max()) / 2)
     scores = weights / weights.sum()
@@ -134,12 +171,58 @@ def _ranked(diagnoser: Diagnoser, episode: Episode) -> dict[str, Any]:
         text += "; the recorded channels do not tell it from " + ", ".join(ties)
     candidates = [{"fault": diagnoser.hypotheses[k].fault, "sensor": diagnoser.hypotheses[k].sensor,
                    "parameter": diagnoser.hypotheses[k].parameter, "score": round(float(scores[k]), 4)}
-                  for k in order[:MAX_CANDIDATES]]
-    unit = BIAS_UNITS[best.sensor] if best.parameter == "bias" and best.sensor else UNITS[best.parameter]
+                  for k in order[:MAX_CANDIDATES] if k != load]
+    unit = _unit(best)
+    second = others(diagnoser, episode, int(first))
+    if second:
+        text += "; and " + "; and ".join(o["summary"] for o in second)
     return {"fault": best.fault, "sensor": best.sensor, "parameter": best.parameter,
             "estimate": value, "unit": unit, "interval": [low, high], "summary": text,
             "evidence": round(float(g[first]), 2), "window_s": [episode.t_first_s, episode.t_last_s],
-            "candidates": candidates}
+            "candidates": candidates, "others": second}
+
+
+def _unit(hyp: Hypothesis) -> str:
+    return BIAS_UNITS[hyp.sensor] if hyp.parameter == "bias" and hyp.sensor else UNITS[hyp.parameter]
+
+
+def others(diagnoser: Diagnoser, episode: Episode, first: int) -> list[dict[str, Any]]:
+    """The second faults of an episode whose hypothesis ``first`` is the diagnosis: in turn,
+    with the ones named so far accounted for (:func:`~hydrofdi.monitor.hypotheses.accounted`),
+    the strongest hypothesis of another fault that is told apart from them (``OTHER_APART``),
+    whose g passes the balances' alarm threshold and ``OTHER_SHARE`` of the first's, and whose
+    change is relevant (:func:`~hydrofdi.monitor.diagnosis.relevant_change`). A load change
+    that passes is accounted for and not named. None beside a position offset (it is judged
+    on one window, the others on all). Each has the diagnosis's keys; its size is its own
+    with the ones before it held."""
+    hyps = diagnoser.hypotheses
+    if episode.impulse[first]:
+        return []
+    kappa = _healthy(diagnoser).kappa
+    named = {(hyps[first].fault, hyps[first].sensor)}
+    margin = np.array([relevant_change(h, diagnoser.params) for h in hyps])
+    least = max(diagnoser.threshold, OTHER_SHARE * float(glr(episode.a, np.diag(episode.gram))[first]) / kappa)
+    a, gram = accounted(episode.a, episode.gram, first)
+    out: list[dict[str, Any]] = []
+    while len(out) < MAX_OTHERS:
+        d = np.diag(gram)
+        delta, g = _ratio(a, d), glr(a, d) / kappa
+        apart = d >= OTHER_APART * np.diag(episode.gram)
+        open_ = ~episode.impulse & apart & (np.abs(delta) > margin) & np.array(
+            [(h.fault, h.sensor) not in named for h in hyps])
+        g = np.where(open_, g, 0.0)
+        k = int(np.argmax(g))
+        if g[k] <= least:
+            break
+        hyp = hyps[k]
+        if hyp.fault != LOAD:  # a load is accounted for, not named
+            value, low, high, text = _size(hyp, float(delta[k]), float(np.sqrt(kappa / d[k])), diagnoser)
+            out.append({"fault": hyp.fault, "sensor": hyp.sensor, "parameter": hyp.parameter, "estimate": value,
+                        "unit": _unit(hyp), "interval": [low, high], "summary": text,
+                        "evidence": round(float(g[k]), 2)})
+        named.add((hyp.fault, hyp.sensor))
+        a, gram = accounted(a, gram, k)
+    return out
 
 
 def _prefer_bias(diagnoser: Diagnoser, episode: Episode, order: np.ndarray, g: np.ndarray) -> int:
@@ -217,5 +300,5 @@ def _undiagnosed(channels: tuple[str, ...], why: str) -> dict[str, Any]:
     share = round(1 / len(classes), 4)
     return {"fault": None, "sensor": None, "parameter": None, "estimate": None, "unit": None,
             "interval": None, "summary": f"{why}; it could be any of {', '.join(classes)}",
-            "evidence": None, "window_s": None,
+            "evidence": None, "window_s": None, "others": [],
             "candidates": [{"fault": c, "sensor": None, "parameter": None, "score": share} for c in classes]}

@@ -14,7 +14,13 @@ directional residuals; the fault code is the direction):
 * a sensor fault (gain or bias on v, x, p_a, p_b, p_s): the residual of the
   measured signals minus that of the true ones, J = ∂r/∂(reading), by a
   finite difference. A position offset moves no increment: it shows only in
-  the window where it appears (an impulse: Δx jumps while ∫v does not).
+  the window where it appears (an impulse: Δx jumps while ∫v does not);
+* a change of the external load F_0 (no fault: an operating condition, ``LOAD``): its
+  column of φ, in the force balance only. A load moves the chamber pressures truly, so
+  the continuities stay closed; a pressure-sensor bias moves the force balance the same
+  way but also opens the continuities (the orifice flows computed from the biased reading
+  disagree with Δx). The diagnosis judges every fault with the load accounted for
+  (:mod:`hydrofdi.monitor.findings`), and :mod:`hydrofdi.monitor.operating` reports it.
 """
 
 from __future__ import annotations
@@ -55,8 +61,12 @@ class Hypothesis:
         return f"{self.fault}/{self.sensor}/{self.parameter}" if self.sensor else self.fault
 
 
+LOAD = "external-load"  # the hypothesis of a load change: an operating condition, not a fault
+
+
 def hypotheses_for(channels: tuple[str, ...], equations: tuple[str, ...]) -> list[Hypothesis]:
-    """Every hypothesis the recorded channels and their balances can speak to."""
+    """Every hypothesis the recorded channels and their balances can speak to (the last, where
+    the force balance is closed, the load change ``LOAD``)."""
     out = [Hypothesis("supply-pressure", None, "p_s")]
     if {"A", "B"} & set(equations):
         out += [Hypothesis("cross-port-leak", None, "C_i"), Hypothesis("bulk-modulus", None, "beta")]
@@ -68,7 +78,34 @@ def hypotheses_for(channels: tuple[str, ...], equations: tuple[str, ...]) -> lis
         if sensor in channels:
             fault = {"v": "velocity-sensor", "x": "position-sensor"}.get(sensor, "pressure-sensor")
             out += [Hypothesis(fault, sensor, "gain"), Hypothesis(fault, sensor, "bias", sensor == "x")]
+    if "F" in equations:
+        out.append(Hypothesis(LOAD, None, "F_0"))
     return out
+
+
+def load_index(hypotheses: list[Hypothesis]) -> int | None:
+    """Where the load change ``LOAD`` is in ``hypotheses`` (None: the force balance is not closed)."""
+    return next((k for k, h in enumerate(hypotheses) if h.fault == LOAD), None)
+
+
+def accounted(a: np.ndarray, gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Σ J̃ᵀr̃ and Σ J̃ᵀJ̃ of every hypothesis once hypothesis ``k``'s best fit is taken out
+    (the Schur complement: what is left of each signature orthogonal to k's, and of the
+    residual): the evidence for a second cause beside the first. Row and column k become 0.
+
+    >>> a, g = accounted(np.array([2.0, 1.0]), np.array([[1.0, 0.5], [0.5, 1.0]]), 0)
+    >>> a.tolist(), g.tolist()
+    ([0.0, 0.0], [[0.0, 0.0], [0.0, 0.75]])
+    """
+    if gram[k, k] <= 0:
+        return a, gram
+    column = gram[:, k] / gram[k, k]
+    a_left = a - column * a[k]
+    gram_left = gram - np.outer(column, gram[k])
+    a_left[k] = 0.0
+    gram_left[k] = 0.0
+    gram_left[:, k] = 0.0
+    return a_left, gram_left
 
 
 def residuals(rows: dict[str, tuple[np.ndarray, np.ndarray]], theta: dict[str, np.ndarray],

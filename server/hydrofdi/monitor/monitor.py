@@ -201,7 +201,8 @@ class Monitor:
             self.fault.calibrated()
         state = self.fault.advance(t, detection, run.first_index, res.residuals)
         self.episodes.advance(state.events)
-        events = sorted(run.events + state.events, key=lambda e: e["sample"])
+        operating = self.episodes.operating_events(t, run.first_index)
+        events = sorted(run.events + state.events + operating, key=lambda e: e["sample"])
         return _frame(kept, res, chart, detection, state.states, events, counts)
 
     def start_stream(self, channels: tuple[str, ...]) -> None:

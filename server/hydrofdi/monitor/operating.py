@@ -1,0 +1,108 @@
+"""Operating changes that are no fault: a change of the external load, told from a sensor fault.
+
+A rig picks up and sheds load all the time (a mass set on the rod, a
+second actuator pushing, a spring engaged). Such a change moves the force
+balance (thesis eq. 6.10) by F_0 Σ dt and the chamber pressures truly, so
+the chamber continuities (eqs. 6.7, 6.8) stay closed: the orifice flows
+computed from the measured pressures still match A Δx. A chamber-pressure
+bias moves the force balance the same way, but opens the continuities. The
+balances' alarms leave the force balance out (:mod:`hydrofdi.monitor.diagnosis`),
+so a load raises none; :class:`LoadWatch` says what the force balance saw.
+
+Over the last ``HORIZON_S`` of windows, with the load change reported so
+far (``level_n``) taken out of the residuals, it fits every hypothesis of
+:mod:`hydrofdi.monitor.hypotheses` alone. Where the load change
+(``LOAD``, δ = ΔF_0 in N) explains the windows best of all, its g passes
+the balances' threshold and |δ| is at least ``RELEVANT["F_0"]``, it emits
+an ``operating-change`` event and moves ``level_n`` by δ, estimated over the
+windows from where the change began (the start of greatest g)::
+
+    {"type": "operating-change", "kind": "external-load", "t_s": 90.4, "sample": 90400,
+     "force_n": 801.0, "change_n": 801.0, "interval_n": [790.0, 812.0],
+     "summary": "the external load rose by 801 N (801 N more than in calibration)"}
+
+``force_n`` is the load change since calibration, ``change_n`` since the
+event before, both positive for a load that pushes against extension (the
+twin's ``load_n``). The event leaves the fault state alone. A slowly growing
+force gives an event each time it has grown by a relevant step.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from hydrofdi.monitor.diagnosis import RELEVANT, WINDOW_S, BalanceRun, Diagnoser, glr
+from hydrofdi.monitor.hypotheses import LOAD, load_index
+
+HORIZON_S = 2.0  # the windows a load change is judged over
+Z95 = 1.959964
+OPERATING_CHANGE = "operating-change"  # the event's type
+
+
+class LoadWatch:
+    """Watches one stream's balance windows for a change of the external load (module docstring)."""
+
+    def __init__(self, diagnoser: Diagnoser) -> None:
+        self.diagnoser = diagnoser
+        self.index = load_index(diagnoser.hypotheses)
+        self.level_n = 0.0
+        self.recent: deque[tuple[float, np.ndarray, np.ndarray]] = deque(maxlen=int(round(HORIZON_S / WINDOW_S)))
+        self.pending: list[dict[str, Any]] = []
+
+    def extend(self, run: BalanceRun) -> None:
+        """Judge the windows of ``run``; an event for each load change goes to ``pending``."""
+        healthy = self.diagnoser.healthy
+        if self.index is None or healthy is None:
+            return
+        for k, t_end in enumerate(run.t_end_s.tolist()):
+            self.recent.append((t_end, run.a[k], run.gram[k]))
+            if len(self.recent) == self.recent.maxlen:
+                self._judge(t_end, healthy.kappa)
+
+    def _judge(self, t_end_s: float, kappa: float) -> None:
+        k = self.index
+        assert k is not None
+        a = sum(item[1] for item in self.recent)
+        gram = sum(item[2] for item in self.recent)
+        a = a - gram[:, k] * self.level_n  # the load reported so far, taken out
+        d = np.diag(gram)
+        g = np.where(self.diagnoser.impulse, 0.0, glr(a, d) / kappa)
+        if d[k] <= 0 or int(np.argmax(g)) != k or g[k] <= self.diagnoser.threshold:
+            return
+        change, information = self._since_change(k)
+        if abs(change) < RELEVANT["F_0"]:
+            return
+        half = Z95 * float(np.sqrt(kappa / information))
+        self.level_n += change
+        self.pending.append({
+            "type": OPERATING_CHANGE, "kind": LOAD, "t_s": t_end_s, "force_n": round(self.level_n, 1),
+            "change_n": round(change, 1), "interval_n": [round(self.level_n - half, 1), round(self.level_n + half, 1)],
+            "summary": f"the external load {'rose' if change > 0 else 'fell'} by {abs(change):.0f} N "
+                       f"({self.level_n:+.0f} N against calibration)"})
+        self.recent.clear()
+
+    def _since_change(self, k: int) -> tuple[float, float]:
+        """The load change and its Σ J̃ᵀJ̃ over the recent windows from where it began: of the
+        starts in the horizon, the one that maximises its g (a step's size, not its average
+        with the windows before it)."""
+        a = np.array([item[1][k] - item[2][k, k] * self.level_n for item in self.recent])
+        d = np.array([item[2][k, k] for item in self.recent])
+        a_from, d_from = np.cumsum(a[::-1])[::-1], np.cumsum(d[::-1])[::-1]
+        start = int(np.argmax(glr(a_from, d_from)))
+        return float(a_from[start] / d_from[start]), float(d_from[start])
+
+    def events(self, t_s: np.ndarray, first_index: int) -> list[dict[str, Any]]:
+        """The pending events, each given the stream index of its window's last sample among the
+        batch's times ``t_s`` (``first_index`` that of ``t_s[0]``); none pending after."""
+        out, self.pending = self.pending, []
+        for event in out:
+            i = int(np.clip(np.searchsorted(t_s, event["t_s"] - 1e-9), 0, max(len(t_s) - 1, 0)))
+            event["sample"] = first_index + i
+        return out
+
+    def restart(self) -> None:
+        """The stream jumped: forget the windows before it (the level stays)."""
+        self.recent.clear()
