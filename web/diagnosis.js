@@ -1,9 +1,11 @@
 // The diagnosis of a fault episode (server/hydrofdi/monitor/findings.py): which
-// fault, how large with its 95 % interval, and the leading candidates. Shown
-// beside the live banner, in the events list and in the recorded detections.
+// fault, how large with its 95 % interval, the second faults found beside it
+// (`others`, strongest first) and the leading candidates. Shown beside the live
+// banner, in the events list and in the recorded detections.
 //
 //   {fault, sensor, parameter, estimate, unit, interval: [lo, hi], summary,
-//    evidence, window_s, candidates: [{fault, sensor, parameter, score}, ...]}
+//    evidence, window_s, candidates: [{fault, sensor, parameter, score}, ...],
+//    others: [{fault, sensor, parameter, estimate, unit, interval, summary}, ...]}
 //
 // Values arrive in SI; they are shown the way the summary words them: leaks
 // in L/min at 1 MPa, pressures in MPa, the bulk modulus in GPa, gains as ×1.03,
@@ -87,13 +89,25 @@ export function topCandidates(d, n = TOP_CANDIDATES) {
   return list.slice(0, n).map((c) => ({ name: faultName(c.fault, c.sensor, c.parameter), score: fmtScore(c.score) }));
 }
 
-/** One line for lists: "cross-port leak · 0.59 L/min at 1 MPa (95 %: 0.56 – 0.61 L/min at 1 MPa)". */
-export function diagnosisLine(d) {
-  if (!d) return "";
-  if (!d.fault) return String(d.summary || "not diagnosed");
+/** The second faults of a diagnosis (`others`, strongest first; [] when none or absent). */
+export function otherFaults(d) {
+  return d && Array.isArray(d.others) ? d.others.filter((o) => o && o.fault) : [];
+}
+
+function oneLine(d) {
   const { value, interval } = sized(d);
   const size = value ? ` · ${value}${interval ? ` (95 %: ${interval})` : ""}` : "";
   return `${faultName(d.fault, d.sensor, d.parameter)}${size}`;
+}
+
+/**
+ * One line for lists: "cross-port leak · 0.59 L/min at 1 MPa (95 %: 0.56 – 0.61 L/min at 1 MPa)",
+ * each second fault after a " + ".
+ */
+export function diagnosisLine(d) {
+  if (!d) return "";
+  if (!d.fault) return String(d.summary || "not diagnosed");
+  return [d, ...otherFaults(d)].map(oneLine).join(" + ");
 }
 
 function el(tag, cls, text) {
@@ -119,6 +133,13 @@ export function renderDiagnosis(box, d, { label = "diagnosis" } = {}) {
     if (interval) size.append(el("span", "diag-interval", `95 % interval ${interval}`));
     if (si) size.append(el("span", "diag-si muted", si));
     box.append(size);
+  }
+  const others = otherFaults(d);
+  if (others.length) {
+    const list = el("ul", "diag-others");
+    list.setAttribute("aria-label", "second faults, found with the first accounted for");
+    for (const o of others) list.append(el("li", "diag-other", `and ${oneLine(o)}`));
+    box.append(list);
   }
   const top = topCandidates(d);
   if (top.length) {

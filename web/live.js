@@ -508,12 +508,14 @@ export class LiveView {
       const li = document.createElement("li");
       const tag = document.createElement("span");
       const det = e.type === "fault-detected";
-      tag.className = `tag ${det ? "det" : "clr"}`;
-      tag.textContent = det ? "FAULT" : "CLEAR";
+      const load = e.type === "operating-change"; // no fault: the external load changed
+      tag.className = `tag ${det ? "det" : load ? "op" : "clr"}`;
+      tag.textContent = det ? "FAULT" : load ? "LOAD" : "CLEAR";
       const body = document.createElement("span");
       body.className = "ev-body";
       body.textContent = det
         ? `${detectionLabel(e).replace("fault detected · ", "")}${e.channel ? ` · ${channelName(e.channel)}` : ""}`
+        : load ? `${e.summary} · t = ${fmtT(Number(e.t_s))} s`
         : `cleared · t = ${fmtT(Number(e.t_s))} s · sample ${fmtInt(Number(e.sample))}`;
       li.append(tag, body);
       const why = this._eventWhy(e);
@@ -590,7 +592,7 @@ export class LiveView {
       if (first > xa) { xa = first; xb = first + this.windowS; } // window not yet full: fill from the left
     }
     const t0 = performance.now();
-    this.charts.draw(ring, xa, xb, this.events);
+    this.charts.draw(ring, xa, xb, this.events.filter((e) => e.type !== "operating-change")); // no fault: no marker
     this.drawCost = 0.8 * this.drawCost + 0.2 * (performance.now() - t0);
     if (this.state) this.charts.setSubtitle("statistic", `detector: ${this.state.detector || "–"}`);
   }
