@@ -1,9 +1,9 @@
 """Operating changes are no faults: a load step and a duty change stay silent, a bias is still found.
 
 Recordings from the independent plant of ``bench/plant_twin.py`` (not the
-monitor's model), seed 1, its operating change or fault at 30 s, after the
-monitor's 10.5 s calibration (a fault at 15 s, the diagnosis study's onset). A step of the external load of +800 N or −300 N
-raises no ``fault-detected`` and comes as one ``operating-change`` event
+monitor's model), seed 1, its operating change at 30 s, after the monitor's
+10.5 s calibration (a fault at 15 s, the diagnosis study's onset). A step of
+the external load of +800 N or −300 N raises no ``fault-detected`` and comes as one ``operating-change`` event
 within 2 s, its force within 5 % of the step; another duty cycle (the swing
 ×1.5, or twice as fast, blended in over 2 s) raises nothing; a 0.1 MPa bias of
 a chamber-pressure sensor, which moves the force balance as a load does, is

@@ -42,6 +42,7 @@ from hydrofdi.model.balances import (
 )
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.horizons import EvidenceRing
+from hydrofdi.monitor.noise_level import NoiseLevel
 from hydrofdi.monitor.hypotheses import (
     Hypothesis,
     Signatures,
@@ -272,6 +273,7 @@ class Diagnoser:
         self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._evidence.counts))
         self._margin = np.array([relevant_change(h, params) for h in self.hypotheses])
         self._skip = 0
+        self.noise = NoiseLevel()  # a rise of the sensor noise: κ follows it (noise_level.py)
         self.restart()
 
     @property
@@ -291,6 +293,7 @@ class Diagnoser:
         settles; what was learned stays."""
         self._windows.restart()
         self._evidence.clear()
+        self.noise.restart()
         self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
 
     def adopt(self, other: Diagnoser, alarms: bool) -> None:
@@ -374,8 +377,9 @@ class Diagnoser:
         gram = np.einsum("whe,wge->whg", j, j)
         r, j = raw_r @ h.alarm_whitening.T, raw_j @ h.alarm_whitening.T
         alarm_a, alarm_d = np.einsum("whe,we->wh", j, r), np.einsum("whe,whe->wh", j, j)
+        kappa = float(h.alarm_kappa) * self.noise.factor(r[free])
         g_each = self._evidence.push(alarm_a, alarm_d, self._margin, self._not_impulse,
-                                     float(h.alarm_kappa), RECENT_G, RECENT_AGREE)
+                                     kappa, RECENT_G, RECENT_AGREE)
         passed = (g_each > self.threshold) & self.alarms_enabled
         alarms = [(float(t), float(g)) for t, g in zip(t_end[passed], g_each[passed])]
         return BalanceRun(t_end, a, gram, alarms)

@@ -62,9 +62,13 @@ class Episodes:
             if self.current is not None:
                 self.current.add(run.a[k], run.gram[k], t_end)
 
-    def advance(self, events: list[dict[str, Any]]) -> None:
+    def advance(self, events: list[dict[str, Any]], t_s: np.ndarray | None = None, first_index: int = 0) -> None:
         """Open an episode at each ``fault-detected`` event and close it at ``fault-cleared``,
-        each event given the diagnosis of its episode (see the module docstring)."""
+        each event given the diagnosis of its episode (see the module docstring); with the
+        batch's times ``t_s`` (``first_index`` the stream index of ``t_s[0]``), append the
+        ``operating-change`` events of the windows taken in since (:meth:`operating_events`)."""
+        if t_s is not None:
+            events += self.operating_events(t_s, first_index)
         for event in events:
             if event["type"] == "fault-detected":
                 until = next((e["t_s"] - self.clear_after_s for e in events

@@ -192,11 +192,14 @@ def others(diagnoser: Diagnoser, episode: Episode, first: int) -> list[dict[str,
     the strongest hypothesis of another fault that is told apart from them (``OTHER_APART``),
     whose g passes the balances' alarm threshold and ``OTHER_SHARE`` of the first's, and whose
     change is relevant (:func:`~hydrofdi.monitor.diagnosis.relevant_change`). A load change
-    that passes is accounted for and not named. None beside a position offset (it is judged
-    on one window, the others on all). Each has the diagnosis's keys; its size is its own
-    with the ones before it held."""
+    that passes is accounted for and not named. None beside a position-sensor fault: an
+    offset is judged on one window, the others on all; a gain's linear signature leaves what
+    is not told from a leak (the position enters every balance: Δx, the chamber volumes and,
+    without a velocity sensor, the fitted velocity; on the twin plant 17 of 18 single
+    position-gain faults left a "second fault"). Each has the diagnosis's keys; its size is
+    its own with the ones before it held."""
     hyps = diagnoser.hypotheses
-    if episode.impulse[first]:
+    if hyps[first].sensor == "x":
         return []
     kappa = _healthy(diagnoser).kappa
     named = {(hyps[first].fault, hyps[first].sensor)}

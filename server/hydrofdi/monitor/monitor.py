@@ -200,9 +200,8 @@ class Monitor:
         if self.calibrations or not self.detection.calibrated:
             self.fault.calibrated()
         state = self.fault.advance(t, detection, run.first_index, res.residuals)
-        self.episodes.advance(state.events)
-        operating = self.episodes.operating_events(t, run.first_index)
-        events = sorted(run.events + state.events + operating, key=lambda e: e["sample"])
+        self.episodes.advance(state.events, t, run.first_index)
+        events = sorted(run.events + state.events, key=lambda e: e["sample"])
         return _frame(kept, res, chart, detection, state.states, events, counts)
 
     def start_stream(self, channels: tuple[str, ...]) -> None:

@@ -65,8 +65,8 @@ class LoadWatch:
     def _judge(self, t_end_s: float, kappa: float) -> None:
         k = self.index
         assert k is not None
-        a = sum(item[1] for item in self.recent)
-        gram = sum(item[2] for item in self.recent)
+        a = np.sum([item[1] for item in self.recent], axis=0)
+        gram = np.sum([item[2] for item in self.recent], axis=0)
         a = a - gram[:, k] * self.level_n  # the load reported so far, taken out
         d = np.diag(gram)
         g = np.where(self.diagnoser.impulse, 0.0, glr(a, d) / kappa)
