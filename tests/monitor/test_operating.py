@@ -8,6 +8,9 @@ within 2 s, its force within 5 % of the step; another duty cycle (the swing
 ×1.5, or twice as fast, blended in over 2 s) raises nothing; a 0.1 MPa bias of
 a chamber-pressure sensor, which moves the force balance as a load does, is
 still detected within 5 s and diagnosed as that bias, with no operating change.
+Sensor noise twice the calibration's raises nothing: :class:`NoiseLevel`
+follows the residuals' spread (checked on Gaussian residuals against the
+ratio of variances, 4, and against a step, which is no spread).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
 from hydrofdi.model.params import preset  # noqa: E402
 from hydrofdi.monitor.monitor import Monitor  # noqa: E402
+from hydrofdi.monitor.noise_level import LEAST_RISE, REFERENCE_WINDOWS, NoiseLevel  # noqa: E402
 from hydrofdi.monitor.operating import OPERATING_CHANGE  # noqa: E402
 from plant_twin import run_twin  # noqa: E402
 
@@ -72,3 +76,27 @@ def test_pressure_bias_is_still_found(name, sensor):
     assert (d["fault"], d["sensor"], d["parameter"]) == ("pressure-sensor", sensor, "bias")
     assert np.isclose(d["estimate"], 1e5, rtol=0.3)
     assert not [e for e in events if e["type"] == OPERATING_CHANGE and e["t_s"] <= detected[0]["t_s"]]
+
+
+@pytest.mark.parametrize("name", list(CHANNELS))
+def test_twice_the_sensor_noise_stays_silent(name):
+    events = _events(name, change={"onset_s": AT_S, "noise": 2.0})
+    assert not [e for e in events if e["type"] == "fault-detected"]
+
+
+def test_noise_level_follows_the_spread_not_a_step():
+    rng = np.random.default_rng(7)
+    calm = rng.normal(size=(REFERENCE_WINDOWS + 1, 3))
+    level = NoiseLevel()
+    assert level.factor(calm) == 1.0 and level.reference is not None
+    step = rng.normal(size=(200, 3)) + np.where(np.arange(200) >= 20, 5.0, 0.0)[:, None]
+    assert level.factor(step) == 1.0  # a bias appearing is one large difference, not spread
+    # twice the spread: variance x4 in every balance; each factor a ratio of two medians of
+    # 100 squared differences, so 40 runs are judged by their median factor (within 10 %)
+    factors = []
+    for _ in range(40):
+        level = NoiseLevel()
+        level.factor(rng.normal(size=(REFERENCE_WINDOWS + 1, 3)))
+        factors.append(level.factor(2.0 * rng.normal(size=(200, 3))))
+    assert min(factors) > LEAST_RISE
+    assert np.median(factors) == pytest.approx(4.0, rel=0.1)
