@@ -5,7 +5,8 @@ an independent least-squares fit of two signatures. On recordings of the
 independent plant of ``bench/plant_twin.py`` (seed 1, faults at 15 s, 15 s
 after), a cross-port leak of 0.15 L/min at 1 MPa together with a 0.2 MPa bias
 of the p_b sensor is diagnosed as the bias, with the leak in ``others``
-(within a factor 1.5 of its size), and the summary names both; the smallest
+(within a factor 1.5 of its size), the summary names both and no load change
+is reported while the fault is under way; the smallest
 single faults of a few classes, and the healthy run, gain no ``others``.
 """
 
@@ -41,12 +42,14 @@ def test_accounted_is_the_second_signature_fitted_beside_the_first():
     assert a[0] == 0.0 and not gram[0].any() and not gram[:, 0].any()
 
 
-def _diagnosis(name: str, fault) -> dict | None:
+def _diagnosis(name: str, fault, events_out: list | None = None) -> dict | None:
     samples, _ = run_twin(name, DURATION_S, seed=SEED, fault=fault)
     monitor = Monitor(preset(name).replace(channels=CHANNELS[name]))
     events = []
     for lo in range(0, len(samples["t"]), BATCH):
         events += monitor.process({k: v[lo:lo + BATCH] for k, v in samples.items()}).events
+    if events_out is not None:
+        events_out += events
     detected = [e for e in events if e["type"] == "fault-detected"]
     if not detected:
         return None
@@ -58,8 +61,10 @@ def _diagnosis(name: str, fault) -> dict | None:
 def test_leak_beside_a_pressure_bias_names_both(name):
     faults = [{"fault": "cross-port-leak", "value": 0.15 * LPM, "onset_s": ONSET_S},
               {"fault": "pressure-sensor", "sensor": "p_b", "parameter": "bias", "value": 2e5, "onset_s": ONSET_S}]
-    d = _diagnosis(name, faults)
+    events: list = []
+    d = _diagnosis(name, faults, events)
     assert d is not None
+    assert not [e for e in events if e["type"] == "operating-change"]  # the fault explains the balances
     assert (d["fault"], d["sensor"], d["parameter"]) == ("pressure-sensor", "p_b", "bias")
     assert d["estimate"] == pytest.approx(2e5, rel=0.3)
     assert [o["fault"] for o in d["others"]] == ["cross-port-leak"]

@@ -66,9 +66,11 @@ class Episodes:
         """Open an episode at each ``fault-detected`` event and close it at ``fault-cleared``,
         each event given the diagnosis of its episode (see the module docstring); with the
         batch's times ``t_s`` (``first_index`` the stream index of ``t_s[0]``), append the
-        ``operating-change`` events of the windows taken in since (:meth:`operating_events`)."""
-        if t_s is not None:
-            events += self.operating_events(t_s, first_index)
+        ``operating-change`` events of the windows taken in since (:meth:`operating_events`),
+        none from a fault's detection until it clears (the episode's diagnosis accounts for
+        a load)."""
+        operating = self.operating_events(t_s, first_index) if t_s is not None else []
+        in_fault = self._sample is not None  # at the batch's start
         for event in events:
             if event["type"] == "fault-detected":
                 until = next((e["t_s"] - self.clear_after_s for e in events
@@ -83,6 +85,11 @@ class Episodes:
                 self.current = None
                 self._sample = None
                 self._shown = None
+        for change in operating:
+            if _in_fault(change["t_s"], events, in_fault):
+                self.loads.level_n -= change["change_n"]  # not reported: not taken as the level
+            else:
+                events.append(change)
 
     def operating_events(self, t_s: np.ndarray, first_index: int) -> list[dict[str, Any]]:
         """The ``operating-change`` events of the windows taken in since the last call, placed
@@ -144,3 +151,10 @@ class Episodes:
             first_s = episode.t_first_s if episode.t_first_s is not None else last_alarm_s
             episode.t_last_s = max(last_alarm_s, first_s + WINDOW_S)
         self._closed_at_s = last_alarm_s
+
+
+def _in_fault(t_s: float, events: list[dict[str, Any]], at_start: bool) -> bool:
+    """Whether a fault was under way at ``t_s``: by the last detection or clear of the batch's
+    ``events`` before it, else by the state at the batch's start (``at_start``)."""
+    before = [e for e in events if e["type"] in ("fault-detected", "fault-cleared") and e["t_s"] <= t_s]
+    return before[-1]["type"] == "fault-detected" if before else at_start

@@ -23,8 +23,10 @@ windows from where the change began (the start of greatest g)::
 
 ``force_n`` is the load change since calibration, ``change_n`` since the
 event before, both positive for a load that pushes against extension (the
-twin's ``load_n``). The event leaves the fault state alone. A slowly growing
-force gives an event each time it has grown by a relevant step.
+twin's ``load_n``). The event leaves the fault state alone, and none is sent
+while a fault is under way (:class:`~hydrofdi.monitor.episodes.Episodes` drops
+them). A slowly growing force gives an event each time it has grown by a
+relevant step.
 """
 
 from __future__ import annotations
