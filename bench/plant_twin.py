@@ -34,7 +34,9 @@ reference, anti-wind-up, :data:`CONTROLLERS`); ``dead_band_v`` (the valve opens
 only beyond it: an overlapped spool); ``noise_factor``; ``load_steps``
 (``((t_s, delta_n), ...)``: extra external force from each t_s on);
 ``duty_change_s`` (from then on, blended over 2 s, a faster motion of half
-the depth).
+the depth); ``change`` (one operating change from its ``onset_s`` on: a load
+step or ramp, a spring engaged, more sensor noise, another amplitude or
+frequency of motion; :func:`_operating_change`).
 """
 
 from __future__ import annotations
@@ -85,7 +87,7 @@ def _rates(state, u, c):
 
 @njit(cache=True)
 def _simulate(n, dt, x0, p0a, p0b, ref, control, c_healthy, c_faulty, active, sensor_mask, gains,
-              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, extra_load, dead_band_v, seed):
+              biases, noise, encoder, ripple, ripple_hz, sway_n, sway_hz, extra, dead_band_v, seed):
     np.random.seed(seed)
     out = np.empty((n, 12))  # t, u, x, v, p_a, p_b, p_s (measured), x, v, p_a, p_b, p_s (sensed, no noise)
     state = np.array([x0, 0.0, p0a, p0b, 0.0])
@@ -99,7 +101,8 @@ def _simulate(n, dt, x0, p0a, p0b, ref, control, c_healthy, c_faulty, active, se
         supply = c[0] * (1.0 + ripple * math.sin(2 * math.pi * ripple_hz * t))
         cc = c.copy()
         cc[0] = supply
-        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t) + extra_load[k]
+        cc[4] = c[4] + sway_n * math.sin(2 * math.pi * sway_hz * t) + extra[k, 0]
+        cc[20] = c[20] + extra[k, 1]
         true = np.array([state[0], state[1], state[2], state[3], supply])
         meas = np.empty(5)
         for j in range(5):
@@ -107,7 +110,7 @@ def _simulate(n, dt, x0, p0a, p0b, ref, control, c_healthy, c_faulty, active, se
             if active[k] and sensor_mask[j]:
                 value = value * gains[j] + biases[j]
             out[k, 7 + j] = value
-            meas[j] = value + noise[j] * np.random.randn()
+            meas[j] = value + noise[j] * extra[k, 2] * np.random.randn()
         if encoder > 0:
             meas[0] = encoder * math.floor(meas[0] / encoder + 0.5)
         out[k, 0] = t
@@ -177,11 +180,39 @@ def _duty_changed(ref: np.ndarray, rate_hz: float, rng: np.random.Generator, str
     return (1 - blend) * ref + blend * other
 
 
-def _load_profile(n: int, rate_hz: float, load_steps: tuple[tuple[float, float], ...]) -> np.ndarray:
-    """Extra external force per sample, N: each (t_s, delta_n) adds delta_n from t_s on."""
-    extra = np.zeros(n)
+def _load_profile(extra: np.ndarray, rate_hz: float, load_steps: tuple[tuple[float, float], ...]) -> None:
+    """Add the steps of external force, N, to ``extra[:, 0]``: each (t_s, delta_n) adds delta_n
+    from t_s on."""
     for t_s, delta_n in load_steps:
-        extra[int(round(t_s * rate_hz)):] += delta_n
+        extra[int(round(t_s * rate_hz)):, 0] += delta_n
+
+
+def _operating_change(change: dict | None, n: int, rate: float, stroke_m: float, ref: np.ndarray,
+                      rng: np.random.Generator) -> np.ndarray:
+    """Per sample: the extra external load (N), the extra spring rate (N/m) and the noise factor
+    of an operating change from ``change["onset_s"]`` on, with any of the keys ``load_n`` (a
+    step), ``ramp_n_s`` (a force growing at this rate), ``spring_n_m`` (a spring about mid-
+    stroke engaged), ``noise`` (a factor on the sensor noise) and ``amplitude``,
+    ``frequency`` (another multi-sine from then on, its swing about mid-stroke and its speed
+    scaled by these factors, blended in over 2 s: another duty cycle; ``ref`` is changed in
+    place)."""
+    extra = np.zeros((n, 3))
+    extra[:, 2] = 1.0
+    if not change:
+        return extra
+    k0 = min(n, int(round(change["onset_s"] * rate)))
+    after = np.arange(n - k0) / rate
+    extra[k0:, 0] = change.get("load_n", 0.0) + change.get("ramp_n_s", 0.0) * after
+    spring = change.get("spring_n_m", 0.0)
+    extra[k0:, 0] -= spring * 0.5 * stroke_m  # no force at mid-stroke
+    extra[k0:, 1] = spring
+    extra[k0:, 2] = change.get("noise", 1.0)
+    if "amplitude" in change or "frequency" in change:
+        fresh = reference(after[-1] * change.get("frequency", 1.0) + 1.0 / rate, rate, rng, stroke_m)
+        speed = change.get("frequency", 1.0)
+        wave = np.interp(after * speed, np.arange(len(fresh)) / rate, fresh) - 0.5 * stroke_m
+        fade = np.clip(after / 2.0, 0.0, 1.0)  # over 2 s from the old motion to the new
+        ref[k0:] = (1 - fade) * ref[k0:] + fade * (0.5 * stroke_m + change.get("amplitude", 1.0) * wave)
     return extra
 
 
@@ -219,8 +250,11 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | l
              sway_hz: float = 0.05, spool_factor: float = 1.05, dead_volume_factor: float = 1.0,
              controller: str = "p", dead_band_v: float = 0.0, noise_factor: float = 1.0,
              load_steps: tuple[tuple[float, float], ...] = (),
-             duty_change_s: float | None = None) -> tuple[dict[str, np.ndarray], dict]:
-    """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring)."""
+             duty_change_s: float | None = None,
+             change: dict | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    """Samples (t, u and the recorded channels) and the truth of the fault (see module docstring);
+    ``fault`` may be a list of faults (the truth of the first, its ``others`` the rest), and
+    ``change`` an operating change that is no fault (:func:`_operating_change`)."""
     p = preset(preset_name)
     rate = p.sample_rate_hz
     channels = channels or (("u", "x", "v", "p_a", "p_b", "p_s") if preset_name == "thesis-sim"
@@ -229,6 +263,8 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | l
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * rate))
     ref = reference(duration_s, rate, rng, p.stroke_m)
+    extra = _operating_change(change, n, rate, p.stroke_m, ref, rng)
+    _load_profile(extra, rate, load_steps)
     if duty_change_s is not None:
         ref = _duty_changed(ref, rate, rng, p.stroke_m, duty_change_s)
     healthy = _constants(p, mismatch, asymmetry, coulomb_n, load_n, spring_n_m, spool_factor,
@@ -248,7 +284,7 @@ def run_twin(preset_name: str, duration_s: float, seed: int = 1, fault: dict | l
     control = np.array(CONTROLLERS[controller][preset_name])
     out = _simulate(n, 1.0 / rate, x0, p_mid, p_mid * p.area_a_m2 / p.area_b_m2 * 0.9, ref, control,
                     healthy, faulty, active, mask, gains, biases, noise, encoder, ripple, ripple_hz,
-                    sway_n, sway_hz, _load_profile(n, rate, load_steps), dead_band_v, seed)
+                    sway_n, sway_hz, extra, dead_band_v, seed)
     columns = {"t": 0, "u": 1, "x": 2, "v": 3, "p_a": 4, "p_b": 5, "p_s": 6}
     samples = {k: out[:, columns[k]].copy() for k in ("t", *channels)}
     truth["healthy"] = {"friction": healthy[2], "bulk-modulus": healthy[5], "supply-pressure": healthy[0]}

@@ -45,6 +45,7 @@ from hydrofdi.model.params import Params
 from hydrofdi.monitor.balance_alarms import BalanceAlarm, BalanceRun, change_unit
 from hydrofdi.monitor.horizons import EvidenceRing
 from hydrofdi.monitor.intervals import theta_covariance
+from hydrofdi.monitor.noise_level import NoiseLevel
 from hydrofdi.monitor.hypotheses import (
     Hypothesis,
     Signatures,
@@ -81,6 +82,7 @@ NOISE_FLOOR = 1e-6  # least spread of a balance's residual, as a fraction of its
 # Least relevant changes (relevant_change): fractions of p_s, b = 1/β and f_d; leaks in
 # m³/(s·Pa) (3e-13: 0.02 L/min at 1 MPa); gains; biases in the reading's unit.
 RELEVANT: dict[str, Any] = {"p_s": 0.01, "beta": 0.1, "f_d": 0.1, "C_i": 3e-13, "C_o": 3e-13, "gain": 0.01,
+            "F_0": 100.0,  # N of external load (an operating change, monitor/operating.py)
             "bias": {"v": 2e-3, "x": 0.5e-3, "p_a": 2e4, "p_b": 2e4, "p_s": 2e4}}
 # A window that comes this close to an end of the stroke (fraction of it) is not judged:
 # at an end stop the wall's force enters the force balance.
@@ -270,6 +272,7 @@ class Diagnoser:
         self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._evidence.counts))
         self._margin = np.array([relevant_change(h, params) for h in self.hypotheses])
         self._skip = 0
+        self.noise = NoiseLevel()  # a rise of the sensor noise: κ follows it (noise_level.py)
         self.restart()
 
     @property
@@ -292,6 +295,7 @@ class Diagnoser:
         10⁵; from the plant's own spool, by 2)."""
         self._windows.restart(spool_m)
         self._evidence.clear()
+        self.noise.restart()
         self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
 
     def adopt(self, other: Diagnoser, alarms: bool) -> None:
@@ -375,8 +379,9 @@ class Diagnoser:
         gram = np.einsum("whe,wge->whg", j, j)
         r, j = raw_r @ h.alarm_whitening.T, raw_j @ h.alarm_whitening.T
         alarm_a, alarm_d = np.einsum("whe,we->wh", j, r), np.einsum("whe,whe->wh", j, j)
+        kappa = float(h.alarm_kappa) * self.noise.factor(r[free])
         g_each, best, size = self._evidence.push_each(alarm_a, alarm_d, self._margin, self._not_impulse,
-                                                      float(h.alarm_kappa), RECENT_G, RECENT_AGREE)
+                                                      kappa, RECENT_G, RECENT_AGREE)
         passed = (g_each > self.threshold) & self.alarms_enabled
         alarms = [BalanceAlarm(float(t_end[w]), float(g_each[w]), self.threshold, self.hypotheses[best[w]].key,
                                float(size[w]), change_unit(self.hypotheses[best[w]]))

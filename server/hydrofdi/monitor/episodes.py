@@ -6,7 +6,9 @@ An episode is the run of windows that a fault's diagnosis judges
 of the last ``HISTORY_S`` after the previous episode, the start that
 maximises g. Every window judged after that extends it. At ``fault-cleared``
 the alarm-free wait before the clear is taken out again, and the episode
-closes. The event that opens an episode carries its diagnosis so far (the
+closes. A change of the external load is no fault: it opens no episode and
+comes as an ``operating-change`` event (:mod:`hydrofdi.monitor.operating`).
+The event that opens an episode carries its diagnosis so far (the
 windows ended by then); the one that closes it, the final diagnosis.
 :attr:`Episodes.diagnoses` keeps each episode's latest, by the sample of its
 ``fault-detected`` event.
@@ -32,6 +34,7 @@ import numpy as np
 from hydrofdi.monitor.balance_alarms import BalanceRun
 from hydrofdi.monitor.diagnosis import WINDOW_S, Diagnoser, glr
 from hydrofdi.monitor.findings import Episode, diagnose
+from hydrofdi.monitor.operating import LoadWatch
 
 HISTORY_S = 60.0  # how far back an episode's start is searched
 Window = tuple[float, np.ndarray, np.ndarray]  # (t_end_s, a (H,), J̃ᵀJ̃ (H, H)) of one judged window
@@ -49,17 +52,26 @@ class Episodes:
         self._closed_at_s = -math.inf  # the last alarm of the previous episode
         self._sample: int | None = None  # the fault-detected sample of the episode under way
         self._shown: tuple[int, int] | None = None  # (episode, windows) whose diagnosis is in diagnoses
+        self.loads = LoadWatch(diagnoser)  # changes of the external load: no fault (operating.py)
 
     def extend(self, run: BalanceRun) -> None:
-        """Keep the windows the balances judged; the episode under way takes them in."""
+        """Keep the windows the balances judged; the episode under way takes them in, and the
+        load watch judges them (:meth:`operating_events`)."""
+        self.loads.extend(run)
         for k, t_end in enumerate(run.t_end_s.tolist()):
             self.history.append((t_end, run.a[k], run.gram[k]))
             if self.current is not None:
                 self.current.add(run.a[k], run.gram[k], t_end)
 
-    def advance(self, events: list[dict[str, Any]]) -> None:
+    def advance(self, events: list[dict[str, Any]], t_s: np.ndarray | None = None, first_index: int = 0) -> None:
         """Open an episode at each ``fault-detected`` event and close it at ``fault-cleared``,
-        each event given the diagnosis of its episode (see the module docstring)."""
+        each event given the diagnosis of its episode (see the module docstring); with the
+        batch's times ``t_s`` (``first_index`` the stream index of ``t_s[0]``), append the
+        ``operating-change`` events of the windows taken in since (:meth:`operating_events`),
+        none from a fault's detection until it clears (the episode's diagnosis accounts for
+        a load)."""
+        operating = self.operating_events(t_s, first_index) if t_s is not None else []
+        in_fault = self._sample is not None  # at the batch's start
         for event in events:
             if event["type"] == "fault-detected":
                 until = next((e["t_s"] - self.clear_after_s for e in events
@@ -74,6 +86,16 @@ class Episodes:
                 self.current = None
                 self._sample = None
                 self._shown = None
+        for change in operating:
+            if _in_fault(change["t_s"], events, in_fault):
+                self.loads.level_n -= change["change_n"]  # not reported: not taken as the level
+            else:
+                events.append(change)
+
+    def operating_events(self, t_s: np.ndarray, first_index: int) -> list[dict[str, Any]]:
+        """The ``operating-change`` events of the windows taken in since the last call, placed
+        on the batch's times ``t_s`` (``first_index`` the stream index of ``t_s[0]``)."""
+        return self.loads.events(t_s, first_index)
 
     def diagnosis(self) -> dict[str, Any] | None:
         """The diagnosis of the episode under way (None when there is none); made again only
@@ -132,3 +154,10 @@ class Episodes:
             first_s = episode.t_first_s if episode.t_first_s is not None else cut_s
             episode.t_last_s = max(cut_s, first_s + WINDOW_S)
         self._closed_at_s = last_alarm_s
+
+
+def _in_fault(t_s: float, events: list[dict[str, Any]], at_start: bool) -> bool:
+    """Whether a fault was under way at ``t_s``: by the last detection or clear of the batch's
+    ``events`` before it, else by the state at the batch's start (``at_start``)."""
+    before = [e for e in events if e["type"] in ("fault-detected", "fault-cleared") and e["t_s"] <= t_s]
+    return before[-1]["type"] == "fault-detected" if before else at_start

@@ -200,7 +200,7 @@ class Monitor:
         if self.calibrations or not self.detection.calibrated:
             self.fault.calibrated()
         state = self.fault.advance(t, detection, run.first_index, res.residuals)
-        self.episodes.advance(state.events)
+        self.episodes.advance(state.events, t, run.first_index)
         events = sorted(run.events + state.events, key=lambda e: e["sample"])
         return _frame(kept, res, chart, detection, state.states, events, counts)
 
