@@ -115,8 +115,6 @@ def test_intermittent_pressure_bias_is_found_and_named():
     assert row["named"] == [True]
 
 
-@pytest.mark.xfail(strict=True, reason="the diagnosis names one fault: a 0.15 L/min leak with a 0.2 MPa p_b "
-                   "bias gives 'pressure sensor p_b reads +0.199 MPa off' and no word of the leak")
 def test_two_faults_at_once_are_both_named():
     row = run_condition(("leak+p_b-bias", "thesis-sim", 1))
     assert row["named"] == [True, True]

@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from hydrofdi.monitor.diagnosis import RELEVANT, WINDOW_S, BalanceRun, Diagnoser, glr
+from hydrofdi.monitor.balance_alarms import BalanceRun
+from hydrofdi.monitor.diagnosis import RELEVANT, WINDOW_S, Diagnoser, glr
 from hydrofdi.monitor.hypotheses import LOAD, load_index
 
 HORIZON_S = 2.0  # the windows a load change is judged over
