@@ -1,0 +1,1 @@
+"""The rig store's schema revisions, oldest first by ``down_revision``."""
