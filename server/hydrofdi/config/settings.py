@@ -62,6 +62,9 @@ class Settings(BaseSettings):
 
     data_dir: Path = Field(Path("data"), description="folder for uploads, analyses and live recordings "
                            "(created when needed)")
+    database_url: Text = Field(None, description="the rigs' database (their baselines, history and health): "
+                               "`postgresql://USER:PASS@HOST[:PORT]/DB` for a lab's shared server; unset: "
+                               "SQLite `hydrofdi.sqlite3` in `DATA_DIR`, no set-up")
     max_upload_mb: Annotated[float, positive("a number of MiB > 0")] = Field(
         512, description="largest accepted upload, MiB; a larger one is answered 413")
     streams: Annotated[tuple[StreamSpec, ...], BeforeValidator(parse_streams)] = Field(

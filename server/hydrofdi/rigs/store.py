@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 import os
+import sqlite3
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -80,7 +82,8 @@ def database_url(url: str | None, data_dir: str | Path | None) -> str:
 
 def _engine(url: str) -> sa.Engine:
     """An engine for ``url``; SQLite in WAL mode (readers never wait for the writer, a killed
-    process loses no committed write) with foreign keys on."""
+    process loses no committed write) with foreign keys on, and transactions begun by SQL
+    (``BEGIN IMMEDIATE`` for a write: the lock is taken first, so concurrent writers queue)."""
     try:
         engine = sa.create_engine(url, pool_pre_ping=True)
     except (sa.exc.ArgumentError, sa.exc.NoSuchModuleError, ImportError) as error:
@@ -90,17 +93,43 @@ def _engine(url: str) -> sa.Engine:
         @sa.event.listens_for(engine, "connect")
         def _pragmas(connection: Any, _record: Any) -> None:
             cursor = connection.cursor()
-            for pragma in ("journal_mode=WAL", "synchronous=NORMAL", "foreign_keys=ON", "busy_timeout=10000"):
+            for pragma in ("busy_timeout=10000", "synchronous=NORMAL", "foreign_keys=ON"):
                 cursor.execute(f"PRAGMA {pragma}")
+            _wal(cursor)
             cursor.close()
+            connection.isolation_level = None  # sqlite3's own implicit transactions off: ours below
+
+        @sa.event.listens_for(engine, "begin")
+        def _begin(connection: sa.Connection) -> None:
+            connection.exec_driver_sql("BEGIN " + connection.get_execution_options().get("sqlite_begin", ""))
     return engine
+
+
+def _wal(cursor: Any) -> None:
+    """Put a SQLite file in WAL mode. Two processes creating the file at once may find it
+    busy (SQLite does not wait for a journal-mode switch), so it is tried again for 10 s."""
+    deadline = time.monotonic() + 10
+    while cursor.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+        try:
+            cursor.execute("PRAGMA journal_mode=WAL")
+        except sqlite3.OperationalError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
+
+
+@contextmanager
+def _writing(engine: sa.Engine) -> Iterator[sa.Connection]:
+    """A connection in a write transaction, committed at the end (rolled back on an error)."""
+    with engine.connect().execution_options(sqlite_begin="IMMEDIATE") as connection, connection.begin():
+        yield connection
 
 
 def _migrate(engine: sa.Engine) -> None:
     """Run the schema's migrations forward to the newest revision, in one transaction."""
     config = Config()
     config.set_main_option("script_location", str(MIGRATIONS))
-    with engine.begin() as connection:
+    with _writing(engine) as connection:
         if engine.dialect.name == "postgresql":
             connection.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": MIGRATION_LOCK})
         config.attributes["connection"] = connection
@@ -143,7 +172,7 @@ class RigStore:
     @contextmanager
     def transaction(self) -> Iterator[Writes]:
         """One transaction for many writes (the live writer's batch): ``with store.transaction() as w:``."""
-        with self.engine.begin() as connection:
+        with _writing(self.engine) as connection:
             yield Writes(connection)
 
     def _write(self, method: Callable[..., Any], *args: Any) -> Any:
@@ -351,9 +380,10 @@ class Writes:
         self.connection.execute(schema.rigs.update().where(schema.rigs.c.id == rig_id).values(state=state))
 
     def commission(self, rig_id: str, preset: str, baseline: dict, recorded_at: datetime, source: str) -> None:
-        self.ensure_rig(rig_id, preset)
+        recorded_at = _aware(recorded_at, "recorded_at")
+        self.ensure_rig(rig_id, preset, recorded_at)
         self.connection.execute(schema.commissionings.insert().values(
-            rig_id=rig_id, preset=preset, baseline=baseline, recorded_at=_aware(recorded_at, "recorded_at"),
+            rig_id=rig_id, preset=preset, baseline=baseline, recorded_at=recorded_at,
             source=source))
 
     def record_episode(self, rig_id: str, episode: dict, at: datetime) -> None:
