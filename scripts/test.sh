@@ -19,6 +19,7 @@ missing=()
 [ -x /usr/bin/chromium ] || missing+=(chromium)
 command -v mosquitto >/dev/null || [ -x /usr/sbin/mosquitto ] || missing+=(mosquitto)
 command -v openssl >/dev/null || missing+=(openssl)
+compgen -G "/usr/lib/postgresql/*/bin/pg_ctl" >/dev/null || missing+=(postgresql)
 if [ "${#missing[@]}" -gt 0 ]; then
     as_root apt-get update -qq
     as_root apt-get install -y -qq "${missing[@]}" >/dev/null
@@ -40,6 +41,27 @@ fi
 # (0.35 s of a 4 s `hydrofdi analyze`). Only changed sources are compiled again.
 python -m compileall -q server/hydrofdi >/dev/null
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$PWD/.venv/numba-cache}"
+
+# PostgreSQL for the rig store's tests: a cluster of its own in a temporary folder, on a free
+# port, as an unprivileged user (PostgreSQL refuses root), stopped at exit. The tests read its
+# URL; without it they start one the same way (tests/postgres_cluster.py).
+pg_bin="$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -1)"
+pg_dir="$(mktemp -d /tmp/hydrofdi-pg-XXXXXX)"
+chmod 755 "$pg_dir"
+pg_user="$(id -un)"
+as_pg() { "$@"; }
+if [ "$(id -u)" = "0" ]; then
+    pg_user=nobody
+    chown "$pg_user" "$pg_dir"
+    as_pg() { runuser -u "$pg_user" -- "$@"; }
+fi
+pg_port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+as_pg "$pg_bin/initdb" -D "$pg_dir/data" -U "$pg_user" -A trust -E UTF8 --no-sync >/dev/null
+as_pg "$pg_bin/pg_ctl" -D "$pg_dir/data" -l "$pg_dir/log" -w start \
+    -o "-p $pg_port -k $pg_dir -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=200" >/dev/null
+stop_postgres() { as_pg "$pg_bin/pg_ctl" -D "$pg_dir/data" -m immediate -w stop >/dev/null || true; rm -rf "$pg_dir"; }
+trap stop_postgres EXIT
+export HYDROFDI_TEST_POSTGRES_URL="postgresql://$pg_user@127.0.0.1:$pg_port/postgres"
 
 # Lint (configured in pyproject.toml). The tests run all the same, so that one run tells both.
 lint=0
