@@ -1,11 +1,13 @@
 """The web application: REST and WebSocket routes, docs, Plotly and the browser page.
 
 Routes per resource: ``catalogue`` (health, detectors, scenarios,
-vocabulary), ``streams``, ``analyses``, ``ws``, ``metrics`` (Prometheus); errors become HTTP answers
+vocabulary), ``streams``, ``analyses``, ``rigs``, ``ws``, ``metrics`` (Prometheus); errors become HTTP answers
 in ``errors`` only; the API token and the Origin check are ``access``, in
 front of every route. With ``HYDROFDI_MQTT_URL`` the MQTT bridge
 (:mod:`hydrofdi.live.mqtt_bridge`) starts and stops with the streams, and so
 does Foxglove live (:mod:`hydrofdi.live.foxglove`) unless ``HYDROFDI_FOXGLOVE_PORT=0``.
+The rig store (:mod:`hydrofdi.rigs.store`) opens with the app, and every live
+stream's episodes, events and health are written to it (:mod:`hydrofdi.live.rig_memory`).
 
 :func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
 streams start with the app (lifespan) and stop with it. Every asset is served
@@ -27,7 +29,7 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from hydrofdi.api import analyses, catalogue, errors, metrics, streams, ws
+from hydrofdi.api import analyses, catalogue, errors, metrics, rigs, streams, ws
 from hydrofdi.api.access import AccessGuard
 from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
@@ -36,6 +38,8 @@ from hydrofdi.config import Settings
 from hydrofdi.live.foxglove import FoxgloveLive
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.mqtt_bridge import Broker, MqttBridge
+from hydrofdi.live.rig_memory import RigMemory
+from hydrofdi.rigs.store import RigStore
 from hydrofdi.runtime import keep_out_of_full_collections
 
 log = logging.getLogger("hydrofdi.api")
@@ -63,7 +67,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.rigs = RigStore.open(settings.database_url, settings.data_dir)
         app.state.streams = streams = StreamManager(settings)
+        app.state.rig_memory = RigMemory(app.state.rigs, streams)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes,
                                   settings.dask_scheduler)
         await app.state.streams.start(settings.streams)
@@ -88,6 +94,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if app.state.mqtt is not None:
                 await app.state.mqtt.close()
             await app.state.streams.close()
+            app.state.rig_memory.close()
+            app.state.rigs.close()
             app.state.jobs.close()
 
     app = FastAPI(title="hydrofdi", summary="Fault detection for electro-hydraulic actuators",
@@ -100,6 +108,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(analyses.router)
     app.include_router(ws.router)
     app.include_router(metrics.router)
+    app.include_router(rigs.router)
 
     @app.get("/docs", include_in_schema=False)
     def docs() -> HTMLResponse:

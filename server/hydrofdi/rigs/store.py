@@ -22,7 +22,6 @@ import sqlite3
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,7 @@ from alembic.config import Config
 
 from hydrofdi.errors import NotFoundError, ParameterError
 from hydrofdi.rigs import schema
+from hydrofdi.rigs.standins import health_point_class  # TODO(merge): from hydrofdi.rigs.health
 
 DATABASE_FILE = "hydrofdi.sqlite3"
 URL_VARIABLE = "HYDROFDI_DATABASE_URL"
@@ -40,28 +40,6 @@ MIGRATIONS = Path(__file__).resolve().parent / "migrations"
 MIGRATION_LOCK = 4_300_043  # PostgreSQL advisory lock: two servers starting at once migrate one after the other
 MAX_PER_PAGE = 1000
 HISTORY_KINDS = ("episode", "event", "analysis", "commissioning")
-
-
-def _health_point_class() -> type:
-    """The class of a health point (``rigs.health.HealthPoint``).
-
-    TODO(merge): remove the stand-in below when ``hydrofdi.rigs.health`` is merged;
-    import ``HealthPoint`` from there at module level instead.
-    """
-    try:
-        from hydrofdi.rigs.health import HealthPoint
-    except ImportError:
-        return _StandInHealthPoint
-    return HealthPoint
-
-
-@dataclass(frozen=True)
-class _StandInHealthPoint:  # TODO(merge): remove, see _health_point_class
-    parameter: str
-    unit: str
-    estimate: float
-    low: float
-    high: float
 
 
 def database_url(url: str | None, data_dir: str | Path | None) -> str:
@@ -271,7 +249,7 @@ class RigStore:
             query = query.where(table.c.parameter == parameter)
         if since is not None:
             query = query.where(table.c.t >= _aware(since, "since"))
-        point = _health_point_class()
+        point = health_point_class()
         series: dict[str, list[tuple[datetime, Any]]] = {}
         with self.engine.connect() as connection:
             self._rig_row(connection, rig_id)

@@ -1,0 +1,215 @@
+"""The live streams' memory: their episodes, events, state and health written to the rig store.
+
+:class:`RigMemory` listens to every stream of a registry (the
+:class:`~hydrofdi.live.manager.StreamManager`): a stream is a rig of its id and
+preset; each ``fault-detected`` opens an episode and its ``fault-cleared``
+closes it with the final diagnosis; every event is kept; the rig's state is
+written when it changes (looked at once a second) and its health points
+(``rigs.health.health_points``) once a minute. Times are the wall clock (UTC)
+when the frame was published.
+
+Nothing here waits for the database on the event loop: the writes go to a
+queue that one thread writes in batches, one transaction each, at most
+:data:`FLUSH_S` after they were queued, so a server killed with -9 loses at most
+about a second of them. A database that fails is logged and the batch tried again.
+
+In the server's lifespan::
+
+    memory = RigMemory(store, manager)   # watches the streams there are and those to come
+    ...
+    memory.close()                       # the last writes, then the thread ends
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from typing import Any, Protocol
+
+from hydrofdi.live.frames import PublishedFrame
+from hydrofdi.live.stream import Stream
+from hydrofdi.rigs.standins import health_points as _health_points  # TODO(merge): rigs.health.health_points
+from hydrofdi.rigs.store import RigStore, Writes
+
+log = logging.getLogger("hydrofdi.rigs")
+FLUSH_S = 0.5  # a write waits at most this long for others to join its batch
+HEALTH_EVERY_S = 60.0  # health points of a running rig, once a minute
+STATE_EVERY_S = 1.0  # how often a stream's state is looked at
+RETRY_S = 1.0  # a batch the database refused is tried again after this long
+MAX_QUEUED = 200_000  # writes waiting; beyond, new ones are dropped (and logged) until the database catches up
+STOP = object()
+
+
+class Registry(Protocol):
+    """What the memory needs of the stream manager."""
+
+    @property
+    def streams(self) -> dict[str, Stream]: ...
+
+    @property
+    def on_new_stream(self) -> list[Callable[[Stream], None]]: ...
+
+
+def health_points(stream: Stream) -> list:
+    """The stream's health points now, from its monitor when it runs in this process (else none)."""
+    monitor = getattr(stream.runner, "monitor", None)
+    return [] if monitor is None else _health_points(monitor)
+
+
+class _Watch:
+    """What the memory remembers of one stream between frames."""
+
+    def __init__(self) -> None:
+        self.open_starts: dict[str, datetime] = {}  # an open episode's wall-clock start, by channel
+        self.state: str | None = None
+        self.state_checked = 0.0
+        self.health_at = time.monotonic()  # the first health points a minute after the start
+
+
+class RigMemory:
+    """Writes what the registry's streams do to ``store``; see the module docstring."""
+
+    def __init__(self, store: RigStore, registry: Registry) -> None:
+        self.store = store
+        self.registry = registry
+        self.written = 0  # writes committed (for the tests and the bench)
+        self._queue: queue.Queue = queue.Queue()
+        self._watched: dict[str, _Watch] = {}
+        self._thread = threading.Thread(target=self._write_forever, name="hydrofdi-rig-memory", daemon=True)
+        self._thread.start()
+        for stream in list(registry.streams.values()):
+            self.watch(stream)
+        registry.on_new_stream.append(self.watch)
+
+    def close(self) -> None:
+        """Write what is queued, then stop the writer."""
+        if self.watch in self.registry.on_new_stream:
+            self.registry.on_new_stream.remove(self.watch)
+        self._queue.put(STOP)
+        self._thread.join(timeout=30)
+
+    def flushed(self, timeout_s: float = 10.0) -> bool:
+        """Wait until every write queued so far is committed (tests and benches)."""
+        done = threading.Event()
+        self._queue.put(done)
+        return done.wait(timeout_s)
+
+    # ---------------------------------------------------------------- on the event loop
+    def watch(self, stream: Stream) -> None:
+        self._watched[stream.id] = _Watch()
+        self._put(Writes.ensure_rig, stream.id, stream.params.name, datetime.now(UTC))
+        stream.listeners.append(self._on_frame)
+
+    def _put(self, method: Callable[..., None], *args: Any) -> None:
+        if self._queue.qsize() >= MAX_QUEUED:
+            log.error("rig memory: %d writes waiting for the database; %s dropped", MAX_QUEUED, method.__name__)
+            return
+        self._queue.put((method, args))
+
+    def _on_frame(self, stream: Stream, frame: PublishedFrame | None, samples: dict | None) -> None:
+        now = datetime.now(UTC)
+        watch = self._watched.get(stream.id)
+        if watch is None:
+            return
+        if frame is None:  # the stream ended
+            self._watched.pop(stream.id, None)
+            self._put(Writes.set_state, stream.id, None, now)
+            return
+        for event in frame.events:
+            self._remember(stream.id, watch, event, now)
+        clock = time.monotonic()
+        if frame.events or clock - watch.state_checked >= STATE_EVERY_S:
+            watch.state_checked = clock
+            state = stream.state()["state"]
+            if state != watch.state:
+                watch.state = state
+                self._put(Writes.set_state, stream.id, state, now)
+        if clock - watch.health_at >= HEALTH_EVERY_S:
+            watch.health_at = clock
+            self._put(Writes.record_health, stream.id, now, health_points(stream))
+
+    def _remember(self, rig_id: str, watch: _Watch, event: dict, now: datetime) -> None:
+        self._put(Writes.record_event, rig_id, event, now)
+        channel = event.get("channel") or ""
+        if event.get("type") == "fault-detected":
+            watch.open_starts[channel] = now
+            self._put(Writes.record_episode, rig_id, {"start": now, "end": None, "channel": channel or None,
+                                                      "diagnosis": event.get("diagnosis")}, now)
+        elif event.get("type") == "fault-cleared":
+            start = watch.open_starts.pop(channel, None)
+            if start is None and watch.open_starts:  # cleared without its channel: the oldest open one
+                start = watch.open_starts.pop(min(watch.open_starts, key=watch.open_starts.__getitem__))
+            if start is not None:
+                self._put(Writes.record_episode, rig_id, {"start": start, "end": now, "channel": channel or None,
+                                                          "diagnosis": event.get("diagnosis")}, now)
+
+    # ---------------------------------------------------------------- on the writer thread
+    def _write_forever(self) -> None:
+        stopping = False
+        while not stopping:
+            batch, waiters, stopping = self._next_batch()
+            while batch:
+                try:
+                    with self.store.transaction() as writes:
+                        for method, args in batch:
+                            method(writes, *args)
+                    self.written += len(batch)
+                    batch = []
+                except Exception as error:  # noqa: BLE001 - the database may come back; the loop must not die
+                    if _refused(error):
+                        log.error("rig memory: a write was refused and is dropped", exc_info=error)
+                        batch = self._without_refused(batch)
+                    else:
+                        log.error("rig memory: the database failed; trying again in %g s", RETRY_S,
+                                  exc_info=error)
+                        time.sleep(RETRY_S)
+            for waiter in waiters:
+                waiter.set()
+
+    def _next_batch(self) -> tuple[list, list[threading.Event], bool]:
+        """The writes queued within :data:`FLUSH_S` of the first, the flush waiters, and whether to stop."""
+        batch: list = []
+        waiters: list[threading.Event] = []
+        item = self._queue.get()
+        deadline = time.monotonic() + FLUSH_S
+        while True:
+            if item is STOP:
+                return batch, waiters, True
+            if isinstance(item, threading.Event):
+                waiters.append(item)
+                return batch, waiters, False
+            batch.append(item)
+            try:
+                item = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return batch, waiters, False
+
+    def _without_refused(self, batch: list) -> list:
+        """``batch`` less the writes the database refuses one by one (each then tried alone)."""
+        kept = []
+        for method, args in batch:
+            try:
+                with self.store.transaction() as writes:
+                    method(writes, *args)
+                self.written += 1
+            except Exception as error:  # noqa: BLE001 - see _write_forever
+                if not _refused(error):
+                    kept.append((method, args))
+                else:
+                    log.error("rig memory: %s for %s refused: %s", method.__name__, args[0], error)
+        return kept
+
+
+def _refused(error: Exception) -> bool:
+    """Whether ``error`` is about the write itself (bad data, unknown rig), not the database being away."""
+    import sqlalchemy as sa
+
+    from hydrofdi.errors import HydroFDIError
+    return isinstance(error, HydroFDIError | ValueError | sa.exc.IntegrityError | sa.exc.DataError)
+
+
+__all__ = ["FLUSH_S", "HEALTH_EVERY_S", "RigMemory", "health_points"]
