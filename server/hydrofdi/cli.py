@@ -1,4 +1,5 @@
-"""The ``hydrofdi`` command: simulate, scenarios, analyze, batch, recover, observer-check, reproduce, serve."""
+"""The ``hydrofdi`` command: simulate, scenarios, analyze, batch, recover, observer-check, reproduce, rigs,
+history, health, serve."""
 
 from __future__ import annotations
 
@@ -224,6 +225,59 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rig_store(args: argparse.Namespace):
+    """The rig store of ``--db`` (else ``HYDROFDI_DATABASE_URL``, else SQLite in ``HYDROFDI_DATA_DIR``)."""
+    from hydrofdi.config import Settings
+    from hydrofdi.rigs.store import RigStore
+
+    settings = Settings.from_env()
+    return RigStore.open(args.db or settings.database_url, settings.data_dir)
+
+
+def _rig_command(args: argparse.Namespace) -> int:
+    """``rigs``, ``history RIG``, ``health RIG``: the REST object with ``--json``, else a table."""
+    from hydrofdi.rigs import reports
+
+    store = _rig_store(args)
+    try:
+        if args.command_name == "rigs":
+            answer, text = reports.rigs_report(store), reports.rigs_text
+        elif args.command_name == "history":
+            answer = reports.history_report(store, args.rig, reports.parse_time(args.since, "--since"),
+                                            reports.parse_time(args.until, "--until"), args.page, args.per_page)
+            text = reports.history_text
+        else:
+            answer = reports.health_reports(store, args.rig, args.parameter,
+                                            reports.parse_time(args.since, "--since"), args.span_days)
+            text = reports.health_text
+    finally:
+        store.close()
+    print(orjson.dumps(answer).decode() if args.json else text(answer))
+    return 0
+
+
+def _add_rig_commands(sub: argparse._SubParsersAction) -> None:
+    db_help = "the rigs' database, sqlite:///FILE or postgresql://... (default: HYDROFDI_DATABASE_URL, else " \
+              "hydrofdi.sqlite3 in HYDROFDI_DATA_DIR)"
+    json_help = "print the REST object (GET /api/rigs...) as JSON"
+    rigs = sub.add_parser("rigs", help="list the rigs the server knows: state, commissioning, last seen")
+    his = sub.add_parser("history", help="a rig's fault episodes, events, analyses and commissionings")
+    his.add_argument("rig")
+    his.add_argument("--since", metavar="ISO8601", help="from this time (UTC when no zone)")
+    his.add_argument("--until", metavar="ISO8601", help="up to this time")
+    his.add_argument("--page", type=int, default=1, help="page, 1 is the newest (default 1)")
+    his.add_argument("--per-page", type=int, default=100, help="items a page (default 100, at most 1000)")
+    hea = sub.add_parser("health", help="a rig's health parameters: points, trend and forecast")
+    hea.add_argument("rig")
+    hea.add_argument("--parameter", help="one parameter: C_i, C_o, beta, f_d, p_s, SENSOR.gain, SENSOR.bias")
+    hea.add_argument("--since", metavar="ISO8601", help="points from this time")
+    hea.add_argument("--span-days", type=float, help="fit the trend over the last DAYS (default: all points)")
+    for command in (rigs, his, hea):
+        command.add_argument("--db", metavar="URL", help=db_help)
+        command.add_argument("--json", action="store_true", help=json_help)
+        command.set_defaults(func=_rig_command)
+
+
 def _fault_help() -> str:
     from hydrofdi.model.faults import PLANT_FAULTS, SENSOR_FAULTS
 
@@ -311,6 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="print {reading, rows} as JSON instead of the table (also written to table.json)")
     rep.set_defaults(func=_reproduce)
 
+    _add_rig_commands(sub)
+
     srv = sub.add_parser("serve", help="start the web server (built-in simulated rig by default)")
     srv.add_argument("--host", default="127.0.0.1")
     srv.add_argument("--port", type=int, default=8000)
@@ -328,7 +384,8 @@ def main(argv: list[str] | None = None) -> int:
 # ends when this process does): the installed command ends them with os._exit once their
 # output is flushed. That skips the interpreter's teardown of numba's code generator,
 # 0.25 s of every run, and of ``distributed``.
-QUICK_EXIT_COMMANDS = frozenset({"analyze", "batch", "simulate", "scenarios", "observer-check"})
+QUICK_EXIT_COMMANDS = frozenset({"analyze", "batch", "simulate", "scenarios", "observer-check", "rigs", "history",
+                                 "health"})
 
 
 def entry() -> None:

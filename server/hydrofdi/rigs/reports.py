@@ -112,3 +112,57 @@ def checked_limits(body: object) -> dict[str, float]:
 
 __all__ = ["PARAMETERS", "check_parameter", "checked_limits", "effective_limits", "health_reports",
            "history_report", "parse_time", "rig_report", "rigs_report"]
+
+
+# ---------------------------------------------------------------- as text (the CLI without --json)
+def _short(at: str | None) -> str:
+    return "-" if at is None else at[:19].replace("T", " ") + "Z"
+
+
+def rigs_text(rigs: list[dict]) -> str:
+    """The rigs as a table: id, preset, state, commissioned, last seen."""
+    if not rigs:
+        return "no rigs yet: a live stream or `hydrofdi commission RIG FILE` makes one"
+    rows = [("rig", "preset", "state", "commissioned", "last seen")]
+    rows += [(r["id"], r["preset"], r["state"] or "offline", _short(r["commissioned_at"]), _short(r["last_seen"]))
+             for r in rigs]
+    widths = [max(len(row[k]) for row in rows) for k in range(5)]
+    return "\n".join("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows)
+
+
+def _item_text(item: dict) -> str:
+    if item["kind"] == "episode":
+        summary = (item["diagnosis"] or {}).get("summary") or "no diagnosis"
+        end = "open" if item["end"] is None else f"until {_short(item['end'])}"
+        return f"fault episode on {item['channel'] or '?'} ({end}): {summary}"
+    if item["kind"] == "event":
+        return f"event {item['type']}"
+    if item["kind"] == "analysis":
+        return f"analysis of {item['source']}"
+    return f"commissioned from {item['source']} ({item['preset']})"
+
+
+def history_text(history: dict) -> str:
+    """One line an item, newest first, and which page of how many items this is."""
+    lines = [f"{_short(item['at'])}  {_item_text(item)}" for item in history["items"]]
+    first = (history["page"] - 1) * history["per_page"]
+    lines.append(f"({len(history['items'])} of {history['total']} from #{first + 1}, newest first)"
+                 if history["items"] else f"nothing in the history of {history['rig']} here")
+    return "\n".join(lines)
+
+
+def health_text(health: dict) -> str:
+    """Per parameter: its last estimate, its limit, the trend and the forecast."""
+    if not health:
+        return "no health points yet (a commissioned rig's stream stores them once a minute)"
+    lines = []
+    for name, report in health.items():
+        last = report["points"][-1] if report["points"] else None
+        now = "-" if last is None else f"{last['estimate']:.4g} {report['unit']} at {_short(last['t'])}"
+        trend = report.get("trend") or {}
+        per_day = trend.get("per_day")
+        trend_text = "no trend" if per_day is None else f"{per_day:+.3g} {report['unit']}/day"
+        forecast = report.get("forecast")
+        when = "" if not forecast else f", reaches {report['limit']:.4g} around {_short(forecast['reaches_limit_at'])}"
+        lines.append(f"{name}: {now}; limit {report['limit']}; {trend_text}{when}")
+    return "\n".join(lines)
