@@ -8,7 +8,9 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import orjson
 
@@ -238,6 +240,8 @@ def _rig_command(args: argparse.Namespace) -> int:
     """``rigs``, ``history RIG``, ``health RIG``: the REST object with ``--json``, else a table."""
     from hydrofdi.rigs import reports
 
+    answer: Any
+    text: Callable[[Any], str]
     store = _rig_store(args)
     try:
         if args.command_name == "rigs":
@@ -256,7 +260,7 @@ def _rig_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_rig_commands(sub: argparse._SubParsersAction) -> None:
+def _add_rig_commands(sub: Any) -> None:
     db_help = "the rigs' database, sqlite:///FILE or postgresql://... (default: HYDROFDI_DATABASE_URL, else " \
               "hydrofdi.sqlite3 in HYDROFDI_DATA_DIR)"
     json_help = "print the REST object (GET /api/rigs...) as JSON"

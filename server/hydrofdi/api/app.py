@@ -17,6 +17,7 @@ the installed ``plotly`` wheel, the page from ``web/``.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import sys
 from collections.abc import AsyncIterator
@@ -24,6 +25,7 @@ from contextlib import asynccontextmanager
 from importlib.util import find_spec
 from pathlib import Path
 
+import orjson
 from fastapi import FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
@@ -59,6 +61,16 @@ def plotly_js() -> Path | None:
     return Path(spec.submodule_search_locations[0]) / "package_data" / "plotly.min.js"
 
 
+def _publish_health(memory: RigMemory, bridge: MqttBridge) -> None:
+    """Each rig's health summary, made on the memory's writer thread, published by the bridge on the loop."""
+    loop = asyncio.get_running_loop()
+
+    def publish(rig_id: str, summary: dict) -> None:
+        loop.call_soon_threadsafe(bridge.publish_health, rig_id, orjson.dumps(summary))
+
+    memory.on_health.append(publish)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The hydrofdi server; ``settings`` default to :meth:`Settings.from_env`."""
     settings = settings or Settings.from_env()
@@ -77,6 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.mqtt = MqttBridge(streams, broker, settings.mqtt_topics) if broker else None
         if app.state.mqtt is not None:
             await app.state.mqtt.start()
+            _publish_health(app.state.rig_memory, app.state.mqtt)
         app.state.foxglove = None
         if settings.foxglove_port:
             foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)

@@ -16,6 +16,11 @@ Per live stream, labels ``stream``, ``source``, ``preset``:
 ``hydrofdi_diagnosis_info{fault,sensor,parameter}`` 1 while a fault episode has a diagnosis
 ==================================================  ==============================================
 
+Per rig of this server's live streams, labels ``rig``, ``parameter``, once it has health
+points: ``hydrofdi_rig_health`` the last estimate (SI unit of the parameter) and
+``hydrofdi_rig_forecast_days`` the days until the trend reaches the rig's limit (absent
+when there is no trend or it never does; :mod:`hydrofdi.live.rig_memory`).
+
 Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_bad_payloads_total{stream}``,
 ``hydrofdi_mqtt_resends_total{stream}`` (with ``HYDROFDI_MQTT_URL``),
 ``hydrofdi_analyses{status}`` (queued, running, done, failed),
@@ -34,6 +39,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from datetime import datetime
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -113,6 +119,7 @@ class HydrofdiCollector:
             self._stream(family, stream, dict(counter.counts.get(stream.id, {})), now)
         yield from family.values()
         yield from self._mqtt()
+        yield from self._rigs(now)
         yield from self._analyses()
         yield from self._loop_lag()
 
@@ -154,6 +161,24 @@ class HydrofdiCollector:
             for stream_id, count in dict(counts).items():
                 metric.add_metric([stream_id], count)
             yield metric
+
+    def _rigs(self, now: float) -> Iterator[Metric]:
+        memory = getattr(self.state, "rig_memory", None)
+        if memory is None:
+            return
+        health = GaugeMetricFamily("hydrofdi_rig_health", "a rig's last health estimate of the parameter, "
+                                   "in its SI unit", labels=["rig", "parameter"])
+        days = GaugeMetricFamily("hydrofdi_rig_forecast_days", "days until the parameter's trend reaches the "
+                                 "rig's limit", labels=["rig", "parameter"])
+        for rig_id, summary in list(memory.latest.items()):
+            for parameter, entry in summary.items():
+                if entry.get("estimate") is not None:
+                    health.add_metric([rig_id, parameter], entry["estimate"])
+                when = (entry.get("forecast") or {}).get("reaches_limit_at")
+                if when:
+                    days.add_metric([rig_id, parameter], (datetime.fromisoformat(when).timestamp() - now) / 86400)
+        yield health
+        yield days
 
     def _analyses(self) -> Iterator[Metric]:
         jobs = getattr(self.state, "jobs", None)

@@ -68,7 +68,9 @@ async def commission(request: Request, rig_id: str) -> dict:
     """Commission the rig from an uploaded recording (form field ``file``, optional ``recorded_at``)
     or from the last healthy minutes of its live stream (``?minutes=N``)."""
     try:  # TODO(merge): a plain import once rigs/commissioning.py is merged
-        from hydrofdi.rigs.commissioning import commission_request
+        from hydrofdi.rigs.commissioning import (  # type: ignore[import-not-found, unused-ignore]
+            commission_request,
+        )
     except ImportError:
         raise MissingAsset("rigs.commissioning", "this server was built without commissioning") from None
     return await commission_request(request, _store(request), rig_id)

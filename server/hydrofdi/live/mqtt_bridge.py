@@ -18,7 +18,9 @@ Out, for every live stream of this server: ``hydrofdi/rigs/{id}/state``
 when its ``state``, ``since_t_s``, ``detector``, ``channel``, ``error`` or
 diagnosed fault (``diagnosis.fault``) changes, and at least once a second;
 ``hydrofdi/rigs/{id}/events`` (QoS 1) each ``fault-detected`` and ``fault-cleared`` event as
-``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
+``GET /api/streams/{id}/events`` lists it (with ``diagnosis``);
+``hydrofdi/rigs/{id}/health`` (retained, QoS 1) the rig's last health estimates with
+their trend and forecast, once a minute (:meth:`MqttBridge.publish_health`).
 
 The connection runs in the server's event loop (aiomqtt, on paho-mqtt) and
 comes back after the broker went away, waiting 0.5 s, 1 s, 2 s ... up to 30 s
@@ -163,6 +165,7 @@ class MqttBridge:
         self._events: deque[tuple[str, bytes]] = deque(maxlen=MAX_QUEUED_EVENTS)
         self._states: dict[str, bytes] = {}  # stream id -> its latest state, to publish
         self._said: dict[str, tuple] = {}  # stream id -> the state keys last published
+        self._healths: dict[str, bytes] = {}  # rig id -> its latest health summary, to publish (retained)
         self._wake = asyncio.Event()
         self._tasks: list[asyncio.Task] = []
 
@@ -266,6 +269,11 @@ class MqttBridge:
         self._states[stream.id] = orjson.dumps(state)
         self._wake.set()
 
+    def publish_health(self, rig_id: str, payload: bytes) -> None:
+        """Publish ``payload`` retained on ``hydrofdi/rigs/{rig_id}/health`` (on the event loop)."""
+        self._healths[rig_id] = payload
+        self._wake.set()
+
     async def _every_second(self) -> None:
         while True:
             await asyncio.sleep(STATE_PERIOD_S)
@@ -286,6 +294,11 @@ class MqttBridge:
                 await client.publish(f"{OUT_PREFIX}/{stream_id}/state", payload, qos=1, retain=True)
                 if self._states.get(stream_id) is payload:
                     del self._states[stream_id]
+            while self._healths:  # rig health (rig_memory), retained
+                rig_id, payload = next(iter(self._healths.items()))
+                await client.publish(f"{OUT_PREFIX}/{rig_id}/health", payload, qos=1, retain=True)
+                if self._healths.get(rig_id) is payload:
+                    del self._healths[rig_id]
 
     # ---------------------------------------------------------------- connection
     async def _connect(self) -> None:

@@ -8,6 +8,12 @@ written when it changes (looked at once a second) and its health points
 (``rigs.health.health_points``) once a minute. Times are the wall clock (UTC)
 when the frame was published.
 
+After each minute's health points of a rig, :attr:`RigMemory.latest` holds its
+last estimates with their trend and forecast (fitted again at most every
+:data:`FORECAST_EVERY_S`, over the last :data:`FORECAST_SPAN_DAYS`), and each
+callback of :attr:`RigMemory.on_health` gets them, on the writer thread (the
+Prometheus gauges and the retained MQTT ``hydrofdi/rigs/{id}/health`` read them).
+
 Nothing here waits for the database on the event loop: the writes go to a
 queue that one thread writes in batches, one transaction each, at most
 :data:`FLUSH_S` after they were queued, so a server killed with -9 loses at most
@@ -27,11 +33,15 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from typing import Any, Protocol
 
+import sqlalchemy as sa
+
+from hydrofdi.errors import HydroFDIError
 from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.stream import Stream
+from hydrofdi.rigs.reports import health_reports
 from hydrofdi.rigs.standins import health_points as _health_points  # TODO(merge): rigs.health.health_points
 from hydrofdi.rigs.store import RigStore, Writes
 
@@ -40,6 +50,8 @@ FLUSH_S = 0.5  # a write waits at most this long for others to join its batch
 HEALTH_EVERY_S = 60.0  # health points of a running rig, once a minute
 STATE_EVERY_S = 1.0  # how often a stream's state is looked at
 RETRY_S = 1.0  # a batch the database refused is tried again after this long
+FORECAST_EVERY_S = 3600.0  # a rig's trend and forecast are fitted again at most this often
+FORECAST_SPAN_DAYS = 7.0  # ... over this many days of its health points
 MAX_QUEUED = 200_000  # writes waiting; beyond, new ones are dropped (and logged) until the database catches up
 STOP = object()
 
@@ -77,6 +89,9 @@ class RigMemory:
         self.store = store
         self.registry = registry
         self.written = 0  # writes committed (for the tests and the bench)
+        self.latest: dict[str, dict] = {}  # rig -> {parameter: {unit, t, estimate, interval, limit, trend, forecast}}
+        self.on_health: list[Callable[[str, dict], None]] = []  # called on the writer thread
+        self._fitted_at: dict[str, float] = {}  # rig -> when its trend was last fitted (monotonic)
         self._queue: queue.Queue = queue.Queue()
         self._watched: dict[str, _Watch] = {}
         self._thread = threading.Thread(target=self._write_forever, name="hydrofdi-rig-memory", daemon=True)
@@ -158,6 +173,7 @@ class RigMemory:
                         for method, args in batch:
                             method(writes, *args)
                     self.written += len(batch)
+                    self._health_written(batch)
                     batch = []
                 except Exception as error:  # noqa: BLE001 - the database may come back; the loop must not die
                     if _refused(error):
@@ -169,6 +185,39 @@ class RigMemory:
                         time.sleep(RETRY_S)
             for waiter in waiters:
                 waiter.set()
+
+    def _health_written(self, batch: list) -> None:
+        """Update :attr:`latest` with the health points of ``batch`` and tell :attr:`on_health`."""
+        for method, args in batch:
+            if method is not Writes.record_health or not args[2]:
+                continue
+            rig_id, at, points = args
+            try:
+                self._update_latest(rig_id, at, points)
+            except Exception as error:  # noqa: BLE001 - a failed fit must not stop the writes
+                log.error("rig memory: the health summary of %s failed", rig_id, exc_info=error)
+                continue
+            for callback in list(self.on_health):
+                try:
+                    callback(rig_id, self.latest[rig_id])
+                except Exception as error:  # noqa: BLE001 - an integration must not stop the writes
+                    log.error("rig memory: a health listener failed", exc_info=error)
+
+    def _update_latest(self, rig_id: str, at: datetime, points: list) -> None:
+        # A new dict, swapped in whole: the scrape threads read it meanwhile.
+        summary = {name: dict(entry) for name, entry in self.latest.get(rig_id, {}).items()}
+        clock = time.monotonic()
+        if clock - self._fitted_at.get(rig_id, -FORECAST_EVERY_S) >= FORECAST_EVERY_S:
+            self._fitted_at[rig_id] = clock
+            reports = health_reports(self.store, rig_id, since=at - timedelta(days=FORECAST_SPAN_DAYS), now=at)
+            for name, report in reports.items():
+                summary[name] = {"limit": report["limit"], "trend": report["trend"],
+                                 "forecast": report["forecast"]}
+        for p in points:
+            summary.setdefault(p.parameter, {"limit": None, "trend": None, "forecast": None}).update(
+                unit=p.unit, t=at.isoformat(), estimate=p.estimate,
+                interval=[_finite(p.low), _finite(p.high)])
+        self.latest[rig_id] = summary
 
     def _next_batch(self) -> tuple[list, list[threading.Event], bool]:
         """The writes queued within :data:`FLUSH_S` of the first, the flush waiters, and whether to stop."""
@@ -204,12 +253,13 @@ class RigMemory:
         return kept
 
 
+def _finite(value: float) -> float | None:
+    return value if value == value and abs(value) != float("inf") else None
+
+
 def _refused(error: Exception) -> bool:
     """Whether ``error`` is about the write itself (bad data, unknown rig), not the database being away."""
-    import sqlalchemy as sa
-
-    from hydrofdi.errors import HydroFDIError
     return isinstance(error, HydroFDIError | ValueError | sa.exc.IntegrityError | sa.exc.DataError)
 
 
-__all__ = ["FLUSH_S", "HEALTH_EVERY_S", "RigMemory", "health_points"]
+__all__ = ["FLUSH_S", "FORECAST_EVERY_S", "HEALTH_EVERY_S", "RigMemory", "health_points"]

@@ -21,7 +21,7 @@ from hydrofdi.rigs.store import RigStore, iso
 PARAMETERS = ("C_i", "C_o", "beta", "f_d", "p_s")
 SENSORS = ("x", "v", "p_a", "p_b", "p_s")
 PARAMETER_NAMES = "C_i, C_o, beta, f_d, p_s, or SENSOR.gain / SENSOR.bias with SENSOR one of " + ", ".join(SENSORS)
-_SENSOR_PARAMETER = re.compile(r"^(%s)\.(gain|bias)$" % "|".join(map(re.escape, SENSORS)))
+_SENSOR_PARAMETER = re.compile(rf"^({'|'.join(map(re.escape, SENSORS))})\.(gain|bias)$")
 
 
 def check_parameter(name: str) -> str:

@@ -27,7 +27,7 @@ class StandInHealthPoint:
 
 def health_point_class() -> type:
     try:
-        from hydrofdi.rigs.health import HealthPoint
+        from hydrofdi.rigs.health import HealthPoint  # type: ignore[import-not-found, unused-ignore]
     except ImportError:
         return StandInHealthPoint
     return HealthPoint
@@ -35,7 +35,7 @@ def health_point_class() -> type:
 
 def default_limits() -> dict[str, float]:
     try:
-        from hydrofdi.rigs.health import DEFAULT_LIMITS
+        from hydrofdi.rigs.health import DEFAULT_LIMITS  # type: ignore[import-not-found, unused-ignore]
     except ImportError:
         return {}
     return dict(DEFAULT_LIMITS)
@@ -44,7 +44,7 @@ def default_limits() -> dict[str, float]:
 def health_points(monitor: Any) -> list:
     """The monitor's health points now; none until ``rigs.health`` is merged."""
     try:
-        from hydrofdi.rigs.health import health_points as real
+        from hydrofdi.rigs.health import health_points as real  # type: ignore[import-not-found, unused-ignore]
     except ImportError:
         return []
     return list(real(monitor))
@@ -54,7 +54,7 @@ def health_report(points: list[tuple[datetime, Any]], limit: float | None, now: 
                   span_days: float | None) -> dict:
     """One parameter's REST object; until ``rigs.trend`` is merged, its points without trend nor forecast."""
     try:
-        from hydrofdi.rigs.trend import health_report as real
+        from hydrofdi.rigs.trend import health_report as real  # type: ignore[import-not-found, unused-ignore]
     except ImportError:
         unit = points[0][1].unit if points else ""
         return {"unit": unit, "limit": limit, "trend": None, "forecast": None,

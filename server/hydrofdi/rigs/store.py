@@ -17,7 +17,6 @@ Example::
 from __future__ import annotations
 
 import math
-import os
 import sqlite3
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -35,7 +34,6 @@ from hydrofdi.rigs import schema
 from hydrofdi.rigs.standins import health_point_class  # TODO(merge): from hydrofdi.rigs.health
 
 DATABASE_FILE = "hydrofdi.sqlite3"
-URL_VARIABLE = "HYDROFDI_DATABASE_URL"
 MIGRATIONS = Path(__file__).resolve().parent / "migrations"
 MIGRATION_LOCK = 4_300_043  # PostgreSQL advisory lock: two servers starting at once migrate one after the other
 MAX_PER_PAGE = 1000
@@ -47,9 +45,13 @@ def database_url(url: str | None, data_dir: str | Path | None) -> str:
 
     ``postgresql://`` is PostgreSQL through psycopg 3 (``postgresql+psycopg://``).
     """
-    url = url or os.environ.get(URL_VARIABLE) or None
-    if url is None:
-        folder = Path(data_dir if data_dir is not None else os.environ.get("HYDROFDI_DATA_DIR", "data"))
+    if not url or data_dir is None:
+        from hydrofdi.config import Settings
+        settings = Settings.from_env()
+        url = url or settings.database_url
+        data_dir = settings.data_dir if data_dir is None else data_dir
+    if not url:
+        folder = Path(data_dir)
         folder.mkdir(parents=True, exist_ok=True)
         return f"sqlite:///{folder / DATABASE_FILE}"
     for plain in ("postgresql://", "postgres://"):
@@ -329,11 +331,9 @@ class Writes:
         self.connection = connection
 
     def _insert(self) -> Callable[[sa.Table], Any]:
-        if self.connection.dialect.name == "postgresql":
-            from sqlalchemy.dialects.postgresql import insert
-        else:
-            from sqlalchemy.dialects.sqlite import insert
-        return insert
+        """The dialect's INSERT, which has ``on_conflict_do_update`` (both SQLite's and PostgreSQL's)."""
+        from sqlalchemy.dialects import postgresql, sqlite
+        return postgresql.insert if self.connection.dialect.name == "postgresql" else sqlite.insert
 
     def _seen(self, rig_id: str, at: datetime) -> None:
         """Move the rig's ``last_seen`` forward to ``at``; a rig not known is an error."""
