@@ -61,7 +61,7 @@ def plotly_js() -> Path | None:
     return Path(spec.submodule_search_locations[0]) / "package_data" / "plotly.min.js"
 
 
-def _publish_health(memory: RigMemory, bridge: MqttBridge) -> None:
+def publish_rig_health(memory: RigMemory, bridge: MqttBridge) -> None:
     """Each rig's health summary, made on the memory's writer thread, published by the bridge on the loop."""
     loop = asyncio.get_running_loop()
 
@@ -81,7 +81,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.rigs = RigStore.open(settings.database_url, settings.data_dir)
         app.state.streams = streams = StreamManager(settings)
-        app.state.rig_memory = RigMemory(app.state.rigs, streams)
+        app.state.rig_memory = RigMemory(app.state.rigs, streams, settings.health_every_s)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes,
                                   settings.dask_scheduler)
         await app.state.streams.start(settings.streams)
@@ -89,7 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.mqtt = MqttBridge(streams, broker, settings.mqtt_topics) if broker else None
         if app.state.mqtt is not None:
             await app.state.mqtt.start()
-            _publish_health(app.state.rig_memory, app.state.mqtt)
+            publish_rig_health(app.state.rig_memory, app.state.mqtt)
         app.state.foxglove = None
         if settings.foxglove_port:
             foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)

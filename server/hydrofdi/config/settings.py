@@ -65,6 +65,9 @@ class Settings(BaseSettings):
     database_url: Text = Field(None, description="the rigs' database (their baselines, history and health): "
                                "`postgresql://USER:PASS@HOST[:PORT]/DB` for a lab's shared server; unset: "
                                "SQLite `hydrofdi.sqlite3` in `DATA_DIR`, no set-up")
+    health_every_s: Annotated[float, positive("seconds > 0")] = Field(
+        60, description="how often a live rig's health parameters are stored, s (their trend and forecast "
+        "are fitted again at most once an hour)")
     max_upload_mb: Annotated[float, positive("a number of MiB > 0")] = Field(
         512, description="largest accepted upload, MiB; a larger one is answered 413")
     streams: Annotated[tuple[StreamSpec, ...], BeforeValidator(parse_streams)] = Field(

@@ -83,11 +83,18 @@ class _Watch:
 
 
 class RigMemory:
-    """Writes what the registry's streams do to ``store``; see the module docstring."""
+    """Writes what the registry's streams do to ``store``; see the module docstring.
 
-    def __init__(self, store: RigStore, registry: Registry) -> None:
+    ``health_every_s`` is how often a running stream's health points are taken, by
+    ``sample_health(stream)`` (:func:`health_points`, from its monitor).
+    """
+
+    def __init__(self, store: RigStore, registry: Registry, health_every_s: float = HEALTH_EVERY_S,
+                 sample_health: Callable[[Stream], list] = health_points) -> None:
         self.store = store
         self.registry = registry
+        self.health_every_s = health_every_s
+        self.sample_health = sample_health
         self.written = 0  # writes committed (for the tests and the bench)
         self.latest: dict[str, dict] = {}  # rig -> {parameter: {unit, t, estimate, interval, limit, trend, forecast}}
         self.on_health: list[Callable[[str, dict], None]] = []  # called on the writer thread
@@ -143,9 +150,9 @@ class RigMemory:
             if state != watch.state:
                 watch.state = state
                 self._put(Writes.set_state, stream.id, state, now)
-        if clock - watch.health_at >= HEALTH_EVERY_S:
+        if clock - watch.health_at >= self.health_every_s:
             watch.health_at = clock
-            self._put(Writes.record_health, stream.id, now, health_points(stream))
+            self._put(Writes.record_health, stream.id, now, self.sample_health(stream))
 
     def _remember(self, rig_id: str, watch: _Watch, event: dict, now: datetime) -> None:
         self._put(Writes.record_event, rig_id, event, now)
