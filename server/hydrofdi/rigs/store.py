@@ -153,7 +153,9 @@ class RigStore:
     def transaction(self) -> Iterator[Writes]:
         """One transaction for many writes (the live writer's batch): ``with store.transaction() as w:``."""
         with _writing(self.engine) as connection:
-            yield Writes(connection)
+            writes = Writes(connection)
+            yield writes
+            writes.flush()
 
     def _write(self, method: Callable[..., Any], *args: Any) -> Any:
         with self.transaction() as writes:
@@ -325,10 +327,32 @@ def _history_item(kind: str, row: sa.Row) -> dict:
 
 
 class Writes:
-    """The store's writes on one open connection (one transaction): :meth:`RigStore.transaction`."""
+    """The store's writes on one open connection (one transaction): :meth:`RigStore.transaction`.
+
+    Events, analyses and health points wait in lists, and each rig's ``last_seen`` is moved
+    once, when the transaction ends (:meth:`flush`): a batch of a thousand writes is a few
+    statements, not two thousand.
+    """
 
     def __init__(self, connection: sa.Connection) -> None:
         self.connection = connection
+        self._rows: dict[sa.Table, list[dict]] = {}
+        self._seen_at: dict[str, datetime] = {}
+
+    def _touch(self, rig_id: str, at: datetime) -> None:
+        """The rig was seen at ``at`` (written at :meth:`flush`)."""
+        if rig_id not in self._seen_at or self._seen_at[rig_id] < at:
+            self._seen_at[rig_id] = at
+
+    def flush(self) -> None:
+        """Move each rig's ``last_seen`` forward (a rig not known is a NotFoundError), then the rows waiting."""
+        seen, self._seen_at = self._seen_at, {}
+        for rig_id, at in seen.items():
+            self._seen(rig_id, at)
+        rows, self._rows = self._rows, {}
+        for table, values in rows.items():
+            if values:
+                self.connection.execute(table.insert(), values)
 
     def _insert(self) -> Callable[[sa.Table], Any]:
         """The dialect's INSERT, which has ``on_conflict_do_update`` (both SQLite's and PostgreSQL's)."""
@@ -354,7 +378,7 @@ class Writes:
         self._seen(rig_id, at)
 
     def set_state(self, rig_id: str, state: str | None, at: datetime) -> None:
-        self._seen(rig_id, _aware(at))
+        self._touch(rig_id, _aware(at))
         self.connection.execute(schema.rigs.update().where(schema.rigs.c.id == rig_id).values(state=state))
 
     def commission(self, rig_id: str, preset: str, baseline: dict, recorded_at: datetime, source: str) -> None:
@@ -378,24 +402,23 @@ class Writes:
 
     def record_event(self, rig_id: str, event: dict, at: datetime) -> None:
         at = _aware(at)
-        self._seen(rig_id, at)
-        self.connection.execute(schema.events.insert().values(rig_id=rig_id, at=at,
-                                                              kind=str(event.get("type", "event")), body=event))
+        self._touch(rig_id, at)
+        self._rows.setdefault(schema.events, []).append(
+            {"rig_id": rig_id, "at": at, "kind": str(event.get("type", "event")), "body": event})
 
     def record_analysis(self, rig_id: str, summary: dict, recorded_at: datetime, source: str) -> None:
         recorded_at = _aware(recorded_at, "recorded_at")
-        self._seen(rig_id, recorded_at)
-        self.connection.execute(schema.analyses.insert().values(rig_id=rig_id, recorded_at=recorded_at,
-                                                                source=source, summary=summary))
+        self._touch(rig_id, recorded_at)
+        self._rows.setdefault(schema.analyses, []).append(
+            {"rig_id": rig_id, "recorded_at": recorded_at, "source": source, "summary": summary})
 
     def record_health(self, rig_id: str, at: datetime, points: Sequence[Any]) -> None:
         at = _aware(at)
-        self._seen(rig_id, at)
+        self._touch(rig_id, at)
         rows = [{"rig_id": rig_id, "parameter": p.parameter, "unit": p.unit, "t": at, "estimate": float(p.estimate),
                  "low": _finite_or_none(p.low), "high": _finite_or_none(p.high)}
                 for p in points if math.isfinite(p.estimate)]
-        if rows:
-            self.connection.execute(schema.health_points.insert(), rows)
+        self._rows.setdefault(schema.health_points, []).extend(rows)
 
     def set_limits(self, rig_id: str, limits: dict[str, float]) -> None:
         self._seen(rig_id, datetime.now(UTC))
