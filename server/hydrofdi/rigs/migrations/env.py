@@ -10,7 +10,15 @@ from alembic import context
 
 from hydrofdi.rigs.schema import metadata
 
-connection = context.config.attributes["connection"]
-context.configure(connection=connection, target_metadata=metadata, render_as_batch=True)
-with context.begin_transaction():
-    context.run_migrations()
+
+
+def run_migrations() -> None:
+    """Run the revisions Alembic chose, on the store's connection."""
+    connection = context.config.attributes["connection"]
+    context.configure(connection=connection, target_metadata=metadata, render_as_batch=True)
+    with context.begin_transaction():
+        context.run_migrations()
+
+
+if hasattr(context, "config"):  # run by Alembic; imported anywhere else, it does nothing
+    run_migrations()
