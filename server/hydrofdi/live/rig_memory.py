@@ -43,7 +43,8 @@ from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.stream import Stream
 from hydrofdi.rigs.reports import health_reports
 from hydrofdi.rigs.standins import health_points as _health_points  # TODO(merge): rigs.health.health_points
-from hydrofdi.rigs.store import RigStore, Writes
+from hydrofdi.rigs.store import RigStore
+from hydrofdi.rigs.writes import Writes
 
 log = logging.getLogger("hydrofdi.rigs")
 FLUSH_S = 0.5  # a write waits at most this long for others to join its batch
