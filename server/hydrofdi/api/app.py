@@ -1,11 +1,13 @@
 """The web application: REST and WebSocket routes, docs, Plotly and the browser page.
 
 Routes per resource: ``catalogue`` (health, detectors, scenarios,
-vocabulary), ``streams``, ``analyses``, ``ws``, ``metrics`` (Prometheus); errors become HTTP answers
+vocabulary), ``streams``, ``analyses``, ``rigs``, ``ws``, ``metrics`` (Prometheus); errors become HTTP answers
 in ``errors`` only; the API token and the Origin check are ``access``, in
 front of every route. With ``HYDROFDI_MQTT_URL`` the MQTT bridge
 (:mod:`hydrofdi.live.mqtt_bridge`) starts and stops with the streams, and so
 does Foxglove live (:mod:`hydrofdi.live.foxglove`) unless ``HYDROFDI_FOXGLOVE_PORT=0``.
+The rig store (:mod:`hydrofdi.rigs.store`) opens with the app, and every live
+stream's episodes, events and health are written to it (:mod:`hydrofdi.live.rig_memory`).
 
 :func:`create_app` builds it from :class:`hydrofdi.config.Settings`; the live
 streams start with the app (lifespan) and stop with it. Every asset is served
@@ -15,6 +17,7 @@ the installed ``plotly`` wheel, the page from ``web/``.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import sys
 from collections.abc import AsyncIterator
@@ -22,12 +25,13 @@ from contextlib import asynccontextmanager
 from importlib.util import find_spec
 from pathlib import Path
 
+import orjson
 from fastapi import FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from hydrofdi.api import analyses, catalogue, errors, metrics, streams, ws
+from hydrofdi.api import analyses, catalogue, errors, metrics, rigs, streams, ws
 from hydrofdi.api.access import AccessGuard
 from hydrofdi.api.errors import MissingAsset
 from hydrofdi.api.jobs import JobStore
@@ -36,6 +40,8 @@ from hydrofdi.config import Settings
 from hydrofdi.live.foxglove import FoxgloveLive
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.mqtt_bridge import Broker, MqttBridge
+from hydrofdi.live.rig_memory import RigMemory
+from hydrofdi.rigs.store import RigStore
 from hydrofdi.runtime import keep_out_of_full_collections
 
 log = logging.getLogger("hydrofdi.api")
@@ -55,6 +61,16 @@ def plotly_js() -> Path | None:
     return Path(spec.submodule_search_locations[0]) / "package_data" / "plotly.min.js"
 
 
+def publish_rig_health(memory: RigMemory, bridge: MqttBridge) -> None:
+    """Each rig's health summary, made on the memory's writer thread, published by the bridge on the loop."""
+    loop = asyncio.get_running_loop()
+
+    def publish(rig_id: str, summary: dict) -> None:
+        loop.call_soon_threadsafe(bridge.publish_health, rig_id, orjson.dumps(summary))
+
+    memory.on_health.append(publish)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The hydrofdi server; ``settings`` default to :meth:`Settings.from_env`."""
     settings = settings or Settings.from_env()
@@ -63,7 +79,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.rigs = RigStore.open(settings.database_url, settings.data_dir)
         app.state.streams = streams = StreamManager(settings)
+        app.state.rig_memory = RigMemory(app.state.rigs, streams, settings.health_every_s)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes,
                                   settings.dask_scheduler)
         await app.state.streams.start(settings.streams)
@@ -71,6 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.mqtt = MqttBridge(streams, broker, settings.mqtt_topics) if broker else None
         if app.state.mqtt is not None:
             await app.state.mqtt.start()
+            publish_rig_health(app.state.rig_memory, app.state.mqtt)
         app.state.foxglove = None
         if settings.foxglove_port:
             foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)
@@ -88,6 +107,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if app.state.mqtt is not None:
                 await app.state.mqtt.close()
             await app.state.streams.close()
+            app.state.rig_memory.close()
+            app.state.rigs.close()
             app.state.jobs.close()
 
     app = FastAPI(title="hydrofdi", summary="Fault detection for electro-hydraulic actuators",
@@ -100,6 +121,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(analyses.router)
     app.include_router(ws.router)
     app.include_router(metrics.router)
+    app.include_router(rigs.router)
 
     @app.get("/docs", include_in_schema=False)
     def docs() -> HTMLResponse:

@@ -16,6 +16,11 @@ Per live stream, labels ``stream``, ``source``, ``preset``:
 ``hydrofdi_diagnosis_info{fault,sensor,parameter}`` 1 while a fault episode has a diagnosis
 ==================================================  ==============================================
 
+Per rig of this server's live streams, labels ``rig``, ``parameter``, once it has health
+points: ``hydrofdi_rig_health`` the last estimate (SI unit of the parameter) and
+``hydrofdi_rig_forecast_days`` the days until the trend reaches the rig's limit (absent
+when there is no trend or it never does; :mod:`hydrofdi.live.rig_memory`).
+
 Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_bad_payloads_total{stream}``,
 ``hydrofdi_mqtt_resends_total{stream}``, ``hydrofdi_mqtt_session_present``,
 ``hydrofdi_mqtt_lost_samples_total{stream}`` and ``hydrofdi_mqtt_last_loss_t_seconds{stream,edge}``
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from datetime import datetime
 from typing import Any
 
 from fastapi import APIRouter, Request
@@ -116,6 +122,7 @@ class HydrofdiCollector:
             self._stream(family, stream, dict(counter.counts.get(stream.id, {})), now)
         yield from family.values()
         yield from self._mqtt()
+        yield from self._rigs(now)
         yield from self._analyses()
         yield from self._loop_lag()
 
@@ -158,6 +165,24 @@ class HydrofdiCollector:
                 metric.add_metric([stream_id], count)
             yield metric
         yield from _mqtt_losses(bridge)
+
+    def _rigs(self, now: float) -> Iterator[Metric]:
+        memory = getattr(self.state, "rig_memory", None)
+        if memory is None:
+            return
+        health = GaugeMetricFamily("hydrofdi_rig_health", "a rig's last health estimate of the parameter, "
+                                   "in its SI unit", labels=["rig", "parameter"])
+        days = GaugeMetricFamily("hydrofdi_rig_forecast_days", "days until the parameter's trend reaches the "
+                                 "rig's limit", labels=["rig", "parameter"])
+        for rig_id, summary in list(memory.latest.items()):
+            for parameter, entry in summary.items():
+                if entry.get("estimate") is not None:
+                    health.add_metric([rig_id, parameter], entry["estimate"])
+                when = (entry.get("forecast") or {}).get("reaches_limit_at")
+                if when:
+                    days.add_metric([rig_id, parameter], (datetime.fromisoformat(when).timestamp() - now) / 86400)
+        yield health
+        yield days
 
     def _analyses(self) -> Iterator[Metric]:
         jobs = getattr(self.state, "jobs", None)

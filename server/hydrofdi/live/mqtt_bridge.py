@@ -17,8 +17,10 @@ Out, for every live stream of this server: ``hydrofdi/rigs/{id}/state``
 (retained, QoS 1) the state object of ``GET /api/streams/{id}/state``, at once
 when its ``state``, ``since_t_s``, ``detector``, ``channel``, ``error`` or
 diagnosed fault (``diagnosis.fault``) changes, and at least once a second;
-``hydrofdi/rigs/{id}/events`` (QoS 1) each ``fault-detected``, ``fault-cleared`` and
-``samples-lost`` event as ``GET /api/streams/{id}/events`` lists it (with ``diagnosis``).
+``hydrofdi/rigs/{id}/events`` (QoS 1) each ``fault-detected``, ``fault-cleared``,
+``operating-change`` and ``samples-lost`` event as ``GET /api/streams/{id}/events`` lists it
+(with ``diagnosis``); ``hydrofdi/rigs/{id}/health`` (retained, QoS 1) the rig's last health
+estimates with their trend and forecast, once a minute (:meth:`MqttBridge.publish_health`).
 
 The connection runs in the server's event loop (aiomqtt, on paho-mqtt) and
 comes back after the broker went away: every 0.1 s, 0.2 s, then 0.25 s
@@ -93,7 +95,7 @@ REFUSED_BACKOFF_MAX_S = 0.25  # the longest wait while the broker's host refuses
 BACKOFF_MAX_S = 30.0  # the longest wait while the host does not answer
 MAX_QUEUED_EVENTS = 10_000
 BEHIND_WAIT_S = 30.0  # a stream refusing a batch for being behind is retried this long (unacknowledged)
-EVENT_TYPES = ("fault-detected", "fault-cleared", SAMPLES_LOST)
+EVENT_TYPES = ("fault-detected", "fault-cleared", "operating-change", SAMPLES_LOST)
 NO_RIG = "?"  # bad_payloads key of messages whose topic names no rig
 URL_RULE = "mqtt://[user:password@]host[:port] or mqtts://... for TLS"
 
@@ -213,6 +215,7 @@ class MqttBridge:
         self._events: deque[tuple[str, bytes]] = deque(maxlen=MAX_QUEUED_EVENTS)
         self._states: dict[str, bytes] = {}  # stream id -> its latest state, to publish
         self._said: dict[str, tuple] = {}  # stream id -> the state keys last published
+        self._healths: dict[str, bytes] = {}  # rig id -> its latest health summary, to publish (retained)
         self._wake = asyncio.Event()
         self._tasks: list[asyncio.Task] = []
 
@@ -328,6 +331,11 @@ class MqttBridge:
         self._states[stream.id] = orjson.dumps(state)
         self._wake.set()
 
+    def publish_health(self, rig_id: str, payload: bytes) -> None:
+        """Publish ``payload`` retained on ``hydrofdi/rigs/{rig_id}/health`` (on the event loop)."""
+        self._healths[rig_id] = payload
+        self._wake.set()
+
     async def _every_second(self) -> None:
         while True:
             await asyncio.sleep(STATE_PERIOD_S)
@@ -348,6 +356,11 @@ class MqttBridge:
                 await client.publish(f"{OUT_PREFIX}/{stream_id}/state", payload, qos=1, retain=True)
                 if self._states.get(stream_id) is payload:
                     del self._states[stream_id]
+            while self._healths:  # rig health (rig_memory), retained
+                rig_id, payload = next(iter(self._healths.items()))
+                await client.publish(f"{OUT_PREFIX}/{rig_id}/health", payload, qos=1, retain=True)
+                if self._healths.get(rig_id) is payload:
+                    del self._healths[rig_id]
 
     # ---------------------------------------------------------------- connection
     async def _connect(self) -> None:
