@@ -14,7 +14,10 @@ and calibrates in one of three ways:
 * on a prior (:meth:`Calibrator.on_prior`): the samples of a reference run
   (given, or made by ``prior``), when the stream's window holds too few.
   The calibration keeps their noise but none of their offsets, and the
-  balances learned on them diagnose but raise no alarm; the warnings say so.
+  balances learned on them diagnose but raise no alarm; the warnings say so;
+* from what an earlier calibration learned (:meth:`Calibrator.start_from`, a
+  :class:`CalibratedStart`: a commissioned rig's stored baseline), with no
+  relearning, so a fault present from the first sample is judged against it.
 
 The monitor being calibrated is passed in as a :class:`Calibrated`.
 """
@@ -22,11 +25,12 @@ The monitor being calibrated is passed in as a :class:`Calibrated`.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from hydrofdi.errors import ParameterError
+from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import (
     CalibrationWindow,
@@ -39,6 +43,7 @@ from hydrofdi.monitor.calibration import (
 from hydrofdi.monitor.contract import FIELDS
 from hydrofdi.monitor.detection import ActiveDetector
 from hydrofdi.monitor.diagnosis import Diagnoser
+from hydrofdi.monitor.diagnosis import Healthy as HealthyBalances
 from hydrofdi.monitor.gaps import ResidualStream
 from hydrofdi.monitor.residuals import ResidualBatch
 from hydrofdi.monitor.settle import SettleTracker
@@ -47,6 +52,33 @@ from hydrofdi.monitor.stage import DetectionStage
 NEVER_S = 1e12  # a calibration window that never closes: the probe of a healthy recording
 # A reference run for a stream too short to calibrate on: (params, channels, duration_s) -> samples.
 PriorSamples = Callable[[Params, tuple[str, ...], float], dict[str, np.ndarray]]
+
+
+class BaselineMismatch(HydroFDIError, ValueError):
+    """A stored baseline does not fit the stream or recording it is to judge: ``what``
+    (the preset, the channels, the sample rate) was ``stored`` when the rig was
+    commissioned and is ``given`` now."""
+
+    def __init__(self, what: str, stored: object, given: object) -> None:
+        self.what, self.stored, self.given = what, stored, given
+        super().__init__(f"the rig's baseline was learned with {what} {stored}, but this stream or "
+                         f"recording has {what} {given}: analyse it with the rig's {what}, or "
+                         "commission the rig again on a healthy recording of its new set-up")
+
+
+@dataclass
+class CalibratedStart:
+    """What a calibration learned, to start another stream of the same rig from: the
+    channels it was learned on, each channel's calibration, the healthy samples the
+    detectors harden their thresholds on, the balances' healthy parameters (or None),
+    and whether detection gates on settling."""
+
+    channels: tuple[str, ...]
+    calibrations: dict[str, ChannelCalibration]
+    healthy: Healthy
+    balances: HealthyBalances | None
+    gate_on_settling: bool = True
+    warnings: list[str] = field(default_factory=list)
 
 
 class Calibrated(Protocol):
@@ -146,6 +178,30 @@ class Calibrator:
         self._fit(monitor, data)
         for cal in self.calibrations.values():
             cal.source = "recording"
+
+    def start_from(self, monitor: Calibrated, start: CalibratedStart) -> None:
+        """Take what ``start`` learned instead of learning (module docstring); the stream's
+        fields must be ``start.channels`` (else :class:`BaselineMismatch`)."""
+        if monitor.channels is not None and tuple(monitor.channels) != tuple(start.channels):
+            raise BaselineMismatch("channels", ", ".join(start.channels), ", ".join(monitor.channels))
+        if monitor.diagnoser is None:
+            monitor.start_stream(tuple(start.channels))
+        assert monitor.diagnoser is not None
+        monitor.diagnoser.healthy = start.balances
+        monitor.diagnoser.alarms_enabled = True
+        monitor.settle.enabled = start.gate_on_settling
+        self.calibrations, self.healthy = dict(start.calibrations), start.healthy
+        for text in start.warnings:
+            warn_once(monitor.warnings, text)
+        monitor.use_calibration()
+
+    def learned(self, monitor: Calibrated) -> CalibratedStart | None:
+        """What ``monitor`` learned, to start another stream from (None before calibration)."""
+        if not self.calibrations or self.healthy is None or monitor.channels is None:
+            return None
+        balances = monitor.diagnoser.healthy if monitor.diagnoser is not None else None
+        return CalibratedStart(tuple(monitor.channels), dict(self.calibrations), self.healthy, balances,
+                               monitor.settle.enabled, [])
 
     def on_prior(self, monitor: Calibrated, samples: dict[str, np.ndarray] | None,
                  noise: str = "with its sensor noise") -> None:

@@ -21,7 +21,8 @@ import numpy as np
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params
-from hydrofdi.monitor.calibrating import Calibrator, PriorSamples, warn_once
+from hydrofdi.monitor.calibrating import BaselineMismatch, CalibratedStart, Calibrator, PriorSamples, warn_once
+from hydrofdi.monitor.balance_totals import BalanceTotals
 from hydrofdi.monitor.calibration import ChannelCalibration
 from hydrofdi.monitor.contract import DROP_REASONS, Intake, MalformedBatch, PhysicalLimits
 from hydrofdi.monitor.detection import ActiveDetector
@@ -74,6 +75,8 @@ class Monitor:
         self.settle = SettleTracker(params.stroke_m, params.sample_rate_hz)
         self.diagnoser: Diagnoser | None = None  # these two from the stream's first complete batch
         self.episodes: Episodes | None = None
+        self._start: CalibratedStart | None = None  # a baseline to take once the fields are known
+        self.balance_totals = BalanceTotals()  # the balances' evidence since the last health point
         self.set_detector(detector, options)
 
     @property
@@ -129,6 +132,20 @@ class Monitor:
         else:
             self.calibration.from_recording(self, samples)
 
+    def start_from(self, start: CalibratedStart) -> None:
+        """Start from what an earlier calibration of this rig learned (a stored baseline),
+        with no relearning. Before the first batch the stream's fields are checked against
+        ``start.channels`` when that batch fixes them; a mismatch raises
+        :class:`~.calibrating.BaselineMismatch`, as it does at once when they are known."""
+        if self.channels is None:
+            self._start = start
+        else:
+            self.calibration.start_from(self, start)
+
+    def learned(self) -> CalibratedStart | None:
+        """What calibration learned, to start another stream of this rig from (None before)."""
+        return self.calibration.learned(self)
+
     def restart_observer(self, from_first_sample: bool = False, pause: bool = True) -> None:
         """The rig jumped (a looped simulation or replay starting over): restart the
         observer and pause detection for ``startup_s``; calibration is kept. With
@@ -168,7 +185,14 @@ class Monitor:
 
     def _start_once_fixed(self) -> None:
         if self.diagnoser is None and self.intake.channels is not None:  # fixed now
+            start, given = self._start, self.intake.channels
+            if start is not None and tuple(start.channels) != tuple(given):
+                self.intake.channels = None  # every batch until one fits says so
+                raise BaselineMismatch("channels", ", ".join(start.channels), ", ".join(given))
+            self._start = None
             self.start_stream(self.intake.channels)
+            if start is not None:
+                self.calibration.start_from(self, start)
 
     def process_accepted(self, kept: Samples, counts: dict[str, int] | None = None) -> Frame:
         """Residuals and detection for samples that :meth:`accept` kept."""
@@ -189,6 +213,7 @@ class Monitor:
         chart = self.detection.thesis_chart.run(t, res.residuals["v"], self.calibration.t0_s)
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
+        self.balance_totals.add(balances.a, balances.gram, balances.t_end_s)
         if self.diagnoser.too_few_windows:
             warn_once(self.warnings, TOO_FEW_WINDOWS)
         start = self.calibration.detection_start(self, res, settled) if self.detection.calibrated else None
