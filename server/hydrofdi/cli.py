@@ -105,6 +105,47 @@ def _observer_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _open_rigs(url: str | None):
+    """The rigs' database: ``--db URL``, else ``HYDROFDI_DATABASE_URL``, else SQLite in ``HYDROFDI_DATA_DIR``."""
+    from hydrofdi.config.settings import Settings
+    from hydrofdi.rigs.store import RigStore
+
+    return RigStore.open(url, Settings().data_dir)
+
+
+def _analyze_for_rig(args: argparse.Namespace, run: dict):
+    from hydrofdi.analysis.analyze import analyze_for_rig
+    from hydrofdi.rigs.commissioning import parse_time
+
+    if args.calibration:
+        raise ParameterError("--calibration", args.calibration, "none with --rig: the rig starts from its baseline")
+    at = parse_time(args.recorded_at) if args.recorded_at else None
+    store = _open_rigs(args.db)
+    try:
+        return analyze_for_rig(store, args.rig, args.file, at, **{k: v for k, v in run.items()
+                                                                  if k != "calibration_path"})
+    finally:
+        store.close()
+
+
+def _commission(args: argparse.Namespace) -> int:
+    from hydrofdi.rigs.commissioning import commission, parse_time
+
+    at = parse_time(args.recorded_at) if args.recorded_at else None
+    store = _open_rigs(args.db)
+    try:
+        done = commission(store, args.rig, args.file, at, preset=args.preset)
+    finally:
+        store.close()
+    if args.json:
+        print(json.dumps(done, allow_nan=False, default=str))
+        return 0
+    base = done["baseline"]
+    print(f"commissioned {done['rig']} ({done['preset']}, {', '.join(base['channels'])}) at "
+          f"{done['commissioned_at']} on {done['source']}: {base['windows']} balance windows learned")
+    return 0
+
+
 def _analyze(args: argparse.Namespace) -> int:
     from hydrofdi.analysis import analyze_file, write_results
     from hydrofdi.io import parse_channel_map
@@ -120,11 +161,10 @@ def _analyze(args: argparse.Namespace) -> int:
     for folder in dict.fromkeys(os.path.dirname(os.path.abspath(p)) for p in (args.out, args.csv) if p):
         _remove_dead_partials(folder)
     bar = ProgressBar(sys.stderr, label=f"analysing {args.file}", enabled=not args.quiet)
-    analysis = analyze_file(
-        args.file, preset=args.preset, detector=args.detector, options=options,
-        calibration_s=args.calibration_s, calibration_path=args.calibration,
-        channel_map=parse_channel_map(args.map) if args.map else None, progress=bar.update,
-        keep_traces=bool(args.out or args.csv))
+    run = dict(preset=args.preset, detector=args.detector, options=options, calibration_s=args.calibration_s,
+               calibration_path=args.calibration, channel_map=parse_channel_map(args.map) if args.map else None,
+               progress=bar.update, keep_traces=bool(args.out or args.csv))
+    analysis = _analyze_for_rig(args, run) if args.rig else analyze_file(args.file, **run)
     bar.close()
     write_results(analysis, args.out, args.csv)
     result = analysis.result
@@ -283,7 +323,18 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--out", help="write results as /fdi/... MCAP topics")
     ana.add_argument("--csv", help="write results as CSV")
     ana.add_argument("--quiet", action="store_true", help="no progress bar")
+    ana.add_argument("--rig", help="the rig it was recorded on: start from its baseline if commissioned, "
+                                   "and record the analysis and its health in the rigs' database")
+    _rig_time_and_db(ana)
     ana.set_defaults(func=_analyze)
+
+    com = sub.add_parser("commission", help="learn a rig's healthy baseline from a recording and store it")
+    com.add_argument("rig", help="the rig's id (its stream's id, or a name of your choice)")
+    com.add_argument("file", metavar="HEALTHY.mcap", help="a healthy recording of the rig")
+    com.add_argument("--preset", choices=presets, help="as for analyze")
+    com.add_argument("--json", action="store_true", help="print one JSON object")
+    _rig_time_and_db(com)
+    com.set_defaults(func=_commission)
 
     bat = sub.add_parser("batch", help="analyse many recordings on a Dask cluster (local by default)")
     bat.add_argument("files", nargs="+", metavar="FILES_OR_DIRS", help=".mcap files or folders of them")
@@ -316,6 +367,13 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--port", type=int, default=8000)
     srv.set_defaults(func=_serve)
     return parser
+
+
+def _rig_time_and_db(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--recorded-at", metavar="ISO8601",
+                        help="when the recording was made (default: its first log time if a real date, else now)")
+    parser.add_argument("--db", metavar="URL", help="the rigs' database (default: HYDROFDI_DATABASE_URL, "
+                                                    "else the SQLite file in HYDROFDI_DATA_DIR)")
 
 
 def main(argv: list[str] | None = None) -> int:

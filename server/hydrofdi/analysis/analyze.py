@@ -13,6 +13,7 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from datetime import datetime, timedelta
 
 import numpy as np
 
@@ -24,11 +25,16 @@ from hydrofdi.analysis.priors import prior_samples
 from hydrofdi.analysis.collect import RunArrays
 from hydrofdi.model.params import Params
 from hydrofdi.model.reference import reference_samples
+from hydrofdi.monitor.contract import FIELDS
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
 from hydrofdi.monitor.frame import Frame
 from hydrofdi.monitor.monitor import Monitor
+from hydrofdi.rigs.baseline import check_fits, start_monitor
+from hydrofdi.rigs.commissioning import health_of, recorded_at
+from hydrofdi.rigs.health import as_dicts, take_health
 
 BATCH_SAMPLES = 65536
+HEALTH_EVERY_S = 60.0  # a rig's health points: one set a minute
 
 
 @dataclass
@@ -50,6 +56,7 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
                  options: dict | None = None, calibration_s: float = 10.0,
                  calibration_path: str | None = None, channel_map: dict | None = None,
                  progress: Callable[[float], None] | None = None, keep_traces: bool = False,
+                 baseline: dict | None = None, health_every_s: float | None = None,
                  ) -> Analysis:
     """Run the monitor over the recording at ``path``.
 
@@ -61,7 +68,14 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     the diagnosis of the whole episode, see ``monitor/findings.py``) and
     ``cleared`` (``{t_s, sample}``). Raises ``RecordingError``,
     ``ParameterError`` or ``SpecError`` with a message for the user.
+
+    With ``baseline`` (a commissioned rig's, ``rigs/baseline.py``) the monitor starts from
+    it instead of calibrating (a baseline that does not fit raises ``BaselineMismatch``).
+    With ``health_every_s`` the result also has ``health``: ``[{t_s, points}]``, the
+    balances' estimates over each span of about that many seconds (``rigs/health.py``).
     """
+    if baseline is not None and calibration_path is not None:
+        raise ParameterError("calibration", calibration_path, "none: a commissioned rig starts from its baseline")
     recording = open_recording(path, channel_map=channel_map)
     warnings: list[str] = []
     try:
@@ -69,14 +83,21 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
     except ParameterError as error:
         raise RecordingError(path, f"its {METADATA_NAME} metadata record is not usable: {error}") from None
     # One read of the file: its first batch tells the rate, then goes to the monitor.
-    batches = recording.iter_batches(BATCH_SAMPLES, log_times=keep_traces)
+    size = BATCH_SAMPLES if not health_every_s else int(min(BATCH_SAMPLES, max(
+        1000, params.sample_rate_hz * health_every_s)))  # a health point at each minute, not each batch
+    batches = recording.iter_batches(size, log_times=keep_traces)
     with contextlib.closing(batches):
         first = next(batches, None)
         params = _checked_rate(params, first, "sample_rate_hz" in recording.metadata, warnings)
         monitor = _new_monitor(params, detector, options, calibration_s)
-        _calibrate(monitor, path, recording, first, calibration_path, channel_map)
+        if baseline is not None:
+            check_fits(baseline, params, tuple(k for k in FIELDS if k == "t" or k in recording.channels))
+            start_monitor(monitor, baseline)
+        else:
+            _calibrate(monitor, path, recording, first, calibration_path, channel_map)
         rest = itertools.chain([first] if first is not None else [], batches)
-        frames, collected = _run(monitor, rest, recording, progress, keep_traces)
+        health: list[dict] | None = [] if health_every_s else None
+        frames, collected = _run(monitor, rest, recording, progress, keep_traces, health)
     if not monitor.calibrations and monitor.detection.calibrated and frames:
         # Too short to calibrate, and the file did not say so up front: rerun on priors.
         if collected is not None:
@@ -86,12 +107,37 @@ def analyze_file(path: str, *, preset: str | None = None, detector: str | None =
         frames, collected = _run(monitor, recording.iter_batches(BATCH_SAMPLES, log_times=keep_traces),
                                  recording, progress, keep_traces)
     warnings = recording.warnings + warnings + monitor.warnings
-    result = json_safe(_summary(monitor, frames, params, recording, warnings))
+    summary = _summary(monitor, frames, params, recording, warnings)
+    if health is not None:
+        t_first = next((float(f.t_s[0]) for f in frames if len(f)), 0.0)
+        summary["health"] = [{**h, "offset_s": h["t_s"] - t_first} for h in _health_at(monitor, health, 0.0)]
+    result = json_safe(summary)
     traces, samples = collected.finish() if collected is not None else ({}, {})
     chunks = recording.own_chunks(samples["log_time_ns"]) if "log_time_ns" in samples else None
     if progress:
         progress(1.0)
     return Analysis(result, traces, samples, chunks)
+
+
+def analyze_for_rig(store, rig_id: str, path: str, at: datetime | None = None, **options) -> Analysis:
+    """Analyse the recording at ``path`` as rig ``rig_id``'s: from its stored baseline (as
+    today, calibrating on the recording's own start, when it is not commissioned), with a
+    set of health points a minute; then record the analysis and the health points in
+    ``store`` (a :class:`~hydrofdi.rigs.store.RigStore`) at wall-clock times, the
+    recording's (:func:`~hydrofdi.rigs.commissioning.recorded_at`, or ``at``) plus each
+    point's offset in it. ``options`` go to :func:`analyze_file`. The result also has
+    ``rig``, ``recorded_at`` and ``commissioned``."""
+    baseline = store.baseline(rig_id)
+    when = recorded_at(path, at)
+    analysis = analyze_file(path, baseline=baseline, health_every_s=HEALTH_EVERY_S, **options)
+    result = analysis.result
+    result.update(rig=rig_id, recorded_at=when.isoformat(), commissioned=baseline is not None)
+    store.ensure_rig(rig_id, result["preset"])
+    store.record_analysis(rig_id, result, when, str(path))
+    for entry in result["health"]:
+        store.record_health(rig_id, when + timedelta(seconds=entry["offset_s"]),
+                            [health_of(p) for p in entry["points"]])
+    return analysis
 
 
 def _calibrate(monitor: Monitor, path: str, recording, first: dict | None,
@@ -163,10 +209,11 @@ def _calibrate_on_prior(monitor: Monitor, recording, first: dict | None) -> None
     monitor.calibrate_from(samples, prior=True, prior_noise=noise)
 
 
-def _run(monitor: Monitor, batches, recording, progress, keep_traces: bool = False
-         ) -> tuple[list[Frame], RunArrays | None]:
+def _run(monitor: Monitor, batches, recording, progress, keep_traces: bool = False,
+         health: list[dict] | None = None) -> tuple[list[Frame], RunArrays | None]:
     """Frames of every batch, and with ``keep_traces`` the run's arrays gathered as it goes
-    (each frame with its batch as read, log times included; ``collect.py``)."""
+    (each frame with its batch as read, log times included; ``collect.py``); into
+    ``health`` (if given) the health points of each batch."""
     frames = []
     collected = RunArrays(recording.message_count) if keep_traces else None
     try:
@@ -175,6 +222,8 @@ def _run(monitor: Monitor, batches, recording, progress, keep_traces: bool = Fal
                                           if collected is not None else batch))
             if collected is not None:
                 collected.add(frames[-1], batch)
+            if health is not None:  # a batch is health_every_s long (analyze_file)
+                _health_at(monitor, health, 0.0)
             if progress:
                 progress(min(recording.progress, 0.999))
     except BaseException:
@@ -182,6 +231,15 @@ def _run(monitor: Monitor, batches, recording, progress, keep_traces: bool = Fal
             collected.close()
         raise
     return frames, collected
+
+
+def _health_at(monitor: Monitor, health: list[dict], every_s: float) -> list[dict]:
+    """Append the health points since the last ones to ``health`` once they span ``every_s``."""
+    if monitor.balance_totals.duration_s >= every_s:
+        span, points = take_health(monitor)
+        if span is not None and points:
+            health.append({"t_s": span.t_s[1], "span_s": span.duration_s, "points": as_dicts(points)})
+    return health
 
 
 def _summary(monitor: Monitor, frames: list[Frame], params: Params, recording, warnings) -> dict:

@@ -1,7 +1,6 @@
-"""A rig's memory: its stored baseline, its history and its health trend.
+"""A rig's memory: the rigs the server knows, their baselines, history and health.
 
-``baseline.py`` (what commissioning stores and a stream starts from),
-``health.py`` (the health points of a monitor), ``trend.py`` (trend and
-forecast of a parameter's history), ``commissioning.py`` (commissioning a rig
-and analysing a recording against it).
+:mod:`hydrofdi.rigs.store` keeps them in a database (SQLite in ``HYDROFDI_DATA_DIR``
+by default, PostgreSQL with ``HYDROFDI_DATABASE_URL``); :mod:`hydrofdi.rigs.schema`
+declares its tables and ``migrations/`` carries them forward from one version to the next.
 """

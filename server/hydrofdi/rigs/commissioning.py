@@ -1,0 +1,94 @@
+"""Commissioning a rig, and analysing a recording against it: what ``hydrofdi commission``,
+``hydrofdi analyze --rig`` and ``POST /api/rigs/{id}/commission`` run.
+
+:func:`commission` learns the rig's baseline (``baseline.py``) on a healthy recording, or on
+the samples of a live stream's last healthy minutes, and stores it with the rig's preset
+(``RigStore.commission``). ``analysis.analyze.analyze_for_rig`` analyses a recording against the rig's
+baseline and records the analysis and its health points at wall-clock times: the
+recording's time (:func:`recorded_at`) plus each point's offset in it.
+
+``store`` is a :class:`hydrofdi.rigs.store.RigStore` (or anything with its methods).
+
+Example
+-------
+    store = RigStore.open(None, data_dir)
+    commission(store, "rig-3", "healthy.mcap")
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydrofdi.errors import ParameterError, RecordingError
+from hydrofdi.io import METADATA_NAME, open_recording
+from hydrofdi.io.recording_metadata import params_for
+from hydrofdi.model.params import Params
+from hydrofdi.rigs.baseline import baseline_summary, learn_baseline
+from hydrofdi.rigs.health import HealthPoint
+
+REAL_DATE_NS = 946_684_800 * 10**9  # 2000-01-01: a first log time before it is a clock from 0, not a date
+
+
+def recorded_at(path: str | Path, given: datetime | None = None) -> datetime:
+    """When a recording was made: ``given`` if set (made timezone-aware UTC), else its first
+    log time when that is a real date (after 2000), else now."""
+    if given is not None:
+        return given if given.tzinfo is not None else given.replace(tzinfo=UTC)
+    recording = open_recording(str(path))
+    batches = recording.iter_batches(1, log_times=True)
+    first = next(batches, None)
+    if hasattr(batches, "close"):
+        batches.close()
+    if first is not None and len(first.get("log_time_ns", ())) and int(first["log_time_ns"][0]) > REAL_DATE_NS:
+        return datetime.fromtimestamp(int(first["log_time_ns"][0]) / 1e9, tz=UTC)
+    return datetime.now(UTC)
+
+
+def parse_time(text: str) -> datetime:
+    """An ISO 8601 time (``2027-03-02T08:00:00Z``; UTC when it names no zone)."""
+    try:
+        at = datetime.fromisoformat(text.replace("Z", "+00:00") if text.endswith("Z") else text)
+    except ValueError:
+        raise ParameterError("recorded-at", text, "an ISO 8601 time, e.g. 2027-03-02T08:00:00Z") from None
+    return at if at.tzinfo is not None else at.replace(tzinfo=UTC)
+
+
+def commission(store: Any, rig_id: str, recording: str | Path | dict[str, np.ndarray],
+               at: datetime | None = None, *, preset: str | None = None,
+               params: Params | None = None, source: str | None = None) -> dict[str, Any]:
+    """Learn rig ``rig_id``'s baseline on a healthy recording (a path) or samples (then
+    ``params`` says the rig's preset) and store it, commissioned at ``at`` (default: the
+    recording's time). Returns ``{rig, preset, commissioned_at, source, baseline}`` (the
+    baseline's summary, :func:`~hydrofdi.rigs.baseline.baseline_summary`)."""
+    if isinstance(recording, dict):
+        if params is None:
+            raise ParameterError("params", None, "the rig's preset, to commission it on samples")
+        samples, when, what = recording, at or datetime.now(UTC), source or "samples"
+    else:
+        samples, params = _read(str(recording), preset)
+        when, what = recorded_at(recording, at), source or str(recording)
+    baseline = learn_baseline(samples, params)
+    store.ensure_rig(rig_id, params.name)
+    store.commission(rig_id, params.name, baseline, when, what)
+    return {"rig": rig_id, "preset": params.name, "commissioned_at": when.isoformat(), "source": what,
+            "baseline": baseline_summary(baseline)}
+
+
+def _read(path: str, preset: str | None) -> tuple[dict[str, np.ndarray], Params]:
+    recording = open_recording(path)
+    warnings: list[str] = []
+    try:
+        params = params_for(recording.metadata, preset, warnings)
+    except ParameterError as error:
+        raise RecordingError(path, f"its {METADATA_NAME} metadata record is not usable: {error}") from None
+    return recording.read_all(), params
+
+
+def health_of(stored: dict[str, Any]) -> HealthPoint:
+    """A health point from its dict in an analysis's ``health`` (``rigs.health.as_dicts``)."""
+    low, high = stored["interval"]
+    return HealthPoint(stored["parameter"], stored["unit"], float(stored["estimate"]), float(low), float(high))
