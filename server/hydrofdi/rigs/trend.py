@@ -161,9 +161,10 @@ def _forecast(fit: Trend | None, parameter: str, limit: float | None, unit: str,
         return None
     at, earliest, latest = (_from_days(x) for x in crossing)
     verb = "reaches" if at >= now else "reached"
+    shown = "%Y-%m-%d %H:%M UTC" if latest - earliest < timedelta(days=3) else "%Y-%m-%d"
     return {"reaches_limit_at": iso(at), "interval": [iso(earliest), iso(latest)],
-            "summary": f"at this rate {parameter or 'it'} {verb} {limit:.3g} {unit} around {at:%Y-%m-%d} "
-                       f"(between {earliest:%Y-%m-%d} and {latest:%Y-%m-%d})"}
+            "summary": f"at this rate {parameter or 'it'} {verb} {limit:.3g} {unit} around {at:{shown}} "
+                       f"(between {earliest:{shown}} and {latest:{shown}})"}
 
 
 def _towards(parameter: str, limit: float, per_day: float) -> float:
