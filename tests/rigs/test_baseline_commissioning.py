@@ -4,22 +4,27 @@ independent twin plant, with an in-memory stand-in for the rigs' store."""
 
 from __future__ import annotations
 
+import asyncio
 import sys
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
+import httpx
 import pytest
+from fastapi import FastAPI, Request
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from eval_detection import within_tolerance  # noqa: E402
 from hydrofdi.analysis.analyze import analyze_file, analyze_for_rig  # noqa: E402
+from hydrofdi.api.errors import install as install_error_handlers  # noqa: E402
+from hydrofdi.config.settings import Settings  # noqa: E402
 from hydrofdi.io import write_recording  # noqa: E402
 from hydrofdi.io.recording_metadata import metadata_for  # noqa: E402
 from hydrofdi.model.params import preset  # noqa: E402
 from hydrofdi.rigs.baseline import BaselineMismatch  # noqa: E402
-from hydrofdi.rigs.commissioning import commission, parse_time, recorded_at  # noqa: E402
+from hydrofdi.rigs.commissioning import commission, commission_request, parse_time, recorded_at  # noqa: E402
 from plant_twin import run_twin  # noqa: E402
 from rigstore_stand_in import StandInRigStore  # noqa: E402
 
@@ -98,3 +103,31 @@ def test_a_recording_with_other_channels_is_a_clear_error(rig, tmp_path):
     path = _write(tmp_path / "no_ps.mcap", 5.0, 35, None, drop="p_s")
     with pytest.raises(BaselineMismatch, match="channels t, u, x, v, p_a, p_b, p_s, but"):
         analyze_for_rig(store, "rig-3", str(path))
+
+
+def test_commissioning_over_http_takes_an_uploaded_recording(tmp_path):
+    # A real FastAPI app, over ASGI, with the route's body (the rigs' router joins it at the merge).
+    store = StandInRigStore()
+    app = FastAPI()
+    app.state.settings = Settings(data_dir=tmp_path / "data")
+    install_error_handlers(app)
+
+    @app.post("/api/rigs/{rig_id}/commission")
+    async def route(request: Request, rig_id: str) -> dict:
+        return await commission_request(request, store, rig_id)
+
+    path = _write(tmp_path / "healthy.mcap", 15.0, 36, None)
+
+    async def post() -> tuple[httpx.Response, httpx.Response]:
+        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://rigs") as client:
+            answer = await client.post("/api/rigs/rig-7/commission",
+                                       files={"file": ("healthy.mcap", path.read_bytes())},
+                                       data={"recorded_at": "2027-02-03T04:05:06Z"})
+            return answer, await client.post("/api/rigs/rig-7/commission?minutes=5")
+
+    answer, refused = asyncio.run(post())
+    assert answer.status_code == 200, answer.text
+    assert answer.json()["commissioned_at"] == "2027-02-03T04:05:06+00:00"
+    assert store.commissionings == [("rig-7", datetime(2027, 2, 3, 4, 5, 6, tzinfo=UTC), "upload healthy.mcap")]
+    assert refused.status_code == 422 and "healthy recording" in refused.json()["detail"]
+    assert not list((tmp_path / "data").iterdir())  # the upload's folder is gone

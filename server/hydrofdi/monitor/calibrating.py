@@ -40,7 +40,7 @@ from hydrofdi.monitor.calibration import (
     enough_to_fit,
     fit_channels,
 )
-from hydrofdi.monitor.contract import FIELDS
+from hydrofdi.monitor.contract import FIELDS, Intake
 from hydrofdi.monitor.detection import ActiveDetector
 from hydrofdi.monitor.diagnosis import Diagnoser
 from hydrofdi.monitor.diagnosis import Healthy as HealthyBalances
@@ -125,6 +125,7 @@ class Calibrator:
         self.calibrations: dict[str, ChannelCalibration] = {}
         self.healthy: Healthy | None = None  # the samples learned on
         self.t0_s: float | None = None  # the start of the window's stream (its first sample's t)
+        self.pending: CalibratedStart | None = None  # a start to take once the stream's fields are known
 
     @property
     def span_s(self) -> float:
@@ -180,13 +181,29 @@ class Calibrator:
             cal.source = "recording"
 
     def start_from(self, monitor: Calibrated, start: CalibratedStart) -> None:
-        """Take what ``start`` learned instead of learning (module docstring); the stream's
-        fields must be ``start.channels`` (else :class:`BaselineMismatch`)."""
-        if monitor.channels is not None and tuple(monitor.channels) != tuple(start.channels):
-            raise BaselineMismatch("channels", ", ".join(start.channels), ", ".join(monitor.channels))
-        if monitor.diagnoser is None:
-            monitor.start_stream(tuple(start.channels))
-        assert monitor.diagnoser is not None
+        """Take what ``start`` learned instead of learning (module docstring): now if the
+        stream's fields are known (they must be ``start.channels``, else
+        :class:`BaselineMismatch`), else when its first complete batch fixes them (the
+        monitor's ``start_stream`` calls :meth:`check_pending` and :meth:`take_pending`)."""
+        self.pending = start
+        if monitor.channels is not None:
+            self.check_pending(None, monitor.channels)
+            self.take_pending(monitor)
+
+    def check_pending(self, intake: Intake | None, channels: tuple[str, ...]) -> None:
+        """Raise :class:`BaselineMismatch` if a start is pending for other ``channels``; the
+        ``intake``'s fields are then unfixed, so every batch until one fits says so."""
+        if self.pending is not None and tuple(channels) != tuple(self.pending.channels):
+            if intake is not None:
+                intake.channels = None
+            raise BaselineMismatch("channels", ", ".join(self.pending.channels), ", ".join(channels))
+
+    def take_pending(self, monitor: Calibrated) -> None:
+        """Start ``monitor`` from the pending start, if any (its fields are fixed by now)."""
+        start, self.pending = self.pending, None
+        if start is None:
+            return
+        assert monitor.diagnoser is not None, "start_stream() first"
         monitor.diagnoser.healthy = start.balances
         monitor.diagnoser.alarms_enabled = True
         monitor.settle.enabled = start.gate_on_settling

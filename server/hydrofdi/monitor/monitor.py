@@ -21,7 +21,7 @@ import numpy as np
 
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params
-from hydrofdi.monitor.calibrating import BaselineMismatch, CalibratedStart, Calibrator, PriorSamples, warn_once
+from hydrofdi.monitor.calibrating import Calibrator, PriorSamples, warn_once
 from hydrofdi.monitor.balance_totals import BalanceTotals
 from hydrofdi.monitor.calibration import ChannelCalibration
 from hydrofdi.monitor.contract import DROP_REASONS, Intake, MalformedBatch, PhysicalLimits
@@ -61,10 +61,7 @@ class Monitor:
                  initial_estimate: np.ndarray | None = None, restart_thesis_chart: bool = True,
                  nonlinearity_at: str = "estimate", prior: PriorSamples | None = None,
                  thesis_alarms: bool = False) -> None:
-        for name, value in (("calibration_s", calibration_s), ("startup_s", startup_s),
-                            ("clear_after_s", clear_after_s)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(name, value, "a number of seconds >= 0")
+        _check_seconds(calibration_s=calibration_s, startup_s=startup_s, clear_after_s=clear_after_s)
         self.params = params
         self.warnings: list[str] = []
         self.intake = Intake(PhysicalLimits.for_params(params))  # the stream's fields, last accepted t, drops
@@ -75,7 +72,6 @@ class Monitor:
         self.settle = SettleTracker(params.stroke_m, params.sample_rate_hz)
         self.diagnoser: Diagnoser | None = None  # these two from the stream's first complete batch
         self.episodes: Episodes | None = None
-        self._start: CalibratedStart | None = None  # a baseline to take once the fields are known
         self.balance_totals = BalanceTotals()  # the balances' evidence since the last health point
         self.set_detector(detector, options)
 
@@ -132,20 +128,6 @@ class Monitor:
         else:
             self.calibration.from_recording(self, samples)
 
-    def start_from(self, start: CalibratedStart) -> None:
-        """Start from what an earlier calibration of this rig learned (a stored baseline),
-        with no relearning. Before the first batch the stream's fields are checked against
-        ``start.channels`` when that batch fixes them; a mismatch raises
-        :class:`~.calibrating.BaselineMismatch`, as it does at once when they are known."""
-        if self.channels is None:
-            self._start = start
-        else:
-            self.calibration.start_from(self, start)
-
-    def learned(self) -> CalibratedStart | None:
-        """What calibration learned, to start another stream of this rig from (None before)."""
-        return self.calibration.learned(self)
-
     def restart_observer(self, from_first_sample: bool = False, pause: bool = True) -> None:
         """The rig jumped (a looped simulation or replay starting over): restart the
         observer and pause detection for ``startup_s``; calibration is kept. With
@@ -185,14 +167,7 @@ class Monitor:
 
     def _start_once_fixed(self) -> None:
         if self.diagnoser is None and self.intake.channels is not None:  # fixed now
-            start, given = self._start, self.intake.channels
-            if start is not None and tuple(start.channels) != tuple(given):
-                self.intake.channels = None  # every batch until one fits says so
-                raise BaselineMismatch("channels", ", ".join(start.channels), ", ".join(given))
-            self._start = None
             self.start_stream(self.intake.channels)
-            if start is not None:
-                self.calibration.start_from(self, start)
 
     def process_accepted(self, kept: Samples, counts: dict[str, int] | None = None) -> Frame:
         """Residuals and detection for samples that :meth:`accept` kept."""
@@ -230,14 +205,16 @@ class Monitor:
         return _frame(kept, res, chart, detection, state.states, events, counts)
 
     def start_stream(self, channels: tuple[str, ...]) -> None:
-        """Fix the stream's fields and start what needs them: the observer, the balances and
-        their episodes, the settle tracker (the first complete batch does this, or calibration)."""
+        """Fix the stream's fields and start what needs them: the observer, the balances and their
+        episodes, the settle tracker, a baseline waiting for them (the first complete batch, or calibration)."""
+        self.calibration.check_pending(self.intake, channels)
         self.intake.channels = channels
         self.residuals.start(channels)
-        budget = self.options.get("false_alarms_per_hour", FALSE_ALARMS_PER_HOUR)
-        self.diagnoser = Diagnoser(self.params, channels, budget)
+        self.diagnoser = Diagnoser(self.params, channels, self.options.get("false_alarms_per_hour",
+                                                                           FALSE_ALARMS_PER_HOUR))
         self.episodes = Episodes(self.diagnoser, self.fault.clear_after_s)
         self.settle = SettleTracker(self.params.stroke_m, self.params.sample_rate_hz)
+        self.calibration.take_pending(self)
 
     def use_calibration(self) -> None:
         """Calibration is done: a fresh stage for the active detector on what it learned."""
@@ -263,6 +240,12 @@ class Monitor:
     def calibration_summary(self) -> dict[str, Any]:
         """What calibration learned, per channel, with the thresholds in use."""
         return self.calibration.summary(self.detection.stage)
+
+
+def _check_seconds(**durations: float) -> None:
+    for name, value in durations.items():
+        if not (math.isfinite(value) and value >= 0):
+            raise ParameterError(name, value, "a number of seconds >= 0")
 
 
 def _probe(monitor: Monitor, samples: Samples, calibration_s: float, same_observer: bool) -> Monitor:

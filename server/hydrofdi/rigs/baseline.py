@@ -60,7 +60,7 @@ def learn_baseline(samples: dict[str, np.ndarray], params: Params, startup_s: fl
     """
     monitor = Monitor(params, startup_s=startup_s)
     monitor.calibrate_from(samples)
-    start = monitor.learned()
+    start = monitor.calibration.learned(monitor)
     if start is None:
         raise ParameterError("recording", f"{len(samples.get('t', ()))} samples",
                              "a healthy recording long enough to calibrate on")
@@ -91,7 +91,7 @@ def start_monitor(monitor: Monitor, baseline: dict[str, Any]) -> None:
     """Make ``monitor`` start from ``baseline`` instead of calibrating (checked first:
     :func:`check_fits`; the stream's channels are checked when its first batch fixes them)."""
     check_fits(baseline, monitor.params, monitor.channels)
-    monitor.start_from(_start(baseline))
+    monitor.calibration.start_from(monitor, _start(baseline))
 
 
 def baseline_summary(baseline: dict[str, Any]) -> dict[str, Any]:

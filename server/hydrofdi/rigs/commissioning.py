@@ -92,3 +92,33 @@ def health_of(stored: dict[str, Any]) -> HealthPoint:
     """A health point from its dict in an analysis's ``health`` (``rigs.health.as_dicts``)."""
     low, high = stored["interval"]
     return HealthPoint(stored["parameter"], stored["unit"], float(stored["estimate"]), float(low), float(high))
+
+
+async def commission_request(request: Any, store: Any, rig_id: str) -> dict[str, Any]:
+    """The body of ``POST /api/rigs/{id}/commission``: the multipart field ``file`` (a healthy
+    recording; optional text fields ``recorded_at`` (ISO 8601) and ``preset``) is received
+    into a temporary folder under the server's data folder, and the rig commissioned on it
+    (in a worker thread: learning takes a second or two). Answers :func:`commission`'s dict.
+    ``?minutes=N`` (the last minutes of the rig's live stream) is refused with a message
+    saying to upload a healthy recording instead: a stream keeps only seconds of samples."""
+    import asyncio
+    import shutil
+    import tempfile
+
+    from hydrofdi.api.uploads import receive_upload  # the server's own upload receiver
+
+    if request.query_params.get("minutes") is not None:
+        raise ParameterError("minutes", request.query_params.get("minutes"),
+                             "none: commission from a healthy recording (multipart field 'file'); "
+                             "a live stream keeps only its last seconds of samples")
+    settings = request.app.state.settings
+    Path(settings.data_dir).mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix="commission-", dir=settings.data_dir))
+    try:
+        filename, fields = await receive_upload(request, folder / "healthy.mcap", settings.max_upload_bytes)
+        at = parse_time(fields["recorded_at"]) if fields.get("recorded_at") else None
+        preset = fields.get("preset") or None
+        return await asyncio.to_thread(commission, store, rig_id, folder / "healthy.mcap", at,
+                                       preset=preset, source=f"upload {filename}")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
