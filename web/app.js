@@ -3,10 +3,11 @@
 import { LiveView } from "./live.js";
 import { RecordedView } from "./recorded.js";
 import { ScenarioView } from "./scenarios.js";
+import { RigsView } from "./rigs.js";
 import { setFrameKeys } from "./ring.js";
 import { api, channelName, errorText, $ } from "./util.js";
 
-const VIEWS = ["live", "recorded", "scenarios"];
+const VIEWS = ["live", "recorded", "scenarios", "rigs"];
 
 // The sticky banner sits just under the sticky top bar, whose height changes when it wraps.
 const topbar = $(".topbar");
@@ -15,6 +16,7 @@ keepTopbarHeight();
 if ("ResizeObserver" in window) new ResizeObserver(keepTopbarHeight).observe(topbar);
 const live = new LiveView();
 const recorded = new RecordedView();
+const rigs = new RigsView();
 const scenarios = new ScenarioView({
   onStarted: async (stream) => {
     showView("live");
@@ -34,6 +36,7 @@ function showView(name) {
   }
   live.show(name === "live");
   recorded.show(name === "recorded");
+  rigs.show(name === "rigs");
   if (location.hash !== `#${name}`) history.replaceState(null, "", `#${name}`);
 }
 
@@ -53,7 +56,7 @@ for (const tab of tabs) {
 window.addEventListener("hashchange", () => showView(location.hash.slice(1)));
 
 showView(location.hash.slice(1) || "live");
-window.hydrofdi = { live, recorded, scenarios, showView, channelName };
+window.hydrofdi = { live, recorded, scenarios, rigs, showView, channelName };
 // The server's tables (detectors, presets, frame keys, units) come first: the
 // menus and the chart columns are built from them.
 api("GET", "/api/vocabulary").then((vocabulary) => {

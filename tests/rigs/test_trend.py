@@ -87,6 +87,7 @@ def test_the_report_is_the_rest_object_with_iso_times():
     history = _points([0.02 * i + 0.002 * rng.standard_normal() for i in range(15)], start)
     report = health_report(history, LIMIT, start + timedelta(days=14), None)
     assert set(report) == {"unit", "limit", "points", "trend", "forecast"}
+    assert report["forecast"]["limit"] == LIMIT
     assert report["points"][0] == {"t": "2027-01-01T00:00:00Z", "estimate": history[0][1].estimate,
                                    "interval": [history[0][1].low, history[0][1].high]}
     assert report["trend"]["state"] == "rising"
@@ -113,3 +114,24 @@ def test_the_span_keeps_the_last_days_only():
                            start + timedelta(days=19), span_days=9)
     assert len(report["points"]) == 10 and report["points"][0]["t"] == "2027-01-11T00:00:00Z"
     assert report["trend"]["per_day"] == pytest.approx(0.02, rel=1e-6)
+
+
+def test_a_trend_heading_away_from_its_limit_gives_no_date():
+    start = datetime(2027, 1, 1, tzinfo=UTC)
+    rng = np.random.default_rng(5)
+    # Rising from 0.1 a day, and the limit, -0.5, far below: the line met it before the points.
+    away = _points([0.1 + 0.02 * i + 0.002 * rng.standard_normal() for i in range(15)], start)
+    report = health_report(away, -0.5, start + timedelta(days=14), None)
+    assert report["trend"]["state"] == "rising" and report["forecast"] is None
+
+
+def test_a_gain_falling_is_forecast_against_its_mirrored_limit():
+    start = datetime(2027, 1, 1, tzinfo=UTC)
+    rng = np.random.default_rng(6)
+    falling = [(at, HealthPoint("p_a.gain", "1", q.estimate, q.low, q.high))
+               for at, q in _points([1.0 - 0.002 * i + 1e-4 * rng.standard_normal() for i in range(15)], start,
+                                    half=2e-4)]
+    report = health_report(falling, 1.05, start + timedelta(days=14), None)
+    assert report["forecast"]["limit"] == pytest.approx(0.95)
+    at = datetime.fromisoformat(report["forecast"]["reaches_limit_at"])
+    assert abs((at - start) / timedelta(days=1) - 25.0) < 1.0  # 0.05 at 0.002 a day

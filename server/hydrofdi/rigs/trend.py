@@ -56,6 +56,7 @@ class Trend:
     t_mid_days: float
     quantile: float
     points: int
+    t_first_days: float = -math.inf  # the first point's time
 
     @property
     def per_day_interval(self) -> tuple[float, float]:
@@ -110,7 +111,7 @@ def fit_trend(t_days: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> Trend | N
     scale2 = max(1.0, float(np.sum(w * (y - level - slope * dt) ** 2)) / max(dof, 1))
     quantile = float(student_t.ppf(0.975, dof)) if dof > 0 else math.inf
     return Trend(level, slope, scale2 / float(np.sum(w)), scale2 / float(np.sum(w * dt * dt)),
-                 t_mid, quantile, len(t))
+                 t_mid, quantile, len(t), float(t.min()))
 
 
 def _line(t: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
@@ -124,7 +125,8 @@ def health_report(points: list[tuple[datetime, HealthPoint]], limit: float | Non
                   span_days: float | None = None) -> dict[str, Any]:
     """One parameter's REST object: ``{unit, limit, points: [{t, estimate, interval}], trend:
     {per_day, interval, state, summary}, forecast: {reaches_limit_at, interval: [earliest,
-    latest], summary} | None}``, times ISO 8601 UTC. ``span_days`` keeps the points of the
+    latest], limit, summary} | None}`` (the forecast's ``limit`` the side it reaches: a gain's or
+    a bias's mirrored), times ISO 8601 UTC. ``span_days`` keeps the points of the
     last so many days before ``now`` (None: all); a ``limit`` of None gives no forecast."""
     since = now - timedelta(days=span_days) if span_days is not None else None
     kept = sorted(((at, q) for at, q in points if since is None or at >= since), key=lambda p: p[0])
@@ -152,17 +154,18 @@ def _trend_dict(fit: Trend | None, unit: str) -> dict[str, Any]:
 def _forecast(fit: Trend | None, parameter: str, limit: float | None, unit: str,
               now: datetime) -> dict[str, Any] | None:
     """When the line reaches ``limit`` (a gain's or a bias's limit mirrored to the side the
-    trend heads for; a time before ``now`` if it is past it already); None without a trend."""
+    trend heads for; a time before ``now`` if it is past it already); None without a trend,
+    or when the line crosses the limit before the first point (it heads away from it)."""
     if fit is None or limit is None or not fit.significant:
         return None
     limit = _towards(parameter, limit, fit.per_day)
     crossing = fit.crossing(limit)
-    if crossing is None:
+    if crossing is None or crossing[0] < fit.t_first_days:  # at the limit before the points, heading away
         return None
     at, earliest, latest = (_from_days(x) for x in crossing)
     verb = "reaches" if at >= now else "reached"
     shown = "%Y-%m-%d %H:%M UTC" if latest - earliest < timedelta(days=3) else "%Y-%m-%d"
-    return {"reaches_limit_at": iso(at), "interval": [iso(earliest), iso(latest)],
+    return {"reaches_limit_at": iso(at), "interval": [iso(earliest), iso(latest)], "limit": limit,
             "summary": f"at this rate {parameter or 'it'} {verb} {limit:.3g} {unit} around {at:{shown}} "
                        f"(between {earliest:{shown}} and {latest:{shown}})"}
 
