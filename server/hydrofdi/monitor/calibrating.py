@@ -89,6 +89,7 @@ class Calibrated(Protocol):
     settle: SettleTracker
     diagnoser: Diagnoser | None
     calibration: Calibrator
+    intake: Intake
     residuals: ResidualStream
     detection: ActiveDetector
 
@@ -182,28 +183,26 @@ class Calibrator:
 
     def start_from(self, monitor: Calibrated, start: CalibratedStart) -> None:
         """Take what ``start`` learned instead of learning (module docstring): now if the
-        stream's fields are known (they must be ``start.channels``, else
-        :class:`BaselineMismatch`), else when its first complete batch fixes them (the
-        monitor's ``start_stream`` calls :meth:`check_pending` and :meth:`take_pending`)."""
+        stream's fields are known, else when its first complete batch fixes them (the
+        monitor's ``start_stream`` calls :meth:`take_pending`). They must be
+        ``start.channels``, else :class:`BaselineMismatch`."""
         self.pending = start
-        if monitor.channels is not None:
-            self.check_pending(None, monitor.channels)
+        if monitor.diagnoser is not None:
             self.take_pending(monitor)
 
-    def check_pending(self, intake: Intake | None, channels: tuple[str, ...]) -> None:
-        """Raise :class:`BaselineMismatch` if a start is pending for other ``channels``; the
-        ``intake``'s fields are then unfixed, so every batch until one fits says so."""
-        if self.pending is not None and tuple(channels) != tuple(self.pending.channels):
-            if intake is not None:
-                intake.channels = None
-            raise BaselineMismatch("channels", ", ".join(self.pending.channels), ", ".join(channels))
-
     def take_pending(self, monitor: Calibrated) -> None:
-        """Start ``monitor`` from the pending start, if any (its fields are fixed by now)."""
-        start, self.pending = self.pending, None
+        """Start ``monitor``, its fields just fixed, from the pending start, if any. Fields
+        other than the start's raise :class:`BaselineMismatch` and are unfixed again, so
+        every batch until one fits says so."""
+        start = self.pending
         if start is None:
             return
-        assert monitor.diagnoser is not None, "start_stream() first"
+        assert monitor.diagnoser is not None and monitor.channels is not None, "start_stream() first"
+        given = tuple(monitor.channels)
+        if given != tuple(start.channels):
+            monitor.intake.channels, monitor.diagnoser = None, None
+            raise BaselineMismatch("channels", ", ".join(start.channels), ", ".join(given))
+        self.pending = None
         monitor.diagnoser.healthy = start.balances
         monitor.diagnoser.alarms_enabled = True
         monitor.settle.enabled = start.gate_on_settling

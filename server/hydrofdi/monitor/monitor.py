@@ -207,7 +207,6 @@ class Monitor:
     def start_stream(self, channels: tuple[str, ...]) -> None:
         """Fix the stream's fields and start what needs them: the observer, the balances and their
         episodes, the settle tracker, a baseline waiting for them (the first complete batch, or calibration)."""
-        self.calibration.check_pending(self.intake, channels)
         self.intake.channels = channels
         self.residuals.start(channels)
         self.diagnoser = Diagnoser(self.params, channels, self.options.get("false_alarms_per_hour",
