@@ -59,10 +59,11 @@ class BalanceTotals:
         t = np.asarray(t_end_s, float)
         if not len(t):
             return
-        d = np.einsum("whh->h", gram)
-        self._a = a.sum(axis=0) if self._a is None else self._a + a.sum(axis=0)
+        diagonal = np.diagonal(gram, 0, 1, 2)  # (W, H), a view
+        d, a_sum = diagonal.sum(axis=0), a.sum(axis=0)
+        self._a = a_sum if self._a is None else self._a + a_sum
         self._d = d if self._d is None else self._d + d
-        self._windows += int(np.count_nonzero(np.einsum("whh->w", gram) > 0))
+        self._windows += int(np.count_nonzero(diagonal.any(axis=1)))
         first = float(t[0]) - WINDOW_S
         self._t = (first if self._t is None else self._t[0], float(t[-1]))
 
