@@ -15,7 +15,7 @@ from postgres_cluster import fresh_database, start_cluster
 from server_process import SPEED, start_server, stop_server, write_short_scenario
 from waiting import wait_until
 
-from hydrofdi.rigs.standins import StandInHealthPoint as HealthPoint  # TODO(merge): rigs.health.HealthPoint
+from hydrofdi.rigs.health import HealthPoint
 from hydrofdi.rigs.store import DATABASE_FILE, RigStore
 
 QUIET = {"HYDROFDI_FOXGLOVE_PORT": "0", "HYDROFDI_MONITOR_PROCESSES": "0"}

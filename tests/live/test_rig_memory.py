@@ -24,7 +24,7 @@ from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.mqtt_bridge import Broker, MqttBridge
 from hydrofdi.live.rig_memory import RigMemory
 from hydrofdi.live.stream import Stream
-from hydrofdi.rigs.standins import StandInHealthPoint as HealthPoint  # TODO(merge): rigs.health.HealthPoint
+from hydrofdi.rigs.health import HealthPoint
 from hydrofdi.rigs.store import RigStore
 
 TIMEOUT_S = 90.0

@@ -12,7 +12,7 @@ import httpx
 import pytest
 from server_process import start_server, stop_server
 
-from hydrofdi.rigs.standins import StandInHealthPoint as HealthPoint  # TODO(merge): rigs.health.HealthPoint
+from hydrofdi.rigs.health import HealthPoint
 from hydrofdi.rigs.store import RigStore
 
 T0 = datetime(2026, 2, 1, 6, 0, tzinfo=UTC)

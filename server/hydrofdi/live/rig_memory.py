@@ -42,7 +42,7 @@ from hydrofdi.errors import HydroFDIError
 from hydrofdi.live.frames import PublishedFrame
 from hydrofdi.live.stream import Stream
 from hydrofdi.rigs.reports import health_reports
-from hydrofdi.rigs.standins import health_points as _health_points  # TODO(merge): rigs.health.health_points
+from hydrofdi.rigs.health import health_points as _health_points
 from hydrofdi.rigs.store import RigStore
 from hydrofdi.rigs.writes import Writes
 

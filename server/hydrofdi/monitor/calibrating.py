@@ -14,7 +14,10 @@ and calibrates in one of three ways:
 * on a prior (:meth:`Calibrator.on_prior`): the samples of a reference run
   (given, or made by ``prior``), when the stream's window holds too few.
   The calibration keeps their noise but none of their offsets, and the
-  balances learned on them diagnose but raise no alarm; the warnings say so.
+  balances learned on them diagnose but raise no alarm; the warnings say so;
+* from what an earlier calibration learned (:meth:`Calibrator.start_from`, a
+  :class:`CalibratedStart`: a commissioned rig's stored baseline), with no
+  relearning, so a fault present from the first sample is judged against it.
 
 The monitor being calibrated is passed in as a :class:`Calibrated`.
 """
@@ -22,11 +25,12 @@ The monitor being calibrated is passed in as a :class:`Calibrated`.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from hydrofdi.errors import ParameterError
+from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibration import (
     CalibrationWindow,
@@ -36,9 +40,10 @@ from hydrofdi.monitor.calibration import (
     enough_to_fit,
     fit_channels,
 )
-from hydrofdi.monitor.contract import FIELDS
+from hydrofdi.monitor.contract import FIELDS, Intake
 from hydrofdi.monitor.detection import ActiveDetector
 from hydrofdi.monitor.diagnosis import Diagnoser
+from hydrofdi.monitor.diagnosis import Healthy as HealthyBalances
 from hydrofdi.monitor.gaps import ResidualStream
 from hydrofdi.monitor.residuals import ResidualBatch
 from hydrofdi.monitor.settle import SettleTracker
@@ -49,6 +54,33 @@ NEVER_S = 1e12  # a calibration window that never closes: the probe of a healthy
 PriorSamples = Callable[[Params, tuple[str, ...], float], dict[str, np.ndarray]]
 
 
+class BaselineMismatch(HydroFDIError, ValueError):
+    """A stored baseline does not fit the stream or recording it is to judge: ``what``
+    (the preset, the channels, the sample rate) was ``stored`` when the rig was
+    commissioned and is ``given`` now."""
+
+    def __init__(self, what: str, stored: object, given: object) -> None:
+        self.what, self.stored, self.given = what, stored, given
+        super().__init__(f"the rig's baseline was learned with {what} {stored}, but this stream or "
+                         f"recording has {what} {given}: analyse it with the rig's {what}, or "
+                         "commission the rig again on a healthy recording of its new set-up")
+
+
+@dataclass
+class CalibratedStart:
+    """What a calibration learned, to start another stream of the same rig from: the
+    channels it was learned on, each channel's calibration, the healthy samples the
+    detectors harden their thresholds on, the balances' healthy parameters (or None),
+    and whether detection gates on settling."""
+
+    channels: tuple[str, ...]
+    calibrations: dict[str, ChannelCalibration]
+    healthy: Healthy
+    balances: HealthyBalances | None
+    gate_on_settling: bool = True
+    warnings: list[str] = field(default_factory=list)
+
+
 class Calibrated(Protocol):
     """What calibration uses of the monitor it calibrates (and of the probe it runs)."""
 
@@ -57,6 +89,7 @@ class Calibrated(Protocol):
     settle: SettleTracker
     diagnoser: Diagnoser | None
     calibration: Calibrator
+    intake: Intake
     residuals: ResidualStream
     detection: ActiveDetector
 
@@ -93,6 +126,7 @@ class Calibrator:
         self.calibrations: dict[str, ChannelCalibration] = {}
         self.healthy: Healthy | None = None  # the samples learned on
         self.t0_s: float | None = None  # the start of the window's stream (its first sample's t)
+        self.pending: CalibratedStart | None = None  # a start to take once the stream's fields are known
 
     @property
     def span_s(self) -> float:
@@ -146,6 +180,44 @@ class Calibrator:
         self._fit(monitor, data)
         for cal in self.calibrations.values():
             cal.source = "recording"
+
+    def start_from(self, monitor: Calibrated, start: CalibratedStart) -> None:
+        """Take what ``start`` learned instead of learning (module docstring): now if the
+        stream's fields are known, else when its first complete batch fixes them (the
+        monitor's ``start_stream`` calls :meth:`take_pending`). They must be
+        ``start.channels``, else :class:`BaselineMismatch`."""
+        self.pending = start
+        if monitor.diagnoser is not None:
+            self.take_pending(monitor)
+
+    def take_pending(self, monitor: Calibrated) -> None:
+        """Start ``monitor``, its fields just fixed, from the pending start, if any. Fields
+        other than the start's raise :class:`BaselineMismatch` and are unfixed again, so
+        every batch until one fits says so."""
+        start = self.pending
+        if start is None:
+            return
+        assert monitor.diagnoser is not None and monitor.channels is not None, "start_stream() first"
+        given = tuple(monitor.channels)
+        if given != tuple(start.channels):
+            monitor.intake.channels, monitor.diagnoser = None, None
+            raise BaselineMismatch("channels", ", ".join(start.channels), ", ".join(given))
+        self.pending = None
+        monitor.diagnoser.healthy = start.balances
+        monitor.diagnoser.alarms_enabled = True
+        monitor.settle.enabled = start.gate_on_settling
+        self.calibrations, self.healthy = dict(start.calibrations), start.healthy
+        for text in start.warnings:
+            warn_once(monitor.warnings, text)
+        monitor.use_calibration()
+
+    def learned(self, monitor: Calibrated) -> CalibratedStart | None:
+        """What ``monitor`` learned, to start another stream from (None before calibration)."""
+        if not self.calibrations or self.healthy is None or monitor.channels is None:
+            return None
+        balances = monitor.diagnoser.healthy if monitor.diagnoser is not None else None
+        return CalibratedStart(tuple(monitor.channels), dict(self.calibrations), self.healthy, balances,
+                               monitor.settle.enabled, [])
 
     def on_prior(self, monitor: Calibrated, samples: dict[str, np.ndarray] | None,
                  noise: str = "with its sensor noise") -> None:

@@ -22,6 +22,7 @@ import numpy as np
 from hydrofdi.errors import ParameterError
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.calibrating import Calibrator, PriorSamples, warn_once
+from hydrofdi.monitor.balance_totals import BalanceTotals
 from hydrofdi.monitor.calibration import ChannelCalibration
 from hydrofdi.monitor.contract import DROP_REASONS, Intake, MalformedBatch, PhysicalLimits
 from hydrofdi.monitor.detection import ActiveDetector
@@ -60,10 +61,7 @@ class Monitor:
                  initial_estimate: np.ndarray | None = None, restart_thesis_chart: bool = True,
                  nonlinearity_at: str = "estimate", prior: PriorSamples | None = None,
                  thesis_alarms: bool = False) -> None:
-        for name, value in (("calibration_s", calibration_s), ("startup_s", startup_s),
-                            ("clear_after_s", clear_after_s)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(name, value, "a number of seconds >= 0")
+        _check_seconds(calibration_s=calibration_s, startup_s=startup_s, clear_after_s=clear_after_s)
         self.params = params
         self.warnings: list[str] = []
         self.intake = Intake(PhysicalLimits.for_params(params))  # the stream's fields, last accepted t, drops
@@ -74,6 +72,7 @@ class Monitor:
         self.settle = SettleTracker(params.stroke_m, params.sample_rate_hz)
         self.diagnoser: Diagnoser | None = None  # these two from the stream's first complete batch
         self.episodes: Episodes | None = None
+        self.balance_totals = BalanceTotals()  # the balances' evidence since the last health point
         self.set_detector(detector, options)
 
     @property
@@ -189,6 +188,7 @@ class Monitor:
         chart = self.detection.thesis_chart.run(t, res.residuals["v"], self.calibration.t0_s)
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
+        self.balance_totals.add(balances.a, balances.gram, balances.t_end_s)
         if self.diagnoser.too_few_windows:
             warn_once(self.warnings, TOO_FEW_WINDOWS)
         start = self.calibration.detection_start(self, res, settled) if self.detection.calibrated else None
@@ -205,14 +205,15 @@ class Monitor:
         return _frame(kept, res, chart, detection, state.states, events, counts)
 
     def start_stream(self, channels: tuple[str, ...]) -> None:
-        """Fix the stream's fields and start what needs them: the observer, the balances and
-        their episodes, the settle tracker (the first complete batch does this, or calibration)."""
+        """Fix the stream's fields and start what needs them: the observer, the balances and their
+        episodes, the settle tracker, a baseline waiting for them (the first complete batch, or calibration)."""
         self.intake.channels = channels
         self.residuals.start(channels)
-        budget = self.options.get("false_alarms_per_hour", FALSE_ALARMS_PER_HOUR)
-        self.diagnoser = Diagnoser(self.params, channels, budget)
+        self.diagnoser = Diagnoser(self.params, channels, self.options.get("false_alarms_per_hour",
+                                                                           FALSE_ALARMS_PER_HOUR))
         self.episodes = Episodes(self.diagnoser, self.fault.clear_after_s)
         self.settle = SettleTracker(self.params.stroke_m, self.params.sample_rate_hz)
+        self.calibration.take_pending(self)
 
     def use_calibration(self) -> None:
         """Calibration is done: a fresh stage for the active detector on what it learned."""
@@ -243,6 +244,12 @@ class Monitor:
 def spool_of(estimate: np.ndarray | None) -> float | None:
     """The spool position x_sp (m) of an observer state z = [v, p_a, p_b, x_sp], if any."""
     return None if estimate is None else float(estimate[3])
+
+
+def _check_seconds(**durations: float) -> None:
+    for name, value in durations.items():
+        if not (math.isfinite(value) and value >= 0):
+            raise ParameterError(name, value, "a number of seconds >= 0")
 
 
 def _probe(monitor: Monitor, samples: Samples, calibration_s: float, same_observer: bool) -> Monitor:

@@ -15,7 +15,9 @@ from typing import Any
 import orjson
 
 from hydrofdi.errors import ParameterError
-from hydrofdi.rigs.standins import default_limits, health_report  # TODO(merge): rigs.health / rigs.trend
+from hydrofdi.model.params import PRESETS, preset
+from hydrofdi.rigs.health import default_limits
+from hydrofdi.rigs.trend import health_report
 from hydrofdi.rigs.store import RigStore, iso
 
 PARAMETERS = ("C_i", "C_o", "beta", "f_d", "p_s")
@@ -59,8 +61,10 @@ def rigs_report(store: RigStore) -> list[dict]:
 
 
 def effective_limits(store: RigStore, rig_id: str) -> dict[str, float]:
-    """The rig's limit per parameter: the defaults, overridden by those set for it."""
-    return {**default_limits(), **store.limits(rig_id)}
+    """The rig's limit per parameter: its preset's defaults, overridden by those set for it."""
+    name = store.rig(rig_id)["preset"]
+    defaults = default_limits(preset(name if name in PRESETS else "thesis-sim"))
+    return {**defaults, **store.limits(rig_id)}
 
 
 def rig_report(store: RigStore, rig_id: str) -> dict:

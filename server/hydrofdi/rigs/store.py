@@ -32,7 +32,7 @@ from alembic.config import Config
 from hydrofdi.errors import NotFoundError, ParameterError
 from hydrofdi.rigs import schema
 from hydrofdi.rigs.writes import Writes, aware
-from hydrofdi.rigs.standins import health_point_class  # TODO(merge): from hydrofdi.rigs.health
+from hydrofdi.rigs.health import HealthPoint
 
 DATABASE_FILE = "hydrofdi.sqlite3"
 MIGRATIONS = Path(__file__).resolve().parent / "migrations"
@@ -248,7 +248,7 @@ class RigStore:
             query = query.where(table.c.parameter == parameter)
         if since is not None:
             query = query.where(table.c.t >= aware(since, "since"))
-        point = health_point_class()
+        point = HealthPoint
         series: dict[str, list[tuple[datetime, Any]]] = {}
         with self.engine.connect() as connection:
             self._rig_row(connection, rig_id)
