@@ -109,11 +109,13 @@ def _observer_check(args: argparse.Namespace) -> int:
 
 
 def _open_rigs(url: str | None):
-    """The rigs' database: ``--db URL``, else ``HYDROFDI_DATABASE_URL``, else SQLite in ``HYDROFDI_DATA_DIR``."""
-    from hydrofdi.config.settings import Settings
+    """The rigs' database: ``--db URL``, else ``HYDROFDI_DATABASE_URL``, else SQLite in
+    ``HYDROFDI_DATA_DIR`` (the one the server opens with the same environment)."""
+    from hydrofdi.config import Settings
     from hydrofdi.rigs.store import RigStore
 
-    return RigStore.open(url, Settings().data_dir)
+    settings = Settings.from_env()
+    return RigStore.open(url or settings.database_url, settings.data_dir)
 
 
 def _analyze_for_rig(args: argparse.Namespace, run: dict):
@@ -267,22 +269,13 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _rig_store(args: argparse.Namespace):
-    """The rig store of ``--db`` (else ``HYDROFDI_DATABASE_URL``, else SQLite in ``HYDROFDI_DATA_DIR``)."""
-    from hydrofdi.config import Settings
-    from hydrofdi.rigs.store import RigStore
-
-    settings = Settings.from_env()
-    return RigStore.open(args.db or settings.database_url, settings.data_dir)
-
-
 def _rig_command(args: argparse.Namespace) -> int:
     """``rigs``, ``history RIG``, ``health RIG``: the REST object with ``--json``, else a table."""
     from hydrofdi.rigs import reports
 
     answer: Any
     text: Callable[[Any], str]
-    store = _rig_store(args)
+    store = _open_rigs(args.db)
     try:
         if args.command_name == "rigs":
             answer, text = reports.rigs_report(store), reports.rigs_text

@@ -18,6 +18,7 @@ the installed ``plotly`` wheel, the page from ``web/``.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import sys
 from collections.abc import AsyncIterator
@@ -41,6 +42,7 @@ from hydrofdi.live.foxglove import FoxgloveLive
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.mqtt_bridge import Broker, MqttBridge
 from hydrofdi.live.rig_memory import RigMemory
+from hydrofdi.rigs.baseline import starter_for
 from hydrofdi.rigs.store import RigStore
 from hydrofdi.runtime import keep_out_of_full_collections
 
@@ -82,6 +84,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.rigs = RigStore.open(settings.database_url, settings.data_dir)
         app.state.streams = streams = StreamManager(settings)
         app.state.rig_memory = RigMemory(app.state.rigs, streams, settings.health_every_s)
+        streams.commissioned = functools.partial(starter_for, app.state.rigs.baseline)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes,
                                   settings.dask_scheduler)
         await app.state.streams.start(settings.streams)

@@ -48,6 +48,7 @@ from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.runner import LocalRunner, MonitorRunner
 from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, SourceInfo
 from hydrofdi.live.sources.ingest import check_same
+from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.live.stream import (
     DEFAULT_DETECTOR, Stream, check_stream_id, stream_id_base,
 )
@@ -75,6 +76,9 @@ class StreamManager:
                                   settings.rigs_in_server)
         self._sweeper: asyncio.Task | None = None
         self.on_new_stream: list[Callable[[Stream], None]] = []  # integrations: attach their listeners
+        # Set by the app when it keeps rigs: for a rig's id, how its monitor starts from the
+        # rig's stored baseline (None: not commissioned, the stream calibrates itself).
+        self.commissioned: Callable[[str], Callable[[Monitor], None] | None] | None = None
 
     async def start(self, specs: tuple[StreamSpec, ...]) -> None:
         """Recover left-over recordings, start the configured streams (one that cannot start
@@ -224,12 +228,23 @@ class StreamManager:
     async def _new_stream(self, info: SourceInfo, urgent: bool) -> Stream:
         """The stream of ``info``; ``urgent`` for a rig's own samples (not played by a source
         here): in a monitor process its ticks go before those of played streams."""
+        start_from_baseline = None
+        if urgent and info.exact_id and self.commissioned is not None:  # a rig's own samples
+            start_from_baseline = await run_in_thread(self.commissioned, info.id_base, executor=self._executor)
+
         def make_runner(detector: str, options: dict | None) -> MonitorRunner:
-            host = self.hosts.host_for(len(self.streams), self._rigs_in_server() if urgent else None)
+            # A commissioned rig's monitor stays here: its baseline is applied to it in place.
+            host = None if start_from_baseline else self.hosts.host_for(
+                len(self.streams), self._rigs_in_server() if urgent else None)
             if host is not None:
                 return self.hosts.new_monitor(host, info.params, detector, options, info.initial_estimate,
                                               info.healthy, urgent)
             monitor = new_stream_monitor(info.params, detector, options, info.initial_estimate, info.healthy)
+            if start_from_baseline is not None:
+                try:
+                    start_from_baseline(monitor)
+                except HydroFDIError as error:  # a baseline that does not fit: the rig's error
+                    raise ParameterError("stream", info.id_base, str(error)) from None
             return LocalRunner(monitor, self._executor)
 
         # Built in a worker thread: a thesis scenario's calibration, or the start of a monitor

@@ -26,13 +26,15 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from hydrofdi.detect import Calibration
-from hydrofdi.errors import ParameterError
+from hydrofdi.errors import NotFoundError, ParameterError
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.baseline import RegimeBaseline
 from hydrofdi.monitor.calibrating import BaselineMismatch, CalibratedStart
@@ -92,6 +94,19 @@ def start_monitor(monitor: Monitor, baseline: dict[str, Any]) -> None:
     :func:`check_fits`; the stream's channels are checked when its first batch fixes them)."""
     check_fits(baseline, monitor.params, monitor.channels)
     monitor.calibration.start_from(monitor, _start(baseline))
+
+
+def starter_for(baseline_of: Callable[[str], dict[str, Any] | None],
+                rig_id: str) -> Callable[[Monitor], None] | None:
+    """How a live monitor of ``rig_id`` starts from the rig's baseline (``baseline_of(rig_id)``,
+    e.g. ``RigStore.baseline``), or None when the rig is unknown or not commissioned."""
+    try:
+        baseline = baseline_of(rig_id)
+    except NotFoundError:
+        return None
+    if baseline is None:
+        return None
+    return functools.partial(start_monitor, baseline=baseline)
 
 
 def baseline_summary(baseline: dict[str, Any]) -> dict[str, Any]:

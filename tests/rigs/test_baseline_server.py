@@ -1,0 +1,76 @@
+"""A commissioned rig's live stream starts from its baseline, in a real server.
+
+The rig is commissioned with the real CLI on a healthy twin recording (SQLite in the
+server's data folder). Its ingest stream then sends samples that leak from the first
+one: the stream never learns the leak as healthy, it finds and names it. A rig that was
+never commissioned, sent the same samples, learns them as healthy and stays silent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+from server_process import start_server, stop_server
+from websockets.asyncio.client import connect
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+
+from hydrofdi.io import write_recording  # noqa: E402
+from hydrofdi.io.recording_metadata import metadata_for  # noqa: E402
+from hydrofdi.model.params import preset  # noqa: E402
+from plant_twin import run_twin  # noqa: E402
+
+LPM = 1 / 6e4 / 1e6
+PRESET = "thesis-rig"  # 200 Hz: 20 s of samples is 4000
+
+
+async def _send(ws_url: str, rig: str, samples: dict) -> None:
+    async with connect(f"{ws_url}/ws/ingest/{rig}") as ws:
+        await ws.send(json.dumps({"type": "hello", "preset": PRESET, "sample_rate_hz": 200}))
+        await ws.recv()
+        n, step = len(samples["t"]), 50
+        for lo in range(0, n, step):
+            await ws.send(json.dumps({k: v[lo:lo + step].tolist() for k, v in samples.items()}))
+            ack = json.loads(await ws.recv())
+            assert ack["accepted"] == min(step, n - lo), ack
+            await asyncio.sleep(0.01)
+
+
+def test_a_commissioned_rig_finds_a_fault_present_from_its_first_sample(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    healthy, _ = run_twin(PRESET, 30.0, seed=61)
+    recording = tmp_path / "healthy.mcap"
+    write_recording(recording, healthy, metadata_for(preset(PRESET)))
+    # The default database, as the server will find it: SQLite in HYDROFDI_DATA_DIR.
+    done = subprocess.run([sys.executable, "-m", "hydrofdi.cli", "commission", "rig-7", str(recording)],
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "HYDROFDI_DATA_DIR": str(data)})
+    assert done.returncode == 0, done.stderr
+    leaking, _ = run_twin(PRESET, 20.0, seed=62, fault={"fault": "cross-port-leak", "value": 1.0 * LPM,
+                                                        "onset_s": 0.0})
+    server = start_server(tmp_path, {"HYDROFDI_STREAMS": "", "HYDROFDI_DATA_DIR": str(data)})
+    try:
+        asyncio.run(_send(server.ws_url, "rig-7", leaking))
+        asyncio.run(_send(server.ws_url, "rig-8", leaking))  # the same samples, never commissioned
+        with httpx.Client(base_url=server.url, timeout=30) as client:
+            def detections(rig: str) -> list[dict]:
+                events = client.get(f"/api/streams/{rig}/events").json()
+                return [e for e in events if e["type"] == "fault-detected"]
+
+            found = detections("rig-7")
+            assert found, "the leak present from the first sample is found"
+            assert found[0]["t_s"] < 10.0, found[0]
+            state = client.get("/api/streams/rig-7/state").json()
+            assert state["state"] != "calibrating", "it started from its baseline"
+            diagnosis = found[-1].get("diagnosis") or state.get("diagnosis")
+            assert diagnosis and diagnosis["fault"] == "cross-port-leak", diagnosis
+            assert detections("rig-8") == [], "uncommissioned: the leak was learned as healthy"
+        assert "Traceback" not in server.log(), server.log()
+    finally:
+        stop_server(server)
