@@ -19,12 +19,17 @@ MAGIC = b"\x89MCAP0\r\n"
 IDLE_S = 1.0
 
 
+# Room for one small upload while it waits (108 bytes), not for two finished analyses
+# with their job.json: retention keeps only the newest.
+ANALYSES_MAX_BYTES = 600
+
+
 @pytest.fixture(scope="module")
 def bounded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     tmp = tmp_path_factory.mktemp("bounded")
     write_short_scenario(tmp)
     srv = start_server(tmp, {"HYDROFDI_STREAMS": "", "HYDROFDI_MAX_STREAMS": "3", "HYDROFDI_MAX_SIM_LOAD": "20000",
-                             "HYDROFDI_INGEST_IDLE_S": str(IDLE_S), "HYDROFDI_ANALYSES_MAX_GB": "1e-9"})
+                             "HYDROFDI_INGEST_IDLE_S": str(IDLE_S), "HYDROFDI_ANALYSES_MAX_GB": str(ANALYSES_MAX_BYTES / 1024**3)})
     yield srv
     stop_server(srv)
     assert "Traceback" not in srv.log(), srv.log()
