@@ -27,7 +27,8 @@ connection's transport and abort it (a stalled client's socket whose close
 cannot be delivered).
 
 :func:`exposure_problem` is the start-up check: a server listening beyond the
-loopback without a token refuses to start unless ``HYDROFDI_ALLOW_OPEN=1``.
+loopback without a token refuses to start unless ``HYDROFDI_ALLOW_OPEN=1``;
+:func:`foxglove_exposure_problem` is the same for Foxglove live's address.
 """
 
 from __future__ import annotations
@@ -91,6 +92,11 @@ class AccessGuard:
             return None
         return (f"a page from {origin} may not use this server (its own origin is {host or 'unknown'}); "
                 "add the page's origin to HYDROFDI_ALLOWED_ORIGINS to allow it")
+
+    def headers_origin_problem(self, headers: list[tuple[str, str]]) -> str | None:
+        """:meth:`origin_problem` of a request given by its header lines (another port's, Foxglove live's)."""
+        scope = {"headers": [(k.encode("latin-1"), v.encode("latin-1")) for k, v in headers]}
+        return self.origin_problem(scope, _headers(scope))
 
     def _http_refusal(self, scope: Scope) -> tuple[int, str] | None:
         if scope.get("method", "GET").upper() in READ_METHODS:
@@ -170,3 +176,14 @@ def exposure_problem(host: str, settings: Settings) -> str | None:
             "reach this address could start and stop streams, switch detectors and upload. Set "
             "HYDROFDI_API_TOKEN (docker compose: in .env, see .env.example), listen on 127.0.0.1, or set "
             "HYDROFDI_ALLOW_OPEN=1 to run open on purpose")
+
+
+def foxglove_exposure_problem(settings: Settings) -> str | None:
+    """Why Foxglove live must not listen on ``HYDROFDI_FOXGLOVE_HOST`` (None when it may)."""
+    host = settings.foxglove_host
+    if not settings.foxglove_port or exposure_problem(host, settings) is None:
+        return None
+    return (f"refusing to serve Foxglove live on {host or 'every interface'} without an API token: anyone "
+            "who can reach this address could read every stream. Set HYDROFDI_API_TOKEN (docker compose: in "
+            ".env, see .env.example), HYDROFDI_FOXGLOVE_HOST=127.0.0.1, HYDROFDI_FOXGLOVE_PORT=0 to turn "
+            "Foxglove live off, or HYDROFDI_ALLOW_OPEN=1 to run open on purpose")

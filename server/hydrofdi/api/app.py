@@ -73,7 +73,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await app.state.mqtt.start()
         app.state.foxglove = None
         if settings.foxglove_port:
-            foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port)
+            foxglove = FoxgloveLive(app.state.streams, settings.foxglove_host, settings.foxglove_port,
+                                    AccessGuard(app, settings).headers_origin_problem)
             app.state.foxglove = foxglove if foxglove.start() else None
         app.state.loop_lag = LoopLag()
         app.state.loop_lag.start()

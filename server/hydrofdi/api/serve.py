@@ -12,7 +12,7 @@ import sys
 
 import uvicorn
 
-from hydrofdi.api.access import exposure_problem
+from hydrofdi.api.access import exposure_problem, foxglove_exposure_problem
 from hydrofdi.api.app import create_app
 from hydrofdi.config import Settings
 
@@ -67,7 +67,8 @@ def run(host: str = "127.0.0.1", port: int = 8000, settings: Settings | None = N
     on stderr and exits with status 2.
     """
     settings = settings or Settings.from_env()
-    problem = exposure_problem(host, settings) or busy_port_problem(host, port, settings)
+    problem = (exposure_problem(host, settings) or foxglove_exposure_problem(settings)
+               or busy_port_problem(host, port, settings))
     if problem:
         print(f"hydrofdi serve: {problem}", file=sys.stderr)
         raise SystemExit(EXIT_REFUSED)

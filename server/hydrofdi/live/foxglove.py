@@ -16,9 +16,17 @@ live stream ``{id}``, the channels
 JSON-encoded, one message per sample. A stream's channels are advertised when
 its first frame comes (``/rig/sample`` needs the rig's fields) and removed
 when the stream stops. Log times are wall-clock ns: the first sample's is
-when it arrived, later ones follow by ``t``, as in the live recordings, so
-Foxglove's plots and a recording of the same stream line up. Messages are
-built only for channels a client subscribed to.
+when its source handed it to the stream (``Stream.clock_base_ns``, not when
+its first frame came: a cold start compiles for seconds), later ones follow
+by ``t``, as in the live recordings, so Foxglove's plots and a recording of
+the same stream line up, and a sample's log time is when it came. Messages
+are built only for channels a client subscribed to.
+
+Clients connect through :class:`~hydrofdi.live.foxglove_gate.FoxgloveGate` on
+``HOST:PORT``: it checks a page's ``Origin`` as the main server does and serves
+both the SDK's subprotocol ``foxglove.sdk.v1`` and the classic
+``foxglove.websocket.v1`` (``@foxglove/ws-protocol``, older Foxglove apps,
+Lichtblick) from the SDK's server, which listens on the loopback only.
 
 In the Foxglove app: Open connection -> Foxglove WebSocket -> ``ws://HOST:8765``;
 ``docs/foxglove-layout.json`` holds the four Fig. 8.x plots. A port already
@@ -37,6 +45,7 @@ import foxglove
 import orjson
 
 from hydrofdi.io import SAMPLE_SCHEMA, sample_schema
+from hydrofdi.live.foxglove_gate import FoxgloveGate, OriginCheck
 from hydrofdi.monitor.topics import (
     DETECTION_SCHEMA,
     DETECTION_TOPIC,
@@ -72,26 +81,32 @@ class _Channels:
 class FoxgloveLive:
     """The Foxglove WebSocket server of one hydrofdi server; see the module docstring."""
 
-    def __init__(self, manager: StreamManager, host: str, port: int) -> None:
+    def __init__(self, manager: StreamManager, host: str, port: int,
+                 origin_problem: OriginCheck = lambda headers: None) -> None:
         self.manager = manager
         self.host = host
         self.port = port
+        self.origin_problem = origin_problem
         self._context = foxglove.Context()
         self._server: foxglove.WebSocketServer | None = None
+        self._gate: FoxgloveGate | None = None
         self._streams: dict[str, _Channels] = {}
 
     def start(self) -> bool:
         """Listen and serve every stream (those to come as well); False, with a warning
         in the log, when the port cannot be had."""
         try:
-            self._server = foxglove.start_server(name="hydrofdi", host=self.host, port=self.port,
+            self._server = foxglove.start_server(name="hydrofdi", host="127.0.0.1", port=0,
                                                  context=self._context)
-        except RuntimeError as error:
+            self._gate = FoxgloveGate(self.host, self.port, self._server.port, self.origin_problem)
+            self._gate.start()
+        except (RuntimeError, OSError) as error:
             log.warning("Foxglove live is off: cannot listen on %s:%d (%s). Free the port or set "
                         "HYDROFDI_FOXGLOVE_PORT to another one (0 turns Foxglove live off)",
-                        self.host, self.port, error)
+                        self.host, self.port, getattr(error, "strerror", None) or error)
+            self.close()
             return False
-        self.port = self._server.port
+        self.port = self._gate.port
         log.info("Foxglove live on ws://%s:%d", self.host, self.port)
         for stream in self.manager.streams.values():
             self.watch(stream)
@@ -103,6 +118,9 @@ class FoxgloveLive:
             self.manager.on_new_stream.remove(self.watch)
         for stream_id in list(self._streams):
             self._remove(stream_id)
+        if self._gate is not None:
+            self._gate.stop()
+            self._gate = None
         if self._server is not None:
             self._server.stop()
             self._server = None
@@ -120,7 +138,10 @@ class FoxgloveLive:
             return
         channels = self._streams.get(stream.id)
         if channels is None:
-            channels = self._streams[stream.id] = self._advertise(stream.id, samples, float(frame.t_s[0]))
+            base_ns = stream.clock_base_ns
+            if base_ns is None:  # a stream that gave no sample to accept() (none does today)
+                base_ns = time.time_ns() - round(float(frame.t_s[0]) * 1e9)
+            channels = self._streams[stream.id] = self._advertise(stream.id, samples, base_ns)
         self._log_samples(channels, samples)
         wanted = [topic for topic in FRAME_TOPICS if channels.by_topic[topic].has_sinks()]
         if wanted:
@@ -136,8 +157,8 @@ class FoxgloveLive:
             t = float(frame.t_s[-1])
             state_channel.log(orjson.dumps({"t": t, **stream.state()}), log_time=channels.log_ns(t))
 
-    def _advertise(self, stream_id: str, samples: dict, first_t_s: float) -> _Channels:
-        channels = _Channels(base_ns=time.time_ns() - round(first_t_s * 1e9))
+    def _advertise(self, stream_id: str, samples: dict, base_ns: int) -> _Channels:
+        channels = _Channels(base_ns=base_ns)
         context = self._context
 
         def channel(topic: str, schema: dict, name: str | None = None) -> foxglove.Channel:

@@ -11,9 +11,11 @@ Beside ``/rig/sample`` it holds the monitor's results of the same samples:
 ``/fdi/observer``, ``/fdi/residual``, ``/fdi/thesis_sprt``, ``/fdi/detector``
 and ``/fdi/detection`` (schemas: :mod:`hydrofdi.monitor.topics`, as in
 ``results.mcap``). ``log_time`` is wall-clock ns since the Unix epoch (rig-data.md):
-the first sample's log time is when it was recorded, later ones follow by
-their ``t`` (which stays the stream's own time), so Foxglove places the file
-at the hour it was recorded.
+the first sample's log time is when its source handed it to the stream
+(``Stream.clock_base_ns``), not when the first tick got through the monitor (a
+cold start compiles for seconds), and later ones follow by their ``t`` (which
+stays the stream's own time), so Foxglove places the file at the hour it was
+recorded and a sample's log time is when it came.
 """
 
 from __future__ import annotations
@@ -73,11 +75,17 @@ class Recorder:
             return writer
         raise AssertionError("unreachable: itertools.count() does not end")
 
-    def write(self, samples: dict[str, np.ndarray], frame: dict | None = None) -> None:
+    def write(self, samples: dict[str, np.ndarray], frame: dict | None = None,
+              clock_base_ns: int | None = None) -> None:
         """Write accepted ``samples`` and, when given, the ``frame`` the monitor made of them
-        (``Frame.to_json``): its result topics and a detection per ``fault-detected`` event."""
+        (``Frame.to_json``): its result topics and a detection per ``fault-detected`` event.
+
+        ``clock_base_ns`` is the wall-clock ns of ``t = 0 s`` (the stream's, taken when its source
+        handed over the first sample, ``Stream.clock_base_ns``); the first call's counts, and
+        without it the first samples' log time is when they are written."""
         if self._writer is None:
-            start_ns = time.time_ns() - round(float(samples["t"][0]) * 1e9)
+            start_ns = (clock_base_ns if clock_base_ns is not None
+                        else time.time_ns() - round(float(samples["t"][0]) * 1e9))
             self._writer = self._new_file(fields=list(samples), start_time_ns=max(start_ns, 0))
             self._topics = {topic: self._writer.add_topic(topic, schema_name(topic),
                                                           topic_schema(topic, ["t", *fields]))

@@ -161,6 +161,9 @@ class Stream:
         self._new_detector = False  # switched, and not judged a tick yet: no statistic nor threshold
         self._events: deque[dict] = deque(maxlen=EVENTS_KEPT)
         self._last_sample = time.monotonic()  # wall clock of the last accepted sample (or of the start)
+        # Wall-clock ns of t = 0 s, from when the source handed over the first sample: the log
+        # times of Foxglove live and of the recording (None before the first sample).
+        self.clock_base_ns: int | None = None
 
     # ---------------------------------------------------------------- describing
     def state(self) -> dict:
@@ -203,6 +206,7 @@ class Stream:
     async def accept(self, batch: dict) -> Accepted:
         """Validate ``batch`` (parallel arrays, or scalars for one sample) now; it is
         processed at the next :meth:`tick`. Never raises for what the batch holds."""
+        arrived_ns = time.time_ns()  # before validating: the first call of a cold contract is slow
         if self.stopped:
             return Accepted(0, error=f"stream {self.id} has stopped: {self.error}")
         if self._pending >= self._max_pending:
@@ -217,6 +221,8 @@ class Stream:
             return Accepted(0, error=f"cannot read this batch ({type(error).__name__}: {error})")
         n = len(kept.get("t", ()))
         if n:
+            if self.clock_base_ns is None:
+                self.clock_base_ns = arrived_ns - round(float(kept["t"][0]) * 1e9)
             self._accepted.append((kept, counts))
             self._pending += n
             self._last_sample = time.monotonic()
@@ -344,7 +350,7 @@ class Stream:
 
     def _record(self, recorder: Recorder, kept: dict[str, np.ndarray], frame: dict) -> None:
         try:
-            recorder.write(kept, frame)
+            recorder.write(kept, frame, self.clock_base_ns)
         except (HydroFDIError, OSError, ValueError) as error:
             log.error("stream %s: recording to %s stopped: %s", self.id, recorder.path, error)
             self.recorder = None
