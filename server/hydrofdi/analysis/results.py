@@ -7,7 +7,7 @@ results of one file aligned, at the time the recording was made. Topics
 (JSON, one JSON Schema each from :mod:`hydrofdi.monitor.topics`):
 
 ``/rig/sample``       the samples as read (rig-data.md), the input of the analysis:
-                      the recording's own chunks, copied as they are (with its
+                      the recording's own messages, copied as they are (with its
                       ``/rig/fault``), when the samples read are exactly its messages
 ``/fdi/observer``     ``{t, v, p_a, p_b, x_sp}`` observed state (s, m/s, Pa, Pa, m)
 ``/fdi/residual``     ``{t, v, p_a, p_b, p_s, xv}`` residuals, measured − observed
@@ -15,8 +15,12 @@ results of one file aligned, at the time the recording was made. Topics
 ``/fdi/thesis_sprt``  ``{t, sum, lower, upper}`` the thesis's cumulative velocity
                       residual and the lines of eqs. 7.25/7.26 (m/s summed)
 ``/fdi/detector``     ``{t, statistic, threshold, alarm}`` the active detector
-``/fdi/detection``    ``{t, sample, channel, residual, statistic, threshold}`` one
-                      message per detected fault episode
+``/fdi/detection``    ``{t, sample, channel, residual, statistic, threshold, diagnosis}``
+                      one message per detected fault episode, with the episode's diagnosis
+
+Every message is in log-time order in the file, across topics and chunks (``mcap doctor
+--strict-message-order`` finds nothing; a reader streaming in order need not sort): the
+writer is ``ordered`` and each slice of results is released once all its topics are written.
 
 The CSV has one row per sample with the same quantities as columns. Both are
 written in blocks of samples: each number of a block is encoded as text once, for
@@ -37,7 +41,13 @@ from hydrofdi.io.chunk_copy import SourceChunks
 from hydrofdi.io.replacing import replacing
 from hydrofdi.io.rows import EncodedRows, NumberText
 from hydrofdi.monitor.frame import FRAME_KEYS
-from hydrofdi.monitor.topics import DETECTION_SCHEMA, DETECTION_TOPIC, schema_name, topic_schema
+from hydrofdi.monitor.topics import (
+    DETECTION_SCHEMA,
+    DETECTION_TOPIC,
+    detection_message,
+    schema_name,
+    topic_schema,
+)
 
 _SLICE = 8192  # samples per block of the MCAP file: its topics interleave in time
 _BLOCK = _SLICE  # samples encoded as text at once, for the MCAP file and the CSV (8 slices: slower)
@@ -84,9 +94,9 @@ def write_results(analysis, mcap_path: str | Path | None, csv_path: str | Path |
     file and/or a CSV, from one text encoding of each block of results.
 
     The MCAP file has the input samples on ``/rig/sample`` and the results on the /fdi
-    topics, in the source's time base. When the inputs are exactly the recording's own
-    messages (``analysis.source_chunks``), its chunks are copied as they are
-    (``io/chunk_copy.py``), with its ``/rig/fault``; otherwise the samples as read are
+    topics, in the source's time base, merged by log time. When the inputs are exactly the
+    recording's own messages (``analysis.source_chunks``), its messages are copied as they
+    are (``io/chunk_copy.py``), with its ``/rig/fault``; otherwise the samples as read are
     encoded again. The CSV has one row per sample (:func:`write_results_csv`). Both files
     are opened before anything is written, so a path that cannot be written fails first.
     Each is written as a new file that replaces the one at its path when it is complete
@@ -187,11 +197,13 @@ class _McapRows:
         self.fields = [f for f in FIELDS if f in inputs] if logs is not None and not source else []
         self.writer = stack.enter_context(RecordingWriter(
             path, meta, start_time_ns=_start_time_ns(traces), fields=self.fields or None,
-            compress_ahead=4 if runtime.available(2) > 1 else 0))
+            compress_ahead=4 if runtime.available(2) > 1 else 0, ordered=True))
         self.copier = _ChunkCopier(self.writer, source, stack) if source else None
         self.ids = {topic: self.writer.add_topic(topic, schema_name(topic), topic_schema(topic, list(fields)))
                     for topic, fields in self.topics.items()}
         self.inputs_done = 0
+        # Held by the writer until the slice of their sample is released.
+        _write_detections(self.writer, result, traces)
 
     def _slices(self, block_lo: int, block_hi: int) -> list[tuple[int, int]]:
         return [(lo, min(lo + _SLICE, block_hi)) for lo in range(block_lo, block_hi, _SLICE)]
@@ -226,13 +238,19 @@ class _McapRows:
                     writer.write_encoded(made[topic])
                 else:
                     writer.write_text_rows(self.ids[topic], numbers.rows(lo - block_lo, hi - block_lo), fields)
+            # Every topic is written up to this slice's last result: merge them into the file.
+            if hi < n:
+                writer.release(int(logs[hi - 1]) if logs is not None
+                               else writer.start_time_ns + round(float(self.traces["t"][hi - 1]) * 1e9))
 
     def finish(self) -> None:
-        _write_detections(self.writer, self.result, self.traces)
+        if self.copier:
+            self.copier.copy_until(None)
+        self.writer.release()
 
 
 class _ChunkCopier:
-    """Copies the source's chunks into ``writer`` in time order, interleaved with the results."""
+    """Copies the messages of the source's chunks into ``writer``, merged with the results."""
 
     def __init__(self, writer: RecordingWriter, source: SourceChunks, stack: contextlib.ExitStack):
         for channel in source.channels:
@@ -244,7 +262,7 @@ class _ChunkCopier:
         """Copy the chunks that start at or before ``log_ns`` (all that are left: None)."""
         while self.next < len(self.chunks) and (log_ns is None or self.chunks[self.next].start_ns <= log_ns):
             chunk = self.chunks[self.next]
-            self.writer.copy_chunk(chunk, *chunk.read(self.file))
+            self.writer.copy_messages(chunk.read(self.file)[0])
             self.next += 1
 
 
@@ -255,7 +273,4 @@ def _write_detections(writer: RecordingWriter, result: dict, traces: dict[str, n
         log = None
         if logs is not None and t is not None and len(t):
             log = int(logs[min(int(np.searchsorted(t, d["t_s"])), len(t) - 1)])
-        writer.write_message(detection, d["t_s"], {"t": d["t_s"], "sample": d["sample"],
-                                                   "channel": d["channel"], "residual": d["residual"],
-                                                   "statistic": d["statistic"],
-                                                   "threshold": d["threshold"]}, log_time_ns=log)
+        writer.write_message(detection, d["t_s"], detection_message(d), log_time_ns=log)

@@ -9,6 +9,16 @@ top-level records before the first message that uses them, so a file cut
 short keeps them; every finished chunk is flushed to the OS, so a crash loses
 at most the chunk in memory (use ``chunk_size=64 * 1024`` for live recording).
 
+With ``ordered=True`` messages are in log-time order in the file, across topics
+and chunks, as ``mcap doctor --strict-message-order`` wants and a reader
+streaming in order needs: messages written are held until :meth:`RecordingWriter.release` (the caller says
+"nothing before this log time is to come", e.g. once every topic of a block is
+written), :meth:`~RecordingWriter.flush` or :meth:`~RecordingWriter.close`, then
+placed into chunks merged by log time (ties, and each topic's own messages, in
+the order written). At most
+:data:`HOLD_BYTES` are held; beyond, everything held is placed at once. Without it (the default) every message goes into the chunk in
+progress as it is written.
+
 A NaN or infinite value is written as JSON ``null`` (the reader counts and
 drops it); an absent field is never written.
 
@@ -54,6 +64,8 @@ _ROWS_PER_SLICE = 50_000  # bounds the Python objects alive while serializing
 #: threads compressing chunks ahead: zstd releases the GIL, and writing a results file
 #: encodes the next chunks faster than one thread compresses them
 COMPRESS_THREADS = 2
+#: bytes of message records held for merging by log time before all are placed at once
+HOLD_BYTES = 256 << 20
 
 
 class RecordingWriter:
@@ -67,13 +79,14 @@ class RecordingWriter:
     compressed on a background thread while the next ones are encoded (0: none, each
     chunk is on disk when it is finished, as a live recording needs; 2 or more for files,
     compressed by up to ``COMPRESS_THREADS`` threads); ``exclusive``: the file must not
-    exist yet (FileExistsError when it does), so that no recording is ever overwritten.
+    exist yet (FileExistsError when it does), so that no recording is ever overwritten;
+    ``ordered``: messages merged by log time (module docstring, :meth:`release`).
     """
 
     def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, str], *,
                  start_time_ns: int = 0, chunk_size: int = 1 << 20,
                  compression: str = "zstd", fields: Iterable[str] | None = None,
-                 compress_ahead: int = 0, exclusive: bool = False) -> None:
+                 compress_ahead: int = 0, exclusive: bool = False, ordered: bool = False) -> None:
         meta = {str(k): str(v) for k, v in metadata.items()}
         for key in ("preset", "sample_rate_hz"):
             if key not in meta:
@@ -106,6 +119,9 @@ class RecordingWriter:
         self._chunk_indexes: list[bytes] = []
         self._span: list[int] = []  # [first, last] log_time_ns of the whole file
         self._last_log = self.start_time_ns
+        self._held: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._held_bytes = 0
+        self.ordered = ordered
         self._new_chunk()
         self._write(rec.MAGIC + rec.header("", "hydrofdi"))
         offset, meta_record = self._offset, rec.metadata(METADATA_NAME, meta)
@@ -162,6 +178,8 @@ class RecordingWriter:
         unknown = set(chunk.counts) - set(self._counts)
         if unknown:
             raise ParameterError("chunk", sorted(unknown), "channels adopted with adopt_channel")
+        self.release()
+        self._finish_chunk()  # the copy goes after every message written before it
         self._pending.append((None, chunk, record, indexes))
         while len(self._pending) > self._compress_ahead:
             self._write_pending()
@@ -169,6 +187,31 @@ class RecordingWriter:
             self._counts[cid] += n
         if chunk.counts:
             _widen(self._span, chunk.start_ns, chunk.end_ns)
+
+    def copy_messages(self, chunk_record: bytes) -> None:
+        """Write the Message records of another file's Chunk record (its whole record, with
+        opcode and length) as they are (bytes, sequence numbers, log times); its channels must
+        have been adopted. Unlike :meth:`copy_chunk` they are merged with the other topics
+        when the writer is ``ordered``."""
+        content = memoryview(rec.unpack_chunk(memoryview(chunk_record)[9:]))
+        found: dict[int, tuple[list[int], list[int], list[int]]] = {}  # channel -> starts, sizes, logs
+        at, head = 0, rec.MESSAGE_HEAD
+        while at + 9 <= len(content):
+            opcode, length = content[at], int.from_bytes(content[at + 1:at + 9], "little")
+            if opcode == rec.MESSAGE:
+                _, _, cid, _, log, _ = head.unpack_from(content, at)
+                starts, sizes, logs = found.setdefault(cid, ([], [], []))
+                starts.append(at)
+                sizes.append(9 + length)
+                logs.append(log)
+            at += 9 + length
+        unknown = set(found) - set(self._counts)
+        if unknown:
+            raise ParameterError("chunk", sorted(unknown), "channels adopted with adopt_channel")
+        data = np.frombuffer(content, np.uint8)
+        for cid, (starts, sizes, logs) in found.items():
+            block, _, size = _gathered(data, np.array(starts, np.int64), np.array(sizes, np.int64))
+            self._add_records(cid, memoryview(block), size, np.array(logs, np.int64))
 
     def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object],
                       log_time_ns: int | None = None) -> None:
@@ -257,8 +300,30 @@ class RecordingWriter:
             self._fault_channel = self.add_topic(FAULT_TOPIC, FAULT_SCHEMA, FAULT_JSON_SCHEMA)
         self.write_message(self._fault_channel, t_s, {"t": t_s, "kind": kind, "value": value})
 
+    def release(self, until_ns: int | None = None) -> None:
+        """Place the messages held with log times up to ``until_ns`` (all: None) into chunks,
+        merged by log time; the caller writes no message before ``until_ns`` after this."""
+        if not self._held:
+            return
+        channels, data, starts, sizes, logs = (np.concatenate(parts) for parts in zip(*self._held))
+        self._held, self._held_bytes = [], 0
+        # Merged by log time, each channel's messages in the order written (a channel whose own
+        # log times go back stays as written: its key is the greatest log time so far).
+        key = logs.copy()
+        for cid in np.unique(channels):
+            mine = np.flatnonzero(channels == cid)
+            key[mine] = np.maximum.accumulate(logs[mine])
+        due = np.ones(len(logs), bool) if until_ns is None else key <= until_ns
+        order = np.flatnonzero(due)
+        order = order[np.argsort(key[order], kind="stable")]
+        if not due.all():
+            kept = np.flatnonzero(~due)
+            self._hold(channels[kept], *_gathered(data, starts[kept], sizes[kept]), logs[kept])
+        self._place(channels[order], data, starts[order], sizes[order], logs[order])
+
     def flush(self) -> None:
         """Finish the chunk in progress and hand everything to the OS."""
+        self.release()
         self._finish_chunk()
         while self._pending:
             self._write_pending()
@@ -270,6 +335,7 @@ class RecordingWriter:
             return
         self.closed = True
         try:
+            self.release()
             self._finish_chunk()
             while self._pending:
                 self._write_pending()
@@ -333,19 +399,14 @@ class RecordingWriter:
               first_ns: int, last_ns: int) -> None:
         """Index messages of this chunk; ``first_ns``/``last_ns``: their earliest/latest log time."""
         self._index.setdefault(channel_id, []).append((logs, offsets))
-        self._counts[channel_id] += len(logs)
         for span in (self._chunk_span, self._span):
             _widen(span, first_ns, last_ns)
-        self._last_log = int(logs[-1])
 
     def _add_one(self, channel_id: int, log_ns: int, payload: bytes) -> None:
         seq = self._counts[channel_id] & 0xFFFFFFFF
         head = rec.MESSAGE_HEAD.pack(rec.MESSAGE, 22 + len(payload), channel_id, seq, log_ns, log_ns)
-        self._note(channel_id, [log_ns], [self._size], log_ns, log_ns)
-        self._parts += (head, payload)
-        self._size += len(head) + len(payload)
-        if self._size >= self.chunk_size:
-            self._finish_chunk()
+        record = np.frombuffer(head + payload, np.uint8)
+        self._add_records(channel_id, memoryview(record), np.array([len(record)]), np.array([log_ns], np.int64))
 
     def _add_rows(self, channel_id: int, fields: list[str], cols: list[np.ndarray],
                   log_ns: np.ndarray | None = None) -> None:
@@ -365,21 +426,43 @@ class RecordingWriter:
             self._add_records(channel_id, rows.records, rows.sizes, log)
 
     def _add_records(self, channel_id: int, records: memoryview, size: np.ndarray, log: np.ndarray) -> None:
-        """Add Message records (each ``size[i]`` bytes, at log time ``log[i]``), chunk by chunk."""
+        """Hold Message records (each ``size[i]`` bytes, at log time ``log[i]``) until released."""
         n = len(size)
         if not n:
             return
-        ends = np.cumsum(size)
+        self._counts[channel_id] += n
+        self._last_log = int(log[-1])
+        data = np.frombuffer(records, np.uint8, int(np.sum(size)))
+        self._hold(np.full(n, channel_id, np.int64), data, np.cumsum(size) - size, np.asarray(size, np.int64),
+                   np.asarray(log, np.int64))
+
+    def _hold(self, channels: np.ndarray, data: np.ndarray, starts: np.ndarray, sizes: np.ndarray,
+              logs: np.ndarray) -> None:
+        if len(sizes):
+            at = self._held_bytes
+            self._held.append((channels, data, starts + at, sizes, logs))
+            self._held_bytes += len(data)
+            if not self.ordered or self._held_bytes > HOLD_BYTES:
+                self.release()
+
+    def _place(self, channels: np.ndarray, data: np.ndarray, starts: np.ndarray, sizes: np.ndarray,
+               logs: np.ndarray) -> None:
+        """Put the records at ``data[starts[i]:starts[i] + sizes[i]]`` into chunks in this order."""
+        n = len(sizes)
+        ends = np.cumsum(sizes)
         lo = 0
         while lo < n:  # one group per chunk: fill up to chunk_size, then finish it
             base = int(ends[lo - 1]) if lo else 0
-            hi = int(np.searchsorted(ends, base + self.chunk_size - self._size, side="left")) + 1
-            hi = min(hi, n)
-            starts = self._size + ends[lo:hi] - size[lo:hi] - base
-            logs = log[lo:hi]
-            self._note(channel_id, logs, starts, int(logs.min()), int(logs.max()))
-            self._parts.append(records[base:int(ends[hi - 1])])
-            self._size += int(ends[hi - 1] - base)
+            hi = min(n, int(np.searchsorted(ends, base + self.chunk_size - self._size, side="left")) + 1)
+            block, _, _ = _gathered(data, starts[lo:hi], sizes[lo:hi])
+            offsets = self._size + ends[lo:hi] - sizes[lo:hi] - base
+            group, group_logs = channels[lo:hi], logs[lo:hi]
+            for cid in np.unique(group):
+                mine = group == cid
+                self._note(int(cid), group_logs[mine], offsets[mine], int(group_logs[mine].min()),
+                           int(group_logs[mine].max()))
+            self._parts.append(memoryview(block))
+            self._size += len(block)
             if self._size >= self.chunk_size:
                 self._finish_chunk()
             lo = hi
@@ -465,6 +548,16 @@ class RecordingWriter:
             (rec.METADATA_INDEX, [self._metadata_index])]))
 
 
+def _gathered(data: np.ndarray, starts: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The byte ranges ``data[starts[i]:starts[i] + sizes[i]]`` one after another, with their
+    new starts and sizes."""
+    new_starts = np.cumsum(sizes) - sizes
+    if len(starts) and starts[0] == 0 and np.array_equal(starts, new_starts) and len(data) == int(sizes.sum()):
+        return data, new_starts, sizes
+    index = np.repeat(starts - new_starts, sizes) + np.arange(int(sizes.sum()))
+    return data[index], new_starts, sizes
+
+
 def _widen(span: list[int], first_ns: int, last_ns: int) -> None:
     """Make ``span`` ([first, last] log time, or [] for none yet) cover first_ns..last_ns."""
     span[:] = [min(span[0], first_ns), max(span[1], last_ns)] if span else [first_ns, last_ns]
@@ -503,7 +596,7 @@ def write_recording(path: str | os.PathLike[str], samples: Mapping[str, np.ndarr
                     start_time_ns: int = 0, chunk_size: int = 1 << 20) -> None:
     """Write a whole recording: parallel sample arrays (SI units), metadata, faults ``{t, kind, value}``."""
     with RecordingWriter(path, metadata, start_time_ns=start_time_ns,
-                         chunk_size=chunk_size, compress_ahead=2) as writer:
+                         chunk_size=chunk_size, compress_ahead=2, ordered=True) as writer:
         writer.write_batch(samples)
         for fault in faults:
             writer.write_fault(float(fault["t"]), str(fault["kind"]), fault["value"])  # type: ignore[arg-type]

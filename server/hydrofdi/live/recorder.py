@@ -7,7 +7,9 @@ added before ``.mcap``. Chunks of :data:`RECORD_CHUNK_BYTES`
 keep what a crash can lose to about a second at 1 kHz. The file is opened at
 the first samples (their fields are the file's fields).
 
-Beside ``/rig/sample`` it holds the monitor's results of the same samples:
+Each write's samples and results go into the file merged by log time, so the
+file's messages are in time order (``RecordingWriter(ordered=True)``). Beside
+``/rig/sample`` it holds the monitor's results of the same samples:
 ``/fdi/observer``, ``/fdi/residual``, ``/fdi/thesis_sprt``, ``/fdi/detector``
 and ``/fdi/detection`` (schemas: :mod:`hydrofdi.monitor.topics`, as in
 ``results.mcap``). ``log_time`` is wall-clock ns since the Unix epoch (rig-data.md):
@@ -68,7 +70,8 @@ class Recorder:
         for n in itertools.count():
             path = f"{stem}-{n}.mcap" if n else self.path
             try:
-                writer = RecordingWriter(path, self._meta, chunk_size=RECORD_CHUNK_BYTES, exclusive=True, **options)
+                writer = RecordingWriter(path, self._meta, chunk_size=RECORD_CHUNK_BYTES, exclusive=True,
+                                         ordered=True, **options)
             except FileExistsError:
                 continue
             self.path = path
@@ -93,13 +96,14 @@ class Recorder:
             self._topics[DETECTION_TOPIC] = self._writer.add_topic(
                 DETECTION_TOPIC, schema_name(DETECTION_TOPIC), DETECTION_SCHEMA)
         self._writer.write_batch(samples)
-        if frame is None or not frame["t"]:
-            return
-        for topic, columns in frame_columns(frame):
-            self._writer.write_rows(self._topics[topic], columns)
-        for event in frame["events"]:
-            if event["type"] == "fault-detected":
-                self._writer.write_message(self._topics[DETECTION_TOPIC], event["t_s"], detection_message(event))
+        if frame is not None and frame["t"]:
+            for topic, columns in frame_columns(frame):
+                self._writer.write_rows(self._topics[topic], columns)
+            for event in frame["events"]:
+                if event["type"] == "fault-detected":
+                    self._writer.write_message(self._topics[DETECTION_TOPIC], event["t_s"],
+                                               detection_message(event))
+        self._writer.release()  # this write's topics merged by log time, into the chunk
 
     def close(self) -> None:
         if self._writer is not None:
