@@ -41,6 +41,19 @@ fi
 python -m compileall -q server/hydrofdi >/dev/null
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$PWD/.venv/numba-cache}"
 
+# Node and Foxglove's client library (tests/node) for the Foxglove live tests: Debian's nodejs
+# and npm when missing, `npm ci` again only when the lock changes (its stamp written last).
+command -v node >/dev/null && command -v npm >/dev/null || {
+    as_root apt-get update -qq
+    as_root apt-get install -y -qq nodejs npm >/dev/null
+}
+node_stamp=tests/node/node_modules/.lock.sha256
+node_wanted="$({ cat tests/node/package-lock.json; node --version; } | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$node_stamp" 2>/dev/null)" != "$node_wanted" ]; then
+    (cd tests/node && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
+    echo "$node_wanted" > "$node_stamp"
+fi
+
 # Lint (configured in pyproject.toml). The tests run all the same, so that one run tells both.
 lint=0
 ruff check || lint=1

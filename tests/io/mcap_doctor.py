@@ -161,7 +161,8 @@ class _Doctor:
             self.error(f"chunk at {offset} does not decompress: {error}")
             return
         if len(data) != chunk.uncompressed_size:
-            self.error(f"chunk at {offset}: {len(data)} bytes decompressed, uncompressed_size {chunk.uncompressed_size}")
+            self.error(f"chunk at {offset}: {len(data)} bytes decompressed, "
+                       f"uncompressed_size {chunk.uncompressed_size}")
             return
         if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
             self.error(f"chunk at {offset}: invalid CRC {zlib.crc32(data):x} != {chunk.uncompressed_crc:x}")

@@ -15,9 +15,9 @@ streaming in order needs: messages written are held until :meth:`RecordingWriter
 "nothing before this log time is to come", e.g. once every topic of a block is
 written), :meth:`~RecordingWriter.flush` or :meth:`~RecordingWriter.close`, then
 placed into chunks merged by log time (ties, and each topic's own messages, in
-the order written). At most
-:data:`HOLD_BYTES` are held; beyond, everything held is placed at once. Without it (the default) every message goes into the chunk in
-progress as it is written.
+the order written). At most :data:`HOLD_BYTES` are held; beyond, everything
+held is placed at once. Without it (the default) every message goes into the
+chunk in progress as it is written.
 
 A NaN or infinite value is written as JSON ``null`` (the reader counts and
 drops it); an absent field is never written.
@@ -46,6 +46,7 @@ from hydrofdi import runtime
 from hydrofdi.errors import ParameterError, RecordingError, SampleError
 from hydrofdi.io import records as rec
 from hydrofdi.io.chunk_copy import SourceChunk
+from hydrofdi.io.gather import gathered, message_records
 from hydrofdi.io.rows import EncodedRows, NumberText
 from hydrofdi.io.channels import (
     FAULT_JSON_SCHEMA,
@@ -193,25 +194,15 @@ class RecordingWriter:
         opcode and length) as they are (bytes, sequence numbers, log times); its channels must
         have been adopted. Unlike :meth:`copy_chunk` they are merged with the other topics
         when the writer is ``ordered``."""
-        content = memoryview(rec.unpack_chunk(memoryview(chunk_record)[9:]))
-        found: dict[int, tuple[list[int], list[int], list[int]]] = {}  # channel -> starts, sizes, logs
-        at, head = 0, rec.MESSAGE_HEAD
-        while at + 9 <= len(content):
-            opcode, length = content[at], int.from_bytes(content[at + 1:at + 9], "little")
-            if opcode == rec.MESSAGE:
-                _, _, cid, _, log, _ = head.unpack_from(content, at)
-                starts, sizes, logs = found.setdefault(cid, ([], [], []))
-                starts.append(at)
-                sizes.append(9 + length)
-                logs.append(log)
-            at += 9 + length
-        unknown = set(found) - set(self._counts)
+        content = np.frombuffer(rec.unpack_chunk(memoryview(chunk_record)[9:]), np.uint8)
+        starts, sizes, channels, logs = message_records(content)
+        unknown = set(np.unique(channels).tolist()) - set(self._counts)
         if unknown:
             raise ParameterError("chunk", sorted(unknown), "channels adopted with adopt_channel")
-        data = np.frombuffer(content, np.uint8)
-        for cid, (starts, sizes, logs) in found.items():
-            block, _, size = _gathered(data, np.array(starts, np.int64), np.array(sizes, np.int64))
-            self._add_records(cid, memoryview(block), size, np.array(logs, np.int64))
+        for cid in np.unique(channels):
+            mine = channels == cid
+            block = gathered(content, starts[mine], sizes[mine])
+            self._add_records(int(cid), block.data, sizes[mine], logs[mine])
 
     def write_message(self, channel_id: int, t_s: float, message: Mapping[str, object],
                       log_time_ns: int | None = None) -> None:
@@ -406,7 +397,7 @@ class RecordingWriter:
         seq = self._counts[channel_id] & 0xFFFFFFFF
         head = rec.MESSAGE_HEAD.pack(rec.MESSAGE, 22 + len(payload), channel_id, seq, log_ns, log_ns)
         record = np.frombuffer(head + payload, np.uint8)
-        self._add_records(channel_id, memoryview(record), np.array([len(record)]), np.array([log_ns], np.int64))
+        self._add_records(channel_id, record.data, np.array([len(record)]), np.array([log_ns], np.int64))
 
     def _add_rows(self, channel_id: int, fields: list[str], cols: list[np.ndarray],
                   log_ns: np.ndarray | None = None) -> None:
@@ -461,7 +452,7 @@ class RecordingWriter:
                 mine = group == cid
                 self._note(int(cid), group_logs[mine], offsets[mine], int(group_logs[mine].min()),
                            int(group_logs[mine].max()))
-            self._parts.append(memoryview(block))
+            self._parts.append(block.data)
             self._size += len(block)
             if self._size >= self.chunk_size:
                 self._finish_chunk()
@@ -554,8 +545,7 @@ def _gathered(data: np.ndarray, starts: np.ndarray, sizes: np.ndarray) -> tuple[
     new_starts = np.cumsum(sizes) - sizes
     if len(starts) and starts[0] == 0 and np.array_equal(starts, new_starts) and len(data) == int(sizes.sum()):
         return data, new_starts, sizes
-    index = np.repeat(starts - new_starts, sizes) + np.arange(int(sizes.sum()))
-    return data[index], new_starts, sizes
+    return gathered(data, starts, sizes), new_starts, sizes
 
 
 def _widen(span: list[int], first_ns: int, last_ns: int) -> None:

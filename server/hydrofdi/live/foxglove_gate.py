@@ -153,7 +153,8 @@ class FoxgloveGate:
         # Without a subprotocol it knows, the SDK's server answers the handshake itself (400).
         head = request.with_subprotocol(SDK_SUBPROTOCOL) if chosen else _raw(request)
         try:
-            sdk_reader, sdk_writer = await asyncio.open_connection("127.0.0.1", self.sdk_port, limit=MAX_HANDSHAKE_BYTES)
+            sdk_reader, sdk_writer = await asyncio.open_connection("127.0.0.1", self.sdk_port,
+                                                                   limit=MAX_HANDSHAKE_BYTES)
         except OSError as error:
             await _answer(writer, 503, f"Foxglove live is not serving ({error})")
             return
