@@ -47,7 +47,7 @@ class ListRecorder:
         self.batches: list[dict[str, np.ndarray]] = []
         self.closed = False
 
-    def write(self, samples, frame=None):
+    def write(self, samples, frame=None, clock_base_ns=None):
         self.batches.append({k: v.copy() for k, v in samples.items()})
 
     def close(self):
