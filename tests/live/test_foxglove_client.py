@@ -8,6 +8,7 @@ import json
 import os
 import re
 import shutil
+import socket
 import statistics
 import subprocess
 import sys
@@ -167,3 +168,30 @@ def test_foxglove_beyond_the_loopback_needs_a_token(tmp_path: Path, env: dict[st
         assert httpx.get(f"{srv.url}/api/health").status_code == 200
     finally:
         stop_server(srv)
+
+
+def _handshake(port: int, head: bytes, timeout_s: float = 15.0) -> bytes:
+    """What the Foxglove port answers to the raw bytes ``head`` (until it closes or answers)."""
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout_s) as conn:
+        conn.sendall(head)
+        answer = b""
+        while b"\r\n\r\n" not in answer:
+            data = conn.recv(65536)
+            if not data:
+                break
+            answer += data
+        return answer
+
+
+def test_hostile_handshakes_are_closed_and_the_port_keeps_serving(served: tuple[Server, int]) -> None:
+    _, port = served
+    request = (f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+               "Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n")
+    assert _handshake(port, b"GET / HTTP/1.1\r\nX-Filler: " + b"a" * 64 * 1024) == b""  # too long: closed
+    two_origins = _handshake(port, (request + f"Origin: http://127.0.0.1:{port}\r\n"
+                                    "Origin: http://evil.example\r\n\r\n").encode())
+    assert two_origins.startswith(b"HTTP/1.1 403") and b"more than one Origin" in two_origins
+    answered = _handshake(port, (request + "\r\n").encode())
+    assert answered.startswith(b"HTTP/1.1 101") and b"Sec-WebSocket-Protocol: foxglove.websocket.v1" in answered
+    assert len(run_client(port, {f"/short{SAMPLE}": 3})["messages"][f"/short{SAMPLE}"]) == 3
