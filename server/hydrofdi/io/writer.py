@@ -584,9 +584,15 @@ def _checked_fields(fields: list[str]) -> list[str]:
 def write_recording(path: str | os.PathLike[str], samples: Mapping[str, np.ndarray],
                     metadata: Mapping[str, str], faults: Iterable[Mapping[str, object]] = (),
                     start_time_ns: int = 0, chunk_size: int = 1 << 20) -> None:
-    """Write a whole recording: parallel sample arrays (SI units), metadata, faults ``{t, kind, value}``."""
-    with RecordingWriter(path, metadata, start_time_ns=start_time_ns,
-                         chunk_size=chunk_size, compress_ahead=2, ordered=True) as writer:
-        writer.write_batch(samples)
+    """Write a whole recording: parallel sample arrays (SI units), metadata, faults ``{t, kind, value}``.
+
+    The faults are written first and held until the samples reach them, so the file is in
+    log-time order while it holds no more than a slice of samples at a time."""
+    with RecordingWriter(path, metadata, start_time_ns=start_time_ns, chunk_size=chunk_size,
+                         compress_ahead=2, ordered=True, fields=list(samples)) as writer:
         for fault in faults:
             writer.write_fault(float(fault["t"]), str(fault["kind"]), fault["value"])  # type: ignore[arg-type]
+        n = len(np.asarray(samples["t"]).reshape(-1)) if "t" in samples else 0
+        for lo in range(0, n, _ROWS_PER_SLICE):
+            writer.write_batch({k: np.asarray(v).reshape(-1)[lo:lo + _ROWS_PER_SLICE] for k, v in samples.items()})
+            writer.release(writer._last_log)
