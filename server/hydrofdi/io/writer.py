@@ -291,6 +291,11 @@ class RecordingWriter:
             self._fault_channel = self.add_topic(FAULT_TOPIC, FAULT_SCHEMA, FAULT_JSON_SCHEMA)
         self.write_message(self._fault_channel, t_s, {"t": t_s, "kind": kind, "value": value})
 
+    @property
+    def last_log_ns(self) -> int:
+        """The log time of the last message written (``start_time_ns`` before any)."""
+        return self._last_log
+
     def release(self, until_ns: int | None = None) -> None:
         """Place the messages held with log times up to ``until_ns`` (all: None) into chunks,
         merged by log time; the caller writes no message before ``until_ns`` after this."""
@@ -595,4 +600,4 @@ def write_recording(path: str | os.PathLike[str], samples: Mapping[str, np.ndarr
         n = len(np.asarray(samples["t"]).reshape(-1)) if "t" in samples else 0
         for lo in range(0, n, _ROWS_PER_SLICE):
             writer.write_batch({k: np.asarray(v).reshape(-1)[lo:lo + _ROWS_PER_SLICE] for k, v in samples.items()})
-            writer.release(writer._last_log)
+            writer.release(writer.last_log_ns)
