@@ -42,6 +42,19 @@ fi
 python -m compileall -q server/hydrofdi >/dev/null
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$PWD/.venv/numba-cache}"
 
+# Node and Foxglove's client library (tests/node) for the Foxglove live tests: Debian's nodejs
+# and npm when missing, `npm ci` again only when the lock changes (its stamp written last).
+command -v node >/dev/null && command -v npm >/dev/null || {
+    as_root apt-get update -qq
+    as_root apt-get install -y -qq nodejs npm >/dev/null
+}
+node_stamp=tests/node/node_modules/.lock.sha256
+node_wanted="$({ cat tests/node/package-lock.json; node --version; } | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$node_stamp" 2>/dev/null)" != "$node_wanted" ]; then
+    (cd tests/node && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
+    echo "$node_wanted" > "$node_stamp"
+fi
+
 # PostgreSQL for the rig store's tests: a cluster of its own in a temporary folder, on a free
 # port, as an unprivileged user (PostgreSQL refuses root), stopped at exit. The tests read its
 # URL; without it they start one the same way (tests/postgres_cluster.py).
