@@ -29,7 +29,8 @@ def bounded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     tmp = tmp_path_factory.mktemp("bounded")
     write_short_scenario(tmp)
     srv = start_server(tmp, {"HYDROFDI_STREAMS": "", "HYDROFDI_MAX_STREAMS": "3", "HYDROFDI_MAX_SIM_LOAD": "20000",
-                             "HYDROFDI_INGEST_IDLE_S": str(IDLE_S), "HYDROFDI_ANALYSES_MAX_GB": str(ANALYSES_MAX_BYTES / 1024**3)})
+                             "HYDROFDI_INGEST_IDLE_S": str(IDLE_S),
+                             "HYDROFDI_ANALYSES_MAX_GB": str(ANALYSES_MAX_BYTES / 1024**3)})
     yield srv
     stop_server(srv)
     assert "Traceback" not in srv.log(), srv.log()
