@@ -17,6 +17,7 @@ from pathlib import Path
 
 import httpx
 from server_process import start_server, stop_server
+from waiting import wait_until
 from websockets.asyncio.client import connect
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
@@ -71,6 +72,25 @@ def test_a_commissioned_rig_finds_a_fault_present_from_its_first_sample(tmp_path
             diagnosis = found[-1].get("diagnosis") or state.get("diagnosis")
             assert diagnosis and diagnosis["fault"] == "cross-port-leak", diagnosis
             assert detections("rig-8") == [], "uncommissioned: the leak was learned as healthy"
+
+            # The same samples uploaded as the rig's recording: from its baseline, into its history.
+            upload = tmp_path / "leaking.mcap"
+            write_recording(upload, leaking, metadata_for(preset(PRESET)))
+            with upload.open("rb") as file:
+                answer = client.post("/api/analyses", files={"file": ("leaking.mcap", file, "application/x")},
+                                     data={"rig": "rig-7", "recorded_at": "2027-01-05T08:00:00Z"})
+            assert answer.status_code == 202, answer.text
+            job_id = answer.json()["id"]
+            job = wait_until(lambda: (j := client.get(f"/api/analyses/{job_id}").json())["status"]
+                             in ("done", "failed") and j, "the rig's upload analysed", timeout_s=120)
+            assert job["status"] == "done", job["error"]
+            assert job["result"]["commissioned"] and job["result"]["detections"][0]["t_s"] < 10.0
+            history = client.get("/api/rigs/rig-7/history").json()["items"]
+            analyses = [item for item in history if item["kind"] == "analysis"]
+            assert analyses and analyses[0]["at"].startswith("2027-01-05T08:00:00"), analyses
+            bad = client.post("/api/analyses", files={"file": ("x.mcap", b"\x89MCAP0\r\nrest", "application/x")},
+                              data={"rig": "rig-7", "recorded_at": "yesterday"})
+            assert bad.status_code == 422 and "ISO 8601" in bad.json()["detail"], bad.text
         assert "Traceback" not in server.log(), server.log()
     finally:
         stop_server(server)

@@ -14,8 +14,10 @@ from hydrofdi.api.errors import NotReadyError
 from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
 from hydrofdi.api.uploads import receive_upload
 from hydrofdi.errors import NotFoundError, ParameterError
+from hydrofdi.live.stream import check_stream_id
 from hydrofdi.model.params import PRESETS
 from hydrofdi.monitor.detectors import DETECTOR_NAMES
+from hydrofdi.rigs.commissioning import parse_time
 
 router = APIRouter(prefix="/api/analyses")
 RESULT_FILES = {"results.mcap": "application/octet-stream", "results.csv": "text/csv"}
@@ -45,7 +47,9 @@ def _done(request: Request, job_id: str) -> Job:
                                                                   "HYDROFDI_ANALYSES_MAX_GB"},
                                              422: {"description": "unknown preset or detector"}})
 async def upload(request: Request) -> dict:
-    """Upload an MCAP recording (multipart field ``file``; optional ``preset``, ``detector``).
+    """Upload an MCAP recording (multipart field ``file``; optional ``preset``, ``detector``,
+    ``rig``: analysed as that rig's, from its baseline when commissioned, and written to its
+    history and health; ``recorded_at``: ISO 8601, else the recording's own first log time).
 
     The body is streamed to disk; the analysis runs in the background. Poll
     ``GET /api/analyses/{id}``.
@@ -61,6 +65,8 @@ async def upload(request: Request) -> dict:
             raise ParameterError("preset", options["preset"], f"one of {', '.join(PRESETS)}")
         if options.get("detector", "monitor") not in DETECTOR_NAMES:
             raise ParameterError("detector", options["detector"], f"one of {', '.join(DETECTOR_NAMES)}")
+        if fields.get("rig"):
+            options.update(_rig_options(request, fields))
     except BaseException:
         jobs.end_upload(job_id)
         shutil.rmtree(folder, ignore_errors=True)
@@ -68,6 +74,16 @@ async def upload(request: Request) -> dict:
     jobs.submit(job_id, filename, options)
     jobs.end_upload(job_id)
     return {"id": job_id}
+
+
+def _rig_options(request: Request, fields: dict[str, str]) -> dict:
+    """The options of an upload analysed as a rig's: its id, its time and where its history is."""
+    settings = request.app.state.settings
+    options = {"rig": check_stream_id(fields["rig"]),
+               "database": [settings.database_url, str(settings.data_dir)]}
+    if fields.get("recorded_at"):
+        options["recorded_at"] = parse_time(fields["recorded_at"]).isoformat()
+    return options
 
 
 @router.get("")

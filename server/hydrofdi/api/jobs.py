@@ -82,8 +82,10 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, dict | str]:
             (root / PROGRESS_NAME).write_text(f"{fraction:.4f}")
 
     try:
-        analysis = analyze_file(str(root / UPLOAD_NAME), preset=options.get("preset"),
-                                detector=options.get("detector"), progress=progress, keep_traces=True)
+        path = str(root / UPLOAD_NAME)
+        run = {"preset": options.get("preset"), "detector": options.get("detector"), "progress": progress,
+               "keep_traces": True}
+        analysis = _for_rig(path, options, run) if options.get("rig") else analyze_file(path, **run)
         np.savez(root / "traces.npz", **analysis.traces)
         write_results(analysis, str(root / "results.mcap"), str(root / "results.csv"))
     except HydroFDIError as error:
@@ -91,6 +93,22 @@ def analyze_upload(folder: str, options: dict) -> tuple[str, dict | str]:
     except Exception as error:  # noqa: BLE001 - a bug must fail the job, not the worker
         return "crashed", repr(error)
     return "done", analysis.result
+
+
+def _for_rig(path: str, options: dict, run: dict):
+    """The analysis of an upload given a ``rig``: against its baseline, into its history."""
+    from datetime import datetime
+
+    from hydrofdi.analysis.analyze import analyze_for_rig
+    from hydrofdi.rigs.store import RigStore
+
+    url, data_dir = options["database"]
+    at = datetime.fromisoformat(options["recorded_at"]) if options.get("recorded_at") else None
+    store = RigStore.open(url, data_dir)
+    try:
+        return analyze_for_rig(store, options["rig"], path, at, **run)
+    finally:
+        store.close()
 
 
 def warm_up() -> None:
