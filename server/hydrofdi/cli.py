@@ -236,8 +236,14 @@ def _batch(args: argparse.Namespace) -> int:
     options = {k: v for k, v in (("preset", args.preset), ("detector", args.detector)) if v}
     _remove_dead_partials(args.out_dir)
     bar = ProgressBar(sys.stderr, label="analysing", enabled=not args.quiet)
+    database = None
+    if args.rig_from:
+        from hydrofdi.config import Settings
+
+        settings = Settings.from_env()
+        database = (args.db or settings.database_url, str(settings.data_dir))
     rows = run_batch(args.files, args.out_dir, scheduler=args.scheduler, workers=args.workers,
-                     options=options, progress=bar.update)
+                     options=options, progress=bar.update, rig_from=args.rig_from, database=database)
     bar.close()
     failed = [r for r in rows if r["error"]]
     print(f"analysed {len(rows) - len(failed)} of {len(rows)} recordings; wrote {args.out_dir}/summary.csv")
@@ -397,6 +403,12 @@ def build_parser() -> argparse.ArgumentParser:
     bat.add_argument("--detector", choices=list(DETECTORS), help="as for analyze")
     bat.add_argument("--preset", choices=presets, help="as for analyze")
     bat.add_argument("--quiet", action="store_true", help="no progress bar")
+    bat.add_argument("--rig-from", metavar="PATTERN|metadata",
+                     help="analyse each recording as its rig's (from its baseline, into its history): "
+                     "the rig id is the group 'rig' (or the first group) of PATTERN in the file name, "
+                     "or with 'metadata' the 'rig' key of its hydrofdi.rig metadata")
+    bat.add_argument("--db", metavar="URL", help="with --rig-from, the rigs' database (default: "
+                     "HYDROFDI_DATABASE_URL, else SQLite in HYDROFDI_DATA_DIR)")
     bat.set_defaults(func=_batch)
 
     rcv = sub.add_parser("recover", help="rewrite a recording whose writer never finished "

@@ -56,3 +56,27 @@ def test_commission_then_analyze_against_the_rig(tmp_path):
     other = _write(tmp_path / "rig.mcap", 3.0, 43)
     refused = _hydrofdi("analyze", str(other), "--rig", "rig-3", "--preset", "thesis-rig", "--db", db, "--quiet")
     assert refused.returncode == 2 and "preset thesis-sim" in refused.stderr and "thesis-rig" in refused.stderr
+
+
+def test_batch_analyses_each_recording_as_the_rig_its_name_says(tmp_path):
+    db = f"sqlite:///{tmp_path}/rigs.sqlite3"
+    healthy = _write(tmp_path / "healthy.mcap", 20.0, 44)
+    assert _hydrofdi("commission", "rig-5", str(healthy), "--db", db).returncode == 0
+    days = tmp_path / "days"
+    days.mkdir()
+    for day, leak in ((1, 0.0), (2, 0.3)):
+        _write(days / f"rig-5_day{day}.mcap", 15.0, 44 + day, leak)
+    ran = _hydrofdi("batch", str(days), "--out-dir", str(tmp_path / "out"), "--workers", "1", "--quiet",
+                    "--rig-from", r"(?P<rig>rig-\d+)_day", "--db", db)
+    assert ran.returncode == 0, ran.stderr
+    store = RigStore.open(db, tmp_path)
+    try:
+        analyses = [item for item in store.history("rig-5", None, None, 1, 100)["items"] if item["kind"] == "analysis"]
+    finally:
+        store.close()
+    assert len(analyses) == 2, analyses
+    day2 = json.loads((tmp_path / "out" / "rig-5_day2.json").read_text())
+    assert day2["commissioned"] and day2["detections"][0]["diagnosis"]["fault"] == "cross-port-leak"
+    refused = _hydrofdi("batch", str(days), "--out-dir", str(tmp_path / "out2"), "--quiet",
+                        "--rig-from", r"(?P<rig>pump-\d+)", "--db", db)
+    assert refused.returncode == 2 and "does not match" in refused.stderr, refused.stderr

@@ -20,6 +20,7 @@ import csv
 import json
 import logging
 import os
+import re
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -52,6 +53,33 @@ def output_names(paths: list[str]) -> list[str]:
     return names
 
 
+def rig_of(path: str, rig_from: str) -> str:
+    """The rig a recording is of: ``rig_from`` ``metadata`` reads the ``rig`` key of its
+    ``hydrofdi.rig`` metadata; anything else is a regular expression searched in the file's
+    name whose group ``rig`` (or first group, or whole match) is the rig's id.
+    ParameterError saying which file and why when there is none."""
+    from hydrofdi.io import open_recording
+    from hydrofdi.live.stream import check_stream_id
+
+    name = Path(path).name
+    if rig_from == "metadata":
+        rig = open_recording(path).metadata.get("rig")
+        if not rig:
+            raise ParameterError("--rig-from", rig_from, f"recordings whose hydrofdi.rig metadata has a "
+                                 f"'rig' key; {name} has none")
+        return check_stream_id(rig)
+    try:
+        pattern = re.compile(rig_from)
+    except re.error as error:
+        raise ParameterError("--rig-from", rig_from, f"'metadata' or a regular expression ({error})") from None
+    found = pattern.search(name)
+    if found is None:
+        raise ParameterError("--rig-from", rig_from, f"a pattern that matches every file's name; {name} "
+                             "does not match it")
+    groups = found.groupdict()
+    return check_stream_id(groups.get("rig") or (found.group(1) if pattern.groups else found.group(0)))
+
+
 def result_json(result: dict) -> str:
     """The text ``hydrofdi analyze --json`` prints for ``result``."""
     return json.dumps(result, allow_nan=False, default=str)
@@ -75,9 +103,14 @@ def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
 
     row: dict[str, str | int] = dict.fromkeys(SUMMARY_COLUMNS, "")  # a summary CSV row
     row["file"] = path
+    options = dict(options or {})
+    rig, database = options.pop("rig", None), options.pop("database", None)
     try:
         with runtime.one_thread():  # the worker's thread, as Dask keeps libraries to
-            analysis = analyze_file(path, keep_traces=out_mcap is not None, **(options or {}))
+            if rig is not None:
+                analysis = _analyze_for_rig(path, rig, database, keep_traces=out_mcap is not None, **options)
+            else:
+                analysis = analyze_file(path, keep_traces=out_mcap is not None, **options)
             if out_mcap is not None:
                 write_results_mcap(analysis, out_mcap)
         if out_json is not None:
@@ -94,6 +127,18 @@ def analyze_to_files(path: str, out_json: str | None, out_mcap: str | None,
                first_fault_s=f"{detections[0]['t_s']:.6g}" if detections else "",
                diagnosis=_diagnosis_text(result))
     return row
+
+
+def _analyze_for_rig(path: str, rig: str, database: list[str], **options):
+    """:func:`~hydrofdi.analysis.analyze.analyze_for_rig` with the rigs' database opened here."""
+    from hydrofdi.analysis.analyze import analyze_for_rig
+    from hydrofdi.rigs.store import RigStore
+
+    store = RigStore.open(*database)
+    try:
+        return analyze_for_rig(store, rig, path, **options)
+    finally:
+        store.close()
 
 
 class _ClosingHeartbeat(logging.Filter):
@@ -137,17 +182,26 @@ def _diagnosis_text(result: dict) -> str:
 
 def run_batch(items: Iterable[str], out_dir: str | os.PathLike[str], *, scheduler: str | None = None,
               workers: int | None = None, options: dict | None = None,
-              progress: Callable[[float], None] | None = None) -> list[dict]:
-    """Analyse every recording of ``items`` on Dask; write the files; return the summary rows."""
+              progress: Callable[[float], None] | None = None, rig_from: str | None = None,
+              database: tuple[str | None, str] | None = None) -> list[dict]:
+    """Analyse every recording of ``items`` on Dask; write the files; return the summary rows.
+
+    With ``rig_from`` (:func:`rig_of`) each recording is analysed as its rig's, from the
+    rig's baseline, and written to the rigs' ``database`` (URL or None, data folder): the
+    workers must reach it (SQLite: the same path)."""
     paths = recordings(items)
     if not paths:
         raise ParameterError("FILES_OR_DIRS", list(items), "MCAP files, or folders holding .mcap files")
+    each = [dict(options or {}) for _ in paths]
+    if rig_from is not None:
+        for path, file_options in zip(paths, each):
+            file_options.update(rig=rig_of(path, rig_from), database=list(database or (None, "data")))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     names = output_names(paths)
     with _client(scheduler, workers) as client:
         futures = {i: client.submit(analyze_to_files, paths[i], str(out / f"{names[i]}.json"),
-                                    str(out / f"{names[i]}.results.mcap"), options,
+                                    str(out / f"{names[i]}.results.mcap"), each[i],
                                     own_worker=scheduler is None, pure=False, key=f"analyze-{i}-{names[i]}")
                    for i in _largest_first(paths)}
         rows = _gather([futures[i] for i in range(len(paths))], paths, progress)
