@@ -17,11 +17,26 @@ const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStud
 
 // The thesis chart's subtitle: what the sum is on a live stream and in a file analysis. The
 // residual is read as monitor/thesis_chart.py's THESIS_RESIDUAL reads it (|v residual| in cm/s;
-// docs/decisions/011-thesis-reading.md); ✕ marks where the test decided "fault".
+// docs/decisions/011-thesis-reading.md) in passes, as `hydrofdi reproduce` reads it: each pass
+// starts with a lead-in (the observer's start-up), then the sum and both lines from m = 1;
+// ✕ marks where the test first decides "fault" in that pass.
 export const THESIS_SUB = {
-  live: "Σ |measured − observed velocity| (cm/s) against L0 (eq. 7.25) and L1 (eq. 7.26), cf. Figs. 8.7–8.18; live: Wald's repeated test, started afresh after each decision; ✕ = fault decided",
-  recorded: "Σ |measured − observed velocity| (cm/s) against L0 (eq. 7.25) and L1 (eq. 7.26), cf. Figs. 8.7–8.18; one thesis run over the whole recording; ✕ = the sum reaches the upper line",
+  live: "Σ |measured − observed velocity| (cm/s) from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18; ✕ = where the test first decides “fault” in the pass",
+  recorded: "Σ |measured − observed velocity| (cm/s) from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18 and `hydrofdi reproduce`; ✕ = where the test first decides “fault” in the pass",
 };
+
+// Said beside the thesis chart when its test decides "fault" where the monitor says normal.
+export const THESIS_ON_NOISE = "The thesis's test, as written, decides “fault” on this rig's healthy noise (its σ and θ are the thesis's simulation's); the alarm comes from the monitor, not from this chart.";
+
+/** The pass length in words, from the vocabulary's `thesis_chart` ({lead_s, pass_s}). */
+export function passText(thesisChart, measuredS) {
+  if (!thesisChart) return "";
+  const lead = `${thesisChart.lead_s} s lead-in (the observer's start-up, not summed)`;
+  if (Number.isFinite(measuredS) && Math.abs(measuredS - thesisChart.lead_s - thesisChart.pass_s) > 0.05) {
+    return `Pass: ${measuredS.toFixed(2)} s (one loop of the scenario, its own length), of which the first ${lead}.`;
+  }
+  return `Pass: ${thesisChart.pass_s} s after a ${lead}; a new pass also starts whenever the rig starts over.`;
+}
 
 // The thesis chart's lines: told apart by colour and dash. With θ1 < θ0 (both thesis
 // parameter sets, §8.2 and §8.4) L0 (a_m) is the upper line and L1 (r_m) the lower one.
@@ -29,8 +44,6 @@ export const THESIS_LINES = {
   upper: { name: "L0, eq. 7.25", color: "#a3201a", dash: "dash" },
   lower: { name: "L1, eq. 7.26", color: "#2c6e49", dash: "dot" },
 };
-// At most this many thesis decisions are marked in view (the newest).
-const MAX_DECISION_MARKS = 600;
 
 export const COLORS = {
   measured: "#1f4e9c",
@@ -160,18 +173,14 @@ function extent(y) {
 }
 
 /**
- * The thesis chart's y-range from the drawn [sum, upper line, lower line]: both lines whole,
- * the sum from its lowest point up to at most twice the lines' span above the upper line
- * (a restart transient tens of times taller would squash the lines into a hair; above
- * that the sum leaves the picture through the top, as it leaves the thesis's figures).
+ * The thesis chart's y-range from the drawn [sum, upper line, lower line]: it follows the sum
+ * (all of it, as the thesis's figures show it) and holds both lines whole.
  */
 export function thesisRange(sum, upper, lower) {
   const [ulo, uhi] = extent(upper.y), [llo, lhi] = extent(lower.y), [slo, shi] = extent(sum.y);
-  const lineLo = Math.min(ulo, llo), lineHi = Math.max(uhi, lhi);
-  if (!(lineHi >= lineLo)) return null;
-  const span = Math.max(lineHi - lineLo, 1e-9);
-  const lo = Math.min(lineLo, slo), hi = Math.max(lineHi, Math.min(shi, lineHi + 2 * span));
-  const pad = 0.06 * (hi - lo);
+  const lo = Math.min(ulo, llo, slo), hi = Math.max(uhi, lhi, shi);
+  if (!(hi >= lo)) return null;
+  const pad = 0.06 * Math.max(hi - lo, 1e-9);
   return [lo - pad, hi + pad];
 }
 
@@ -196,6 +205,7 @@ export class ChartSet {
     this.pxPerColumn = opts.pxPerColumn || 2; // one min/max pair per 2 px: sharp enough, half the SVG work
     this.note = null;
     this.subtitles = opts.subtitles || {};
+    this.thesisChart = opts.thesisChart || null; // the vocabulary's {lead_s, pass_s}
     this.last = null; // the arguments of the last draw, for off-screen charts that wait their turn
     this.catchUp = null;
     this._build();
@@ -242,11 +252,14 @@ export class ChartSet {
       div.id = `${this.prefix}-${spec.id}`;
       div.setAttribute("role", "img");
       div.setAttribute("aria-label", `${spec.title} chart`);
-      card.append(head, div);
+      const note = document.createElement("p");
+      note.className = "chart-words";
+      note.hidden = true;
+      card.append(head, note, div);
       if (spec.id === "p_a") this.container.append(this.note);
       this.container.append(card);
       const buffers = spec.traces.map(() => [0, 1].map(() => ({ x: null, y: null })));
-      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, config: this._config(spec), inView: true, drawnAt: 0 };
+      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, note, config: this._config(spec), inView: true, drawnAt: 0 };
       if (this.observer) this.observer.observe(card);
       png.addEventListener("click", () => this.downloadPng(chart));
       this.charts.push(chart);
@@ -325,6 +338,16 @@ export class ChartSet {
     if (show) for (const c of this.charts) if (c.spec.pressure) Plotly.Plots.resize(c.div);
   }
 
+  /** The thesis chart's words: its pass length, and whether its test fires on healthy noise. */
+  _thesisNote(chart, found) {
+    const parts = [passText(this.thesisChart, found.passS)];
+    if (found.onNoise > 0) parts.unshift(THESIS_ON_NOISE);
+    const text = parts.filter(Boolean).join(" ");
+    chart.note.dataset.onNoise = found.onNoise > 0 ? "1" : "0";
+    if (chart.note.textContent !== text) chart.note.textContent = text;
+    chart.note.hidden = !text;
+  }
+
   setSubtitle(id, text) {
     const c = this.charts.find((x) => x.spec.id === id);
     if (c && c.sub.textContent !== text) c.sub.textContent = text;
@@ -372,7 +395,11 @@ export class ChartSet {
           connectgaps: false,
         };
       });
-      if (spec.decisions) data.push(this._decisionTrace(ring, i0, i1, xa, xb, columns));
+      if (spec.decisions) {
+        const found = this._decisionTrace(ring, i0, i1, xa, xb);
+        data.push(found.trace);
+        this._thesisNote(chart, found);
+      }
       const { shapes, annotations } = this._markers(spec, visibleMarkers, bands);
       const layout = this._layout(spec, [xa, xb], shapes, annotations);
       const yRange = spec.fitY ? thesisRange(data[0], data[1], data[2]) : null;
@@ -396,33 +423,48 @@ export class ChartSet {
   }
 
   /**
-   * The thesis test's "fault" decisions in view: each sample where the sum reaches the
-   * upper line coming from below (a new run of the repeated test, or an up-crossing of
-   * the single run of a file): the first of each pixel column, the newest MAX_DECISION_MARKS.
+   * The thesis test's "fault" decisions in view: in each pass, the first sample where the sum
+   * reaches the upper line. A pass starts where the server marked `thesis_restart`, or (a file's
+   * thinned traces) where the lines start again after the lead-in's gap or fall back. Also
+   * returns how many of them fall where the monitor said normal, and the passes' length.
    */
-  _decisionTrace(ring, i0, i1, xa, xb, columns) {
+  _decisionTrace(ring, i0, i1, xa, xb) {
     const xs = [], ys = [];
     const S = ring.cols.residual_sum, U = ring.cols.line_upper, T = ring.cols.t, cap = ring.capacity, h = ring.head;
     const R = ring.present.thesis_restart ? ring.cols.thesis_restart : null;
-    const k = columns / (xb - xa);
-    let lastCol = NaN;
+    const D = ring.present.decision ? ring.cols.decision : null;
+    let onNoise = 0;
+    const starts = [];
     if (ring.length && ring.present.residual_sum && ring.present.line_upper) {
-      for (let i = Math.max(i0, 0); i <= i1; i++) {
+      const newPass = (i) => {
+        const p = (h + i) % cap, q = (h + i - 1 + cap) % cap;
+        if (i === 0 || (R && R[p] === 1)) return true;
+        return Number.isFinite(U[p]) && (!Number.isFinite(U[q]) || U[p] < U[q]);
+      };
+      let from = Math.max(i0, 0);
+      while (from > 0 && !newPass(from)) from--; // back to the start of the pass in view
+      let decided = false;
+      for (let i = from; i <= i1; i++) {
         const p = (h + i) % cap;
-        if (!(S[p] >= U[p]) || T[p] < xa || T[p] > xb) continue;
-        const q = (h + i - 1 + cap) % cap;
-        const col = Math.floor((T[p] - xa) * k);
-        if (col !== lastCol && (i === 0 || (R && R[p] === 1) || !(S[q] >= U[q]))) {
-          xs.push(T[p]); ys.push(S[p]); lastCol = col;
-        }
+        if (newPass(i)) { decided = false; starts.push(T[p]); }
+        if (decided || !(S[p] >= U[p])) continue;
+        decided = true;
+        if (T[p] < xa || T[p] > xb) continue;
+        xs.push(T[p]); ys.push(S[p]);
+        if (D && D[p] === 1) onNoise++;
       }
     }
-    const keep = xs.length - MAX_DECISION_MARKS;
+    let passS = NaN;
+    if (starts.length >= 3) passS = starts[starts.length - 2] - starts[starts.length - 3];
+    else if (starts.length === 2) passS = starts[1] - starts[0];
     return {
-      type: "scatter", mode: "markers", name: "thesis test: fault (sum reached the upper line)",
-      x: keep > 0 ? xs.slice(keep) : xs, y: keep > 0 ? ys.slice(keep) : ys,
-      marker: { symbol: "x", size: 8, color: COLORS.detect, line: { width: 1.5, color: COLORS.detect } },
-      hovertemplate: "fault decided · t = %{x:.3f} s<extra>thesis test</extra>",
+      trace: {
+        type: "scatter", mode: "markers", name: "thesis test: fault (first decision of the pass)",
+        x: xs, y: ys,
+        marker: { symbol: "x", size: 10, color: COLORS.detect, line: { width: 2, color: COLORS.detect } },
+        hovertemplate: "the test decides fault · t = %{x:.3f} s<extra>thesis test</extra>",
+      },
+      onNoise, passS,
     };
   }
 

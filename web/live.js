@@ -95,6 +95,7 @@ export class LiveView {
   /** Detector menu and defaults from GET /api/vocabulary. */
   setVocabulary(vocabulary) {
     this.detectors = vocabulary.detectors || {};
+    this.charts.thesisChart = vocabulary.thesis_chart || null;
     const sel = $("#detector-select");
     sel.replaceChildren();
     for (const name of Object.keys(this.detectors)) sel.append(new Option(name, name));

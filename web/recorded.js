@@ -82,6 +82,7 @@ export class RecordedView {
     const detectors = $("#rec-detector");
     for (const name of Object.keys(vocabulary.detectors || {})) detectors.append(new Option(name, name));
     this.residualUnits = vocabulary.residual_units || {};
+    this.thesisChart = vocabulary.thesis_chart || null;
     this._vocabularyResolve();
   }
 
@@ -174,7 +175,7 @@ export class RecordedView {
     if (!this.charts) {
       this.charts = new ChartSet($("#rec-charts"), {
         prefix: "rec", filename: "hydrofdi-recording", onUserRange: (r) => { this.range = r || this.full; this.draw(); },
-        subtitles: { residual_sum: THESIS_SUB.recorded }, // a file analysis runs the thesis test once
+        subtitles: { residual_sum: THESIS_SUB.recorded }, thesisChart: this.thesisChart,
       });
     }
     const base = `/api/analyses/${encodeURIComponent(id)}`;

@@ -1,4 +1,4 @@
-"""The thesis chart: the read residual, one run for files, Wald's repeated test live."""
+"""The thesis chart: the read residual, in passes after a lead-in, one "fault" marker per pass."""
 
 import numpy as np
 import pytest
@@ -19,28 +19,35 @@ def test_the_reading_scales_and_signs_the_velocity_residual():
     assert FRAME_KEYS["residual_sum"].startswith(THESIS_RESIDUAL.unit)  # the frame says the unit it carries
 
 
-def test_a_file_runs_the_test_once_exactly_as_written():
+def test_a_pass_is_the_verbatim_test_after_its_lead_in_with_one_decision():
     rng = np.random.default_rng(1)
-    r = rng.normal(0.002, 0.001, 400)
-    chart = ThesisChart(THESIS_SPRT_SIM, restart=False)
-    first, second = chart.run(np.arange(200.0), r[:200]), chart.run(np.arange(200.0, 400), r[200:])
-    verbatim = ThesisSPRT(**THESIS_SPRT_SIM).run(THESIS_RESIDUAL.apply(r))
-    assert np.array_equal(np.concatenate([first.trace.statistic, second.trace.statistic]), verbatim.statistic)
-    assert first.restart[0] and not first.restart[1:].any() and not second.restart.any()
+    r = rng.normal(0.002, 0.001, 1400)
+    chart = ThesisChart(THESIS_SPRT_SIM, restart=False, sample_rate_hz=1000.0, lead_s=0.2, pass_s=1.0)
+    first, second = chart.run(np.arange(700.0), r[:700]), chart.run(np.arange(700.0, 1400), r[700:])
+    total = np.concatenate([first.trace.statistic, second.trace.statistic])
+    alarm = np.concatenate([first.trace.alarm, second.trace.alarm])
+    assert np.isnan(total[:200]).all() and not alarm[:200].any()  # the lead-in: no sum, no lines
+    verbatim = ThesisSPRT(**THESIS_SPRT_SIM).run(THESIS_RESIDUAL.apply(r[200:1200]))
+    assert np.array_equal(total[200:1200], verbatim.statistic)  # m = 1 at the pass's first sample after it
+    assert np.flatnonzero(alarm[:1200]).tolist() == [200 + int(np.flatnonzero(verbatim.alarm)[0])]  # one marker
+    assert np.flatnonzero(np.concatenate([first.restart, second.restart])).tolist() == [0, 1200]
 
 
-def test_live_restarts_after_every_decision_and_each_run_is_the_verbatim_test():
+def test_a_live_pass_starts_at_an_observer_restart_and_marks_one_decision_each():
     rng = np.random.default_rng(2)
     r = np.concatenate([rng.normal(0, 1e-5, 300), rng.normal(0.004, 1e-4, 300)])  # healthy, then a fault
-    chart = ThesisChart(THESIS_SPRT_SIM, restart=True)
-    parts = [chart.run(np.arange(a, a + 150.0), r[a:a + 150]) for a in range(0, 600, 150)]
-    total = np.concatenate([p.trace.statistic for p in parts])
-    decision = np.concatenate([p.trace.decision for p in parts])
+    chart = ThesisChart(THESIS_SPRT_SIM, restart=True, sample_rate_hz=100.0, lead_s=0.1, pass_s=100.0)
+    parts = [chart.run(np.arange(0, 300.0), r[:300])]
+    chart.new_pass()  # the loop starts over
+    parts += [chart.run(np.arange(a, a + 150.0), r[a:a + 150]) for a in (300, 450)]
+    alarm = np.concatenate([p.trace.alarm for p in parts])
     restart = np.concatenate([p.restart for p in parts])
-    starts = np.flatnonzero(restart)
-    assert starts[0] == 0 and np.array_equal(starts[1:], np.flatnonzero(decision[:-1] != 0) + 1)
-    e = THESIS_RESIDUAL.apply(r)
-    for lo, hi in zip(starts, [*starts[1:], len(r)]):  # every run is eqs. 7.25/7.26 from m = 1
-        assert np.allclose(total[lo:hi], ThesisSPRT(**THESIS_SPRT_SIM).run(e[lo:hi]).statistic)
-    assert (decision[:300] == -1).sum() > 10 and not (decision[:300] == 1).any()  # healthy: no fault
-    assert (decision[300:] == 1).sum() > 10  # the fault: the sum leaves through the upper line again and again
+    assert np.flatnonzero(restart).tolist() == [0, 300]
+    assert not alarm[:300].any() and alarm[300:].sum() == 1  # healthy: none; the fault: one, not a carpet
+    e = THESIS_RESIDUAL.apply(r[310:])
+    total = np.concatenate([p.trace.statistic for p in parts])[310:]
+    assert np.allclose(total, ThesisSPRT(**THESIS_SPRT_SIM).run(e).statistic)  # the sum goes on past it
+    off = ThesisChart(THESIS_SPRT_SIM, restart=False, sample_rate_hz=100.0)
+    off.run(np.arange(10.0), r[:10])
+    off.new_pass()  # a file's passes follow the clock only
+    assert not off.run(np.arange(10.0, 20), r[10:20]).restart.any()

@@ -37,7 +37,8 @@ from hydrofdi.model.simulate import SimulationResult, simulate
 from hydrofdi.monitor.detectors import thesis_options
 from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.monitor.residuals import ResidualBatch, ResidualGenerator
-from hydrofdi.monitor.thesis_chart import RESIDUAL_SIGNS, RESIDUAL_UNITS, THESIS_RESIDUAL, ResidualReading
+from hydrofdi.monitor.thesis_chart import (RESIDUAL_SIGNS, RESIDUAL_UNITS, THESIS_LEAD_S, THESIS_RESIDUAL,
+                                           ResidualReading)
 from hydrofdi.observe.observer import plant_initial_estimate, thesis_initial_estimate
 from hydrofdi.observe.velocity import LeastSquaresVelocity
 
@@ -65,7 +66,7 @@ class Reading:
     unit: str = THESIS_RESIDUAL.unit
     sign: str = THESIS_RESIDUAL.sign
     onset: str = "scenario"
-    lead_s: float = 0.5
+    lead_s: float = THESIS_LEAD_S  # the live and recorded charts' lead-in too
     command: str = "scenario"
     observer_start: str = "plant"
     rig_velocity: str = "centred-20"

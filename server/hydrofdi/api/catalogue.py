@@ -15,6 +15,7 @@ from hydrofdi.model.scenarios import list_scenarios
 from hydrofdi.monitor.detectors import DETECTOR_NAMES, detector_defaults
 from hydrofdi.monitor.frame import FRAME_KEYS
 from hydrofdi.monitor.residuals import RESIDUAL_UNITS
+from hydrofdi.monitor.thesis_chart import RIG_PASS_S, THESIS_LEAD_S, THESIS_RESIDUAL
 
 router = APIRouter(prefix="/api")
 DEFAULTS_PRESET = "thesis-sim"  # the detector defaults shown are this preset's (thesis values)
@@ -49,10 +50,11 @@ def vocabulary() -> dict:
     """The server's tables for the page: ``detectors`` (name: default options, the
     first the default), ``presets`` (name: sample rate), ``fault_kinds`` (kind:
     what its value means), ``frame_keys`` (key: unit, in frame order) and
-    ``residual_units`` (residual channel: unit)."""
+    ``residual_units`` (residual channel: unit) and ``thesis_chart`` (its lead-in and pass, s)."""
     faults = {**PLANT_FAULTS, **SENSOR_FAULTS}
     return {"detectors": _detectors(),
             "presets": {name: {"sample_rate_hz": p.sample_rate_hz} for name, p in PRESETS.items()},
             "fault_kinds": {kind: faults[kind][2] for kind in FAULT_KINDS},
             "frame_keys": dict(FRAME_KEYS),
-            "residual_units": dict(RESIDUAL_UNITS)}
+            "residual_units": dict(RESIDUAL_UNITS),
+            "thesis_chart": {"lead_s": THESIS_LEAD_S, "pass_s": RIG_PASS_S, "reading": THESIS_RESIDUAL.describe()}}

@@ -62,7 +62,8 @@ class ActiveDetector:
         self.options = detector_options(name, options, self.params)
         self.name = name
         chart_options = thesis_options(self.params) if self.calibrated else self.options
-        self.thesis_chart = ThesisChart(chart_options, self.restart_thesis_chart)
+        self.thesis_chart = ThesisChart(chart_options, self.restart_thesis_chart,
+                                        sample_rate_hz=self.params.sample_rate_hz)
         self.stage = None
 
     def build(self, calibrations: dict[str, ChannelCalibration], healthy: Healthy | None) -> list[str]:
@@ -75,7 +76,8 @@ class ActiveDetector:
         return self.stage.warnings
 
     def restart(self) -> None:
-        """The stream jumped: the stage forgets its partial work."""
+        """The stream jumped: the stage forgets its partial work, the thesis chart starts a pass."""
+        self.thesis_chart.new_pass()
         if self.stage is not None:
             self.stage.restart()
 

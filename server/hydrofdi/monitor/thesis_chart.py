@@ -9,13 +9,19 @@ neither names the unit). ``bench/reproduce_search.py`` tried every
 combination on Figs. 8.8a-8.18; docs/decisions/011-thesis-reading.md
 shows the table behind the choice.
 
-A file analysis (``restart=False``) runs the test once over the whole
-recording, exactly as the thesis's figures do. A live stream
-(``restart=True``) runs Wald's repeated test: after each decision (the sum
-reaching either line: fault or no fault) the test starts afresh at the next
-sample, so a stream hours long stays readable and a fault shows as sums that
-leave through the upper line again and again. ``ThesisChartRun.restart`` marks
-the first sample of each run; the decision is the sample before it.
+The chart reads like the thesis's Figs. 8.7-8.18, in *passes*: a pass starts
+with a lead-in of :data:`THESIS_LEAD_S` (the observer's start-up, the 0.5 s
+``hydrofdi reproduce`` lets the plant run before its iteration 1), then the sum
+and both lines run from m = 1, and the first sample where the sum reaches the
+upper line is the pass's one "fault" decision (the sum goes on, as in the
+figures). A pass lasts :data:`RIG_PASS_S` after its lead-in; a live stream
+also starts one at every observer restart, so a looped thesis scenario's pass
+is one loop, the scenario's own length. ``ThesisChartRun.restart`` marks the
+first sample of each pass.
+
+On a rig with noise the test as written decides "fault" in most passes of
+healthy data (its σ and θ are the thesis's simulation's, not the rig's); the
+page says so beside the chart instead of reading those decisions as alarms.
 """
 
 from __future__ import annotations
@@ -70,48 +76,98 @@ class ResidualReading:
 THESIS_RESIDUAL = ResidualReading("cm/s", "magnitude")
 
 
+#: The lead-in of every pass, s: the samples before the test's iteration 1 (the observer's
+#: start-up), as ``hydrofdi reproduce``'s reading lets the plant run before its iteration 1.
+THESIS_LEAD_S = 0.5
+#: A pass's length on a rig, s: the test starts afresh this often (and at every observer restart,
+#: so a looped thesis scenario's pass is one loop, the scenario's own length).
+RIG_PASS_S = 10.0
+
+
 @dataclass(frozen=True)
 class ThesisChartRun:
-    """The chart for one batch: the test's trace, and where a new run of it began."""
+    """The chart for one batch: the test's trace, and where a new pass of it began."""
 
     trace: DetectorTrace
-    restart: np.ndarray  # bool per sample
+    restart: np.ndarray  # bool per sample: the first sample of a pass
 
 
 @njit(cache=True)
-def _repeated_kernel(x: np.ndarray, carry: np.ndarray, h_low: float, h_high: float, slope: float,
-                     out_s: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray, out_alarm: np.ndarray,
-                     out_dec: np.ndarray, out_restart: np.ndarray) -> None:
-    """Eqs. 7.25/7.26 with the thesis's rule, restarted after each decision.
+def _pass_kernel(x: np.ndarray, carry: np.ndarray, h_low: float, h_high: float, slope: float,
+                 lead: int, length: int, out_s: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray,
+                 out_alarm: np.ndarray, out_dec: np.ndarray, out_restart: np.ndarray) -> None:
+    """Eqs. 7.25/7.26 with the thesis's rule over passes of ``lead`` + ``length`` samples.
 
-    ``carry`` = [sum, m, restart pending] is updated in place.
+    In a pass, the first ``lead`` samples are the lead-in (NaN: no sum, no lines); then the
+    sum and both lines run from m = 1, and the first sample where the sum reaches the upper
+    line is the pass's one decision of "fault" (``out_alarm``). ``carry`` = [sum, m, samples
+    into the pass, decided, new pass pending] is updated in place.
     """
-    total, m, pending = carry[0], carry[1], carry[2]
+    total, m, k, decided, pending = carry[0], carry[1], carry[2], carry[3], carry[4]
     for i in range(x.shape[0]):
         out_restart[i] = pending != 0.0
-        pending = 0.0
-        total += x[i]
-        m += 1.0
-        lo = h_low + m * slope
-        hi = h_high + m * slope
-        out_s[i] = total
-        out_lo[i] = lo
-        out_hi[i] = hi
-        out_alarm[i] = total >= hi
-        out_dec[i] = 1 if total >= hi else (-1 if total <= lo else 0)
-        if out_dec[i] != 0:
-            total, m, pending = 0.0, 0.0, 1.0
-    carry[0], carry[1], carry[2] = total, m, pending
+        if pending != 0.0:
+            total, m, k, decided, pending = 0.0, 0.0, 0.0, 0.0, 0.0
+        k += 1.0
+        out_alarm[i] = False
+        out_dec[i] = 0
+        if k <= lead:
+            out_s[i] = np.nan
+            out_lo[i] = np.nan
+            out_hi[i] = np.nan
+        else:
+            total += x[i]
+            m += 1.0
+            lo = h_low + m * slope
+            hi = h_high + m * slope
+            out_s[i] = total
+            out_lo[i] = lo
+            out_hi[i] = hi
+            if total >= hi:
+                out_dec[i] = 1
+                if decided == 0.0:
+                    out_alarm[i] = True
+                    decided = 1.0
+            elif total <= lo:
+                out_dec[i] = -1
+        if k >= lead + length:
+            pending = 1.0
+    carry[0], carry[1], carry[2], carry[3], carry[4] = total, m, k, decided, pending
 
 
 class ThesisChart:
-    """The thesis's SPRT on the read residual; Wald's repeated test when ``restart``."""
+    """The thesis's SPRT on the read residual, in passes (module docstring).
 
-    def __init__(self, options: dict[str, Any], restart: bool, reading: ResidualReading = THESIS_RESIDUAL) -> None:
+    Parameters
+    ----------
+    options : the thesis test's α, β, σ, θ0, θ1 (:class:`~hydrofdi.detect.ThesisSPRT`).
+    restart : whether :meth:`new_pass` (called at an observer restart) starts a new pass
+        (live); a file's analysis passes False and its passes follow the clock only.
+    reading : how the velocity residual is fed to the test.
+    sample_rate_hz, lead_s, pass_s : the samples' rate, each pass's lead-in and its length.
+    """
+
+    def __init__(self, options: dict[str, Any], restart: bool, reading: ResidualReading = THESIS_RESIDUAL,
+                 sample_rate_hz: float = 1000.0, lead_s: float = THESIS_LEAD_S, pass_s: float = RIG_PASS_S) -> None:
+        if not (lead_s >= 0.0 and pass_s > 0.0):
+            raise ParameterError("pass_s", pass_s, "a pass longer than 0 s after a lead-in of 0 s or more")
         self.test = ThesisSPRT(**options)
         self.restart = restart
         self.reading = reading
-        self._carry = np.array([0.0, 0.0, 1.0])  # the first sample starts a run
+        self.lead_s, self.pass_s = lead_s, pass_s
+        self._lead = int(round(lead_s * sample_rate_hz))
+        self._length = max(1, int(round(pass_s * sample_rate_hz)))
+        self._carry = np.array([0.0, 0.0, 0.0, 0.0, 1.0])  # the first sample starts a pass
+
+    def new_pass(self) -> None:
+        """The rig started over (an observer restart): with ``restart``, the next sample begins a pass."""
+        if self.restart:
+            self._carry[4] = 1.0
+
+    def describe(self) -> dict[str, Any]:
+        """The chart's reading, lead-in and pass length, for the page and the API."""
+        return {"reading": self.reading.describe(), "unit": self.reading.unit, "lead_s": self.lead_s,
+                "pass_s": self.pass_s, "restarts_with_observer": self.restart}
 
     def run(self, t_s: np.ndarray, r_m_s: np.ndarray, t0_s: float | None = None) -> ThesisChartRun:
         """The chart of samples ``t_s`` with velocity residual ``r_m_s`` (m/s, measured − observed).
@@ -121,14 +177,9 @@ class ThesisChart:
         """
         e = np.ascontiguousarray(self.reading.apply(r_m_s))
         n = len(e)
-        if not self.restart:
-            restarted = np.zeros(n, bool)
-            if n and self._carry[2]:
-                restarted[0], self._carry[2] = True, 0.0
-            return ThesisChartRun(self.test.run(e), restarted)
         test = self.test
         total, lower, upper = np.empty(n), np.empty(n), np.empty(n)
         alarm, decision, restarted = np.empty(n, np.bool_), np.empty(n, np.int8), np.empty(n, np.bool_)
-        _repeated_kernel(e, self._carry, min(test.h0, test.h1), max(test.h0, test.h1), test.slope,
-                         total, lower, upper, alarm, decision, restarted)
+        _pass_kernel(e, self._carry, min(test.h0, test.h1), max(test.h0, test.h1), test.slope,
+                     self._lead, self._length, total, lower, upper, alarm, decision, restarted)
         return ThesisChartRun(DetectorTrace(total, lower, upper, alarm, decision), restarted)
