@@ -7,10 +7,6 @@ import { fmtInt, fmtT } from "./util.js";
 
 const Plotly = window.Plotly;
 
-// Off-screen charts are redrawn this often at most (in view: every frame), so a
-// chart below the fold is never blank nor left on another stream's axis.
-const OFFSCREEN_REDRAW_MS = 1000;
-
 // Modebar buttons that send the chart or its data off the machine (Plotly's
 // cloud and Chart Studio), and the ones this page does not use (PNG has its own button).
 const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStudio", "lasso2d", "select2d", "toImage"];
@@ -206,24 +202,12 @@ export class ChartSet {
     this.note = null;
     this.subtitles = opts.subtitles || {};
     this.thesisChart = opts.thesisChart || null; // the vocabulary's {lead_s, pass_s}
-    this.last = null; // the arguments of the last draw, for off-screen charts that wait their turn
-    this.catchUp = null;
     this._build();
   }
 
   _build() {
-    // Charts scrolled out of view are redrawn at most once a second (each
-    // Plotly.react costs a few ms); they are brought up to date as soon as they
-    // scroll back in.
-    this.onVisible = null;
-    this.observer = "IntersectionObserver" in window ? new IntersectionObserver((entries) => {
-      let shown = false;
-      for (const e of entries) {
-        const c = this.charts.find((x) => x.card === e.target);
-        if (c) { c.inView = e.isIntersecting; shown = shown || e.isIntersecting; }
-      }
-      if (shown && this.onVisible) this.onVisible();
-    }, { rootMargin: "200px 0px" }) : null;
+    // Every chart is drawn on every draw, in view or not: they share one x-range, so a line
+    // (a detection, a clear) stands at the same place down the page.
     this.note = document.createElement("div");
     this.note.className = "chart-note";
     this.note.hidden = true;
@@ -259,8 +243,7 @@ export class ChartSet {
       if (spec.id === "p_a") this.container.append(this.note);
       this.container.append(card);
       const buffers = spec.traces.map(() => [0, 1].map(() => ({ x: null, y: null })));
-      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, note, config: this._config(spec), inView: true, drawnAt: 0 };
-      if (this.observer) this.observer.observe(card);
+      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, note, config: this._config(spec) };
       png.addEventListener("click", () => this.downloadPng(chart));
       this.charts.push(chart);
       Plotly.newPlot(div, this._emptyTraces(spec), this._layout(spec, null, [], []), chart.config);
@@ -357,11 +340,8 @@ export class ChartSet {
    * Draw `ring` over x range [xa, xb].
    * markers: [{type: "fault-detected"|"fault-cleared", t_s, sample, channel}]
    */
-  draw(ring, xa, xb, markers = [], all = false) {
+  draw(ring, xa, xb, markers = []) {
     if (!(xb > xa)) { xb = xa + 1; }
-    this.last = { ring, xa, xb, markers };
-    const now = performance.now();
-    let wait = Infinity;
     this.range = [xa, xb];
     const n = ring.length;
     let i0 = 0, i1 = n - 1;
@@ -373,11 +353,6 @@ export class ChartSet {
     const visibleMarkers = markers.filter((m) => m.t_s >= xa && m.t_s <= xb).slice(-40);
     for (const chart of this.charts) {
       if (chart.card.hidden) continue;
-      if (!chart.inView && !all && now - chart.drawnAt < OFFSCREEN_REDRAW_MS) {
-        wait = Math.min(wait, OFFSCREEN_REDRAW_MS - (now - chart.drawnAt));
-        continue;
-      }
-      chart.drawnAt = now;
       const spec = chart.spec;
       const width = chart.div.clientWidth || 800;
       const columns = Math.max(50, Math.round((width - 90) / this.pxPerColumn));
@@ -410,15 +385,6 @@ export class ChartSet {
       } finally {
         this._quiet = false;
       }
-    }
-    // An off-screen chart that waited gets the latest data when its turn comes,
-    // even if nothing else asks for a redraw (a paused view).
-    if (wait < Infinity && !this.catchUp) {
-      this.catchUp = setTimeout(() => {
-        this.catchUp = null;
-        // (Not while the view is hidden: showing it again redraws everything.)
-        if (this.last && this.container.offsetParent !== null) this.draw(this.last.ring, this.last.xa, this.last.xb, this.last.markers);
-      }, wait + 5);
     }
   }
 
@@ -470,13 +436,9 @@ export class ChartSet {
 
   /** Empty every chart (another stream): nothing of the previous one stays, not even its axis. */
   reset() {
-    clearTimeout(this.catchUp);
-    this.catchUp = null;
-    this.last = null;
     this._quiet = true;
     try {
       for (const c of this.charts) {
-        c.drawnAt = 0;
         Plotly.react(c.div, this._emptyTraces(c.spec), this._layout(c.spec, null, [], []), c.config);
       }
     } finally {

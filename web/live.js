@@ -66,7 +66,6 @@ export class LiveView {
     this.charts = new ChartSet($("#live-charts"), {
       prefix: "live", filename: "hydrofdi-live", onUserRange: (r) => this.onUserRange(r),
     });
-    this.charts.onVisible = () => { this.dirty = true; };
     this._wire();
     this._loop = this._loop.bind(this);
     requestAnimationFrame(this._loop);
@@ -108,6 +107,14 @@ export class LiveView {
     await this.refreshStreams();
   }
 
+  /** Until the first sample the charts are covered by "waiting for data" (no empty axes). */
+  _waiting(on) {
+    const box = $("#live-charts");
+    box.classList.toggle("waiting", on);
+    $("#live-waiting").hidden = !on;
+    if (!on) requestAnimationFrame(() => this.charts.resize());
+  }
+
   showProblem(text) { this._setBannerText("unknown", "NO SERVER", text); }
 
   show(visible) {
@@ -129,27 +136,38 @@ export class LiveView {
       const o = new Option("no streams — start a scenario", "");
       sel.append(o);
     }
+    if (this.stoppedBanner && this.streams.length && !selectId) sel.append(new Option("— pick a stream —", ""));
     for (const s of this.streams) {
       const note = s.state === "stopped" ? " — stopped" : s.error ? " — restarted after an error" : "";
       sel.append(new Option(`${s.id} — ${s.source} (${s.preset}, ${s.sample_rate_hz} Hz)${note}`, s.id));
     }
-    const want = selectId ?? this.streamId ?? (this.streams[0] && this.streams[0].id);
+    if (this.defaultStreamId === undefined) this.defaultStreamId = this.streams[0] ? String(this.streams[0].id) : null;
+    const want = selectId ?? this.streamId ?? (this.stoppedBanner ? null : this.streams[0] && this.streams[0].id);
     if (want && this.streams.some((s) => String(s.id) === String(want))) {
       sel.value = String(want);
       if (String(want) !== String(this.streamId)) this.select(want);
     } else if (!this.streams.length) {
-      this.disconnect();
+      if (this.streamId) this.disconnect();
       this.streamId = null;
-      this._setBannerText("unknown", "NO STREAM", "Pick a stream or start a scenario.");
+      this._renderBanner();
     }
   }
 
   async stopStream() {
     if (!this.streamId) return;
     const id = this.streamId;
-    try { await api("DELETE", `/api/streams/${encodeURIComponent(id)}`); } catch (err) { this._detectorMsg(errorText(err), true); }
+    // The server's own stream (the first it lists, started from its configuration) is asked about once.
+    if (id === this.defaultStreamId &&
+        !window.confirm(`Stop stream ${id}? It is the server's default stream: it stays stopped until the server restarts.`)) return;
+    try { await api("DELETE", `/api/streams/${encodeURIComponent(id)}`); } catch (err) { this._detectorMsg(errorText(err), true); return; }
+    const last = this.ring && Number.isFinite(this.ring.lastT()) ? `; the charts show its samples up to t = ${fmtT(this.ring.lastT())} s` : "";
     this.disconnect();
     this.streamId = null;
+    this.state = null;
+    this.diagnosis = null;
+    this.stoppedBanner = ["stopped", "STOPPED", `stream ${id} was stopped${last}. Pick another stream or start a scenario.`];
+    setConn("", `stream ${id} stopped`);
+    this._renderBanner();
     await this.refreshStreams();
   }
 
@@ -157,6 +175,8 @@ export class LiveView {
     if (!id) return;
     this.disconnect();
     this.streamId = String(id);
+    this.stoppedBanner = null;
+    this._waiting(true);
     $("#stream-select").value = this.streamId;
     this.stream = this.streams.find((s) => String(s.id) === this.streamId) || null;
     const gen = ++this.selectGen;
@@ -282,7 +302,12 @@ export class LiveView {
   }
 
   _ingest(frame) {
+    const first = this.lastSample === null;
     if (this.ring.push(frame)) this.lastSample = { t_s: this.ring.lastT(), at: Date.now() };
+    if (first && this.lastSample !== null) { // the first data: charts and the state's banner
+      this._waiting(false);
+      if (this.state) this.applyState(this.state);
+    }
     this.charts.setPressureVisible(this.ring.present.p_a_measured || this.ring.present.p_b_measured);
     if (Array.isArray(frame.events)) for (const e of frame.events) this.addEvent(e);
     this.dirty = true;
@@ -317,6 +342,10 @@ export class LiveView {
     // What the stream calibrated on, when it matters (a thesis scenario's one-loop healthy twin).
     if (st.calibration_note) text = [text, `note: ${st.calibration_note}`].filter(Boolean).join(" — ");
     this.stateBanner = [s, head, text];
+    // No sample drawn yet: the state's NORMAL would speak of data the page does not show.
+    if (this.lastSample === null && s !== "stopped") {
+      this.stateBanner = ["unknown", "WAITING", `waiting for data from stream ${this.streamId}…`];
+    }
     this._stateDiagnosis(st);
     if (Number.isFinite(st.samples)) this.lastSamples = st.samples;
     this._renderBanner();
@@ -392,6 +421,11 @@ export class LiveView {
 
   /** The banner: the stream's state while data flows, else DISCONNECTED with the last sample. */
   _renderBanner() {
+    if (!this.streamId) { // none chosen: the one stopped here, or none at all
+      this._renderDiagnosis(null);
+      this._setBannerText(...(this.stoppedBanner || ["unknown", "NO STREAM", "Pick a stream or start a scenario."]));
+      return;
+    }
     const down = this._linkDown();
     this._renderDiagnosis(down);
     if (!down) {
@@ -413,7 +447,7 @@ export class LiveView {
     if (key === this.bannerKey) return;
     this.bannerKey = key;
     const banner = $("#banner");
-    banner.className = `banner state-${["normal", "calibrating", "fault", "disconnected"].includes(state) ? state : "unknown"}`;
+    banner.className = `banner state-${["normal", "calibrating", "fault", "disconnected", "stopped"].includes(state) ? state : "unknown"}`;
     banner.dataset.state = state || "unknown";
     $("#banner-state").textContent = head;
     $("#banner-text").textContent = text;
