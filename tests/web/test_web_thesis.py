@@ -4,6 +4,7 @@ test's decisions; a thesis fault scenario's banner says FAULT and what it calibr
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -155,3 +156,58 @@ def test_recorded_view_draws_the_lines_apart_and_marks_the_decision(watched_page
     marks = next(t for t in found["traces"] if t["name"].startswith("thesis test: fault"))
     assert marks["n"] >= 1, marks
     page.screenshot(path=str(SCREENSHOTS / "recorded-thesis.png"), full_page=True)
+
+
+# The thesis chart as drawn: its sum's extent, the y-range, the markers, the passes in view.
+THESIS_DRAWN = """(id) => {
+  const gd = document.getElementById(id), [xa, xb] = gd._fullLayout.xaxis.range;
+  const sum = gd._fullData[0], marks = gd._fullData.find(t => t.mode === 'markers');
+  const ys = [...sum.y].filter((y, j) => Number.isFinite(y) && sum.x[j] >= xa && sum.x[j] <= xb);
+  const words = gd.closest('.chart-card').querySelector('.chart-words');
+  return {range: gd._fullLayout.yaxis.range, lo: Math.min(...ys), hi: Math.max(...ys), xa, xb,
+          marks: marks ? marks.x.length : 0, markT: marks ? [...marks.x] : [],
+          words: words.hidden ? '' : words.textContent};
+}"""
+
+
+def _passes_in_view(found: dict, pass_s: float) -> int:
+    return int((found["xb"] - found["xa"]) // pass_s) + 2
+
+
+def test_live_demo_thesis_chart_marks_one_decision_a_pass_and_says_it_fires_on_noise(watched_page, server):
+    page, _ = watched_page
+    page.goto(f"{server}/#live")
+    page.wait_for_function("() => (window.hydrofdi.live.ring?.length || 0) > 2000", timeout=30000)
+    page.wait_for_timeout(4000)  # a few passes' worth of the demo's healthy noise
+    page.click("#pause-btn")
+    wait_at_most(page, FROZEN_DRAWN, 0.5, "live-residual_sum")
+    found = page.evaluate(THESIS_DRAWN, "live-residual_sum")
+    chart = httpx.get(f"{server}/api/vocabulary").json()["thesis_chart"]
+    assert found["marks"] <= _passes_in_view(found, chart["pass_s"]), found  # not 475 markers
+    lo, hi = found["range"]
+    assert lo <= found["lo"] and found["hi"] <= hi, found  # the y-axis follows the sum
+    assert found["marks"] == 0 or "healthy noise" in found["words"], found
+    assert re.search(r"Pass: [0-9.]+ s", found["words"]), found  # the pass length is stated
+    page.locator("[data-chart=residual_sum]").screenshot(path=str(SCREENSHOTS / "live-demo-thesis.png"))
+    page.click("#pause-btn")
+
+
+def test_recorded_fig8_9_thesis_chart_follows_the_sum_with_one_marker_after_the_lead_in(
+        watched_page, server, tmp_path: Path):
+    page, _ = watched_page
+    path = tmp_path / "fig8.9.mcap"
+    proc = subprocess.run([sys.executable, "-m", "hydrofdi.cli", "simulate", "--scenario", "fig8.9",
+                           "--out", str(path)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    page.goto(f"{server}/#recorded")
+    page.wait_for_selector("#dropzone")
+    page.set_input_files("#file-input", str(path))
+    page.wait_for_selector("#rec-result:not([hidden])", timeout=60000)
+    page.wait_for_function("() => document.getElementById('rec-residual_sum')?.data?.[0]?.x?.length > 10",
+                           timeout=10000)
+    found = page.evaluate(THESIS_DRAWN, "rec-residual_sum")
+    lead_s = httpx.get(f"{server}/api/vocabulary").json()["thesis_chart"]["lead_s"]
+    lo, hi = found["range"]
+    assert lo <= found["lo"] and found["hi"] <= hi, found  # the sum no longer runs off the top
+    assert found["marks"] == 1 and found["markT"][0] >= lead_s, found  # one, after the lead-in, not at t = 0
+    page.locator("#rec-charts [data-chart=residual_sum]").screenshot(path=str(SCREENSHOTS / "recorded-fig8.9-thesis.png"))
