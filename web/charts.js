@@ -392,7 +392,7 @@ export class ChartSet {
    * The thesis test's "fault" decisions in view: in each pass, the first sample where the sum
    * reaches the upper line. A pass starts where the server marked `thesis_restart`, or (a file's
    * thinned traces) where the lines start again after the lead-in's gap or fall back. Also
-   * returns how many of them fall where the monitor said normal, and the passes' length.
+   * returns how many of them fall in a pass where the monitor saw no fault, and the passes' length.
    */
   _decisionTrace(ring, i0, i1, xa, xb) {
     const xs = [], ys = [];
@@ -402,23 +402,30 @@ export class ChartSet {
     let onNoise = 0;
     const starts = [];
     if (ring.length && ring.present.residual_sum && ring.present.line_upper) {
+      let lastU = NaN; // without the server's marks (a file's thinned traces): the lines fall back
       const newPass = (i) => {
-        const p = (h + i) % cap, q = (h + i - 1 + cap) % cap;
-        if (i === 0 || (R && R[p] === 1)) return true;
-        return Number.isFinite(U[p]) && (!Number.isFinite(U[q]) || U[p] < U[q]);
+        const p = (h + i) % cap;
+        if (R) return i === 0 || R[p] === 1;
+        const u = U[p];
+        if (!Number.isFinite(u)) return i === 0;
+        const fell = i === 0 || u < lastU;
+        lastU = u;
+        return fell;
       };
-      let from = Math.max(i0, 0);
+      let from = R ? Math.max(i0, 0) : 0;
       while (from > 0 && !newPass(from)) from--; // back to the start of the pass in view
-      let decided = false;
+      let decided = false, marked = false, fault = false;
+      const endPass = () => { if (marked && !fault) onNoise++; };
       for (let i = from; i <= i1; i++) {
         const p = (h + i) % cap;
-        if (newPass(i)) { decided = false; starts.push(T[p]); }
+        if (newPass(i)) { endPass(); decided = marked = fault = false; starts.push(T[p]); }
+        if (D && D[p] === 2) fault = true; // the monitor saw a fault in this pass
         if (decided || !(S[p] >= U[p])) continue;
         decided = true;
         if (T[p] < xa || T[p] > xb) continue;
-        xs.push(T[p]); ys.push(S[p]);
-        if (D && D[p] === 1) onNoise++;
+        xs.push(T[p]); ys.push(S[p]); marked = true;
       }
+      endPass();
     }
     let passS = NaN;
     if (starts.length >= 3) passS = starts[starts.length - 2] - starts[starts.length - 3];
