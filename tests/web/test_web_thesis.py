@@ -166,7 +166,8 @@ THESIS_DRAWN = """(id) => {
   const words = gd.closest('.chart-card').querySelector('.chart-words');
   return {range: gd._fullLayout.yaxis.range, lo: Math.min(...ys), hi: Math.max(...ys), xa, xb,
           marks: marks ? marks.x.length : 0, markT: marks ? [...marks.x] : [],
-          words: words.hidden ? '' : words.textContent};
+          words: words.hidden ? '' : words.textContent,
+          fault: (gd.layout.shapes || []).some(s => s.type === 'rect' && String(s.fillcolor).includes('198,40,40'))};
 }"""
 
 
@@ -186,7 +187,8 @@ def test_live_demo_thesis_chart_marks_one_decision_a_pass_and_says_it_fires_on_n
     assert found["marks"] <= _passes_in_view(found, chart["pass_s"]), found  # not 475 markers
     lo, hi = found["range"]
     assert lo <= found["lo"] and found["hi"] <= hi, found  # the y-axis follows the sum
-    assert found["marks"] == 0 or "healthy noise" in found["words"], found
+    # a decision where the monitor saw no fault is said to be the test firing on noise
+    assert found["marks"] == 0 or found["fault"] or "healthy noise" in found["words"], found
     assert re.search(r"Pass: [0-9.]+ s", found["words"]), found  # the pass length is stated
     page.locator("[data-chart=residual_sum]").screenshot(path=str(SCREENSHOTS / "live-demo-thesis.png"))
     page.click("#pause-btn")
