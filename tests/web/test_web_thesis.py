@@ -213,4 +213,5 @@ def test_recorded_fig8_9_thesis_chart_follows_the_sum_with_one_marker_after_the_
     assert lo <= found["lo"] and found["hi"] <= hi, found  # the sum no longer runs off the top
     assert found["marks"] == 1 and found["markT"][0] >= lead_s, found  # one, after the lead-in, not at t = 0
     assert "healthy noise" not in found["words"], found  # the monitor saw this fault too
-    page.locator("#rec-charts [data-chart=residual_sum]").screenshot(path=str(SCREENSHOTS / "recorded-fig8.9-thesis.png"))
+    card = page.locator("#rec-charts [data-chart=residual_sum]")
+    card.screenshot(path=str(SCREENSHOTS / "recorded-fig8.9-thesis.png"))
