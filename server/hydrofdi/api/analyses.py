@@ -9,6 +9,7 @@ import orjson
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import FileResponse
 
+from hydrofdi.api.schemas import AS_BUILT, AnalysisInfo, AnalysisStatus, NewAnalysis
 from hydrofdi.analysis.traces import chart
 from hydrofdi.api.errors import NotReadyError
 from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
@@ -39,7 +40,8 @@ def _done(request: Request, job_id: str) -> Job:
     return job
 
 
-@router.post("", status_code=202, responses={400: {"description": "not MCAP or not multipart"},
+@router.post("", status_code=202, response_model=NewAnalysis, **AS_BUILT,
+             responses={400: {"description": "not MCAP or not multipart"},
                                              413: {"description": "over HYDROFDI_MAX_UPLOAD_MB"},
                                              422: {"description": "unknown preset or detector"}})
 async def upload(request: Request) -> dict:
@@ -65,7 +67,7 @@ async def upload(request: Request) -> dict:
     return {"id": job_id}
 
 
-@router.get("")
+@router.get("", response_model=list[AnalysisInfo], **AS_BUILT)
 def list_analyses(request: Request) -> list[dict]:
     """Every analysis kept, oldest first: ``{id, status, filename, size_bytes, created}``."""
     return _jobs(request).list()
@@ -78,7 +80,7 @@ def delete_analysis(request: Request, job_id: str) -> None:
     _jobs(request).delete(job_id)
 
 
-@router.get("/{job_id}")
+@router.get("/{job_id}", response_model=AnalysisStatus, **AS_BUILT)
 def status(request: Request, job_id: str) -> dict:
     """``{status, progress, error, result}``; ``result`` is ``hydrofdi analyze --json``'s object."""
     return _job(request, job_id).to_json()

@@ -7,8 +7,11 @@ and chart columns are never a second copy of them.
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Request
 
+from hydrofdi.api.schemas import AS_BUILT, Health, ScenarioInfo, Vocabulary
 from hydrofdi.model.faults import FAULT_KINDS, PLANT_FAULTS, SENSOR_FAULTS
 from hydrofdi.model.params import PRESETS, preset
 from hydrofdi.model.scenarios import list_scenarios
@@ -26,26 +29,26 @@ def _detectors() -> dict[str, dict]:
     return {name: detector_defaults(name, params) for name in DETECTOR_NAMES}
 
 
-@router.get("/health")
+@router.get("/health", response_model=Health, **AS_BUILT)
 async def health() -> dict:
     """``{"status": "ok"}`` while the server runs."""
     return {"status": "ok"}
 
 
-@router.get("/detectors")
+@router.get("/detectors", response_model=dict[str, dict[str, Any]])
 def detectors() -> dict:
     """Every detector with its options and their defaults (thesis values of ``thesis-sim``)."""
     return _detectors()
 
 
-@router.get("/scenarios")
+@router.get("/scenarios", response_model=list[ScenarioInfo], **AS_BUILT)
 def scenarios(request: Request) -> list[dict]:
     """Every scenario: ``{name, title, figure, preset, duration_s}``."""
     return [{"name": s.name, "title": s.title, "figure": s.figure, "preset": s.params.name,
              "duration_s": s.duration_s} for s in list_scenarios(request.app.state.settings.scenario_dir)]
 
 
-@router.get("/vocabulary")
+@router.get("/vocabulary", response_model=Vocabulary, **AS_BUILT)
 def vocabulary() -> dict:
     """The server's tables for the page: ``detectors`` (name: default options, the
     first the default), ``presets`` (name: sample rate), ``fault_kinds`` (kind:

@@ -16,6 +16,7 @@ from hydrofdi.config import MAX_SPEED
 from hydrofdi.errors import NotFoundError
 from hydrofdi.live.manager import StreamManager
 from hydrofdi.live.stream import Stream
+from hydrofdi.api.schemas import AS_BUILT, StreamEvent, StreamInfo, StreamState
 from hydrofdi.monitor.detectors import DETECTOR_NAMES
 
 router = APIRouter(prefix="/api/streams")
@@ -47,13 +48,14 @@ def _stream(request: Request, stream_id: str) -> Stream:
     return stream
 
 
-@router.get("")
+@router.get("", response_model=list[StreamInfo], **AS_BUILT)
 async def streams(request: Request) -> list[dict]:
     """Every live stream: ``{id, source, preset, sample_rate_hz, state, error, viewers}``."""
     return [s.info() for s in _manager(request).streams.values()]
 
 
-@router.post("", status_code=201, responses={422: {"description": "unknown scenario or bad speed"},
+@router.post("", status_code=201, response_model=StreamInfo, **AS_BUILT,
+             responses={422: {"description": "unknown scenario or bad speed"},
                                              429: {"description": "HYDROFDI_MAX_STREAMS or HYDROFDI_MAX_SIM_LOAD "
                                                                   "reached"}})
 async def start_stream(request: Request, body: NewStream) -> dict:
@@ -69,20 +71,23 @@ async def stop_stream(request: Request, stream_id: str) -> None:
     await _manager(request).remove(stream_id)
 
 
-@router.get("/{stream_id}/state", responses={404: {"description": "no such stream"}})
+@router.get("/{stream_id}/state", response_model=StreamState, **AS_BUILT,
+             responses={404: {"description": "no such stream"}})
 async def stream_state(request: Request, stream_id: str) -> dict:
     """The stream's fault state (``Monitor.state()``) and ``error``, its last failure."""
     return _stream(request, stream_id).state()
 
 
-@router.get("/{stream_id}/events", responses={404: {"description": "no such stream"}})
+@router.get("/{stream_id}/events", response_model=list[StreamEvent], **AS_BUILT,
+             responses={404: {"description": "no such stream"}})
 async def stream_events(request: Request, stream_id: str) -> list[dict]:
     """The stream's last 200 fault events, oldest first, each as the WebSocket ``event``
     message carries it (with ``diagnosis``: a fault's, see ``monitor/findings.py``; else ``null``)."""
     return _stream(request, stream_id).events()
 
 
-@router.put("/{stream_id}/detector", responses={404: {"description": "no such stream"},
+@router.put("/{stream_id}/detector", response_model=StreamState, **AS_BUILT,
+             responses={404: {"description": "no such stream"},
                                                 422: {"description": "bad detector name or option"}})
 async def set_detector(request: Request, stream_id: str, body: DetectorChoice) -> dict:
     """Switch the stream's detector; 422 with the reason for a bad name or option. The answer is
