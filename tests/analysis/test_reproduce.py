@@ -78,3 +78,22 @@ def test_a_reading_applies_to_every_figure_and_refuses_unknown_choices():
     signed = run_scenario(sc, dataclasses.replace(DEFAULT_READING, sign="observed-measured"), with_monitor=False)
     default = run_scenario(sc, DEFAULT_READING, with_monitor=False)
     assert default.iteration < signed.iteration  # a pressure rise makes measured − observed positive
+
+
+def test_the_table_says_in_words_why_a_cell_has_no_number(reproduced):
+    out, doc = reproduced
+    lines = {line.split(" | ")[0]: line.split(" | ") for line in (out / "table.md").read_text().splitlines()}
+    healthy = lines["8.7"]  # no fault: the thesis quotes no count, and neither test decides one
+    assert healthy[2] == "thesis quotes none" and healthy[3] == "no fault, none" and healthy[4] == "no fault, none"
+    assert all(cell != "-" for line in lines.values() for cell in line[:6]), lines
+
+
+def test_charts_label_the_onset_the_lead_in_and_an_early_crossing(reproduced):
+    out, doc = reproduced
+    html = (out / "fig8.8a.html").read_text()
+    assert "fault onset (" in html and "m ≤ 0: the lead-in" in html
+    row = next(r for r in doc["rows"] if r["figure"] == "8.18")
+    assert row["iteration"] < row["onset_iteration"], row  # the crossing the chart must explain
+    early = (out / "fig8.18.html").read_text()
+    assert f"crosses {row['onset_iteration'] - row['iteration']} iterations before the onset" in early
+    assert "sees 10 samples ahead, into the fault" in early

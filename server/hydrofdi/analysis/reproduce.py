@@ -257,13 +257,25 @@ def row(run: Run) -> dict:
             "monitor_channel": run.monitor_channel, "onset_iteration": onset_iteration(run), "why": why(run)}
 
 
+def cell(r: dict, key: str) -> str:
+    """One table cell; where there is no number, words say why (no fault, none quoted, never detected)."""
+    value = r[key]
+    if value is not None:
+        return str(value)
+    if key == "thesis_iteration":
+        return "thesis quotes none"
+    if key in ("iteration", "monitor_iteration"):
+        return "never detected" if r["onset_iteration"] is not None else "no fault, none"
+    return "none" if key == "monitor_channel" else ""
+
+
 def table(rows: list[dict]) -> str:
     """The rows as the Markdown table ``reproduce`` prints and writes to ``table.md``."""
     header = ("fig", "scenario", "thesis", "ours: thesis-sprt", "ours: monitor", "via", "why they differ")
     keys = ("figure", "scenario", "thesis_iteration", "iteration", "monitor_iteration", "monitor_channel", "why")
     lines = [" | ".join(header), " | ".join("---" for _ in header)]
     for r in rows:
-        lines.append(" | ".join("-" if r[k] is None else str(r[k]) for k in keys))
+        lines.append(" | ".join(cell(r, k) for k in keys))
     return "\n".join(lines)
 
 

@@ -8,7 +8,9 @@ and both lines up to a little after the decision, so they share the picture;
 panel (e) zooms on the decision, where the lines are σ²/(θ0−θ1)·ln(...)
 apart and plainly two. A marker stands wherever either detector fired: the
 thesis test's decision (the sum reaching the upper line) and the default
-monitor's first detection.
+monitor's first detection. The dashed orange line is the fault's onset and is
+labelled so; iterations m ≤ 0 are the lead-in (the axes say so); a crossing
+before the onset is explained on the chart (:func:`early_crossing`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,18 @@ SUM, L0_STYLE, L1_STYLE = "#1b2430", {"color": "#a3201a", "dash": "dash", "width
     {"color": "#2c6e49", "dash": "dot", "width": 2}
 THESIS_MARK, MONITOR_MARK = "#c62828", "#5a3d99"
 ZOOM_HALF = 20  # iterations either side of the decision in panel (e)
+ONSET = "#e67700"  # the dashed line where the fault starts
+LEAD_IN_AXIS = "iteration m (m ≤ 0: the lead-in, the plant running before the test starts)"
+ITERATION_AXIS = "iteration m (1 = the test's first sample)"
+
+
+def early_crossing(run, before: int) -> str:
+    """Why the sum crosses the upper line ``before`` iterations ahead of the fault's onset."""
+    if "v" in run.scenario.params.channels:
+        return f"the sum crosses {before} iterations before the onset: the start-up residual outruns the line"
+    half = run.scenario.params.velocity_fit_samples // 2
+    return (f"the sum crosses {before} iterations before the onset: the velocity is a 20-point line fitted "
+            f"around each sample, so it sees {half} samples ahead, into the fault")
 
 
 def lines(sc, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -99,7 +113,13 @@ def chart(run, path: Path) -> None:
     for fault in truth.faults:
         onset = round((fault.onset_s - run.reading.lead_s) * sc.params.sample_rate_hz) + 1
         for row in range(1, 5):
-            fig.add_vline(x=onset, line={"color": "orange", "dash": "dash", "width": 1}, row=row, col=1)
+            fig.add_vline(x=onset, line={"color": ONSET, "dash": "dash", "width": 1}, row=row, col=1)
+        fig.add_annotation(x=onset, y=0, yref="y domain", row=2, col=1, showarrow=False, xanchor="left",
+                           yanchor="bottom", text=f"fault onset ({fault.kind}), iteration {onset}",
+                           font={"color": ONSET})
+        if k is not None and k < onset:
+            fig.add_annotation(x=k, y=1, yref="y domain", row=4, col=1, showarrow=False, xanchor="left",
+                               yanchor="top", font={"color": THESIS_MARK}, text=early_crossing(run, onset - k))
     if k is not None:
         for row in range(1, 6):
             fig.add_vline(x=k, line={"color": THESIS_MARK, "width": 2}, row=row, col=1)
@@ -117,7 +137,8 @@ def chart(run, path: Path) -> None:
                            font={"color": MONITOR_MARK}, xanchor="left", yanchor="top")
     fig.update_yaxes(title_text=f"Σ ({run.reading.unit})", row=4, col=1)
     fig.update_yaxes(title_text=f"Σ ({run.reading.unit})", row=5, col=1)
-    fig.update_xaxes(title_text="iteration m (1 = the test's first sample)", row=5, col=1)
+    for row in range(1, 6):
+        fig.update_xaxes(title_text=LEAD_IN_AXIS if row < 5 else ITERATION_AXIS, row=row, col=1)
     fig.update_layout(title=f"Fig. {sc.figure}: {html.escape(sc.title)}", height=1350, template="plotly_white",
                       legend={"orientation": "h", "y": -0.06})
     fig.write_html(str(path), include_plotlyjs="directory", full_html=True, config=OFFLINE_CHART,
