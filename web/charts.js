@@ -195,6 +195,7 @@ export class ChartSet {
     this.prefix = opts.prefix || "chart";
     this.filename = opts.filename || "hydrofdi";
     this.onUserRange = opts.onUserRange || (() => {});
+    this.describe = opts.describe || (() => ""); // the stream or file shown, for PNG titles
     this.charts = [];
     this.range = null; // the x range last drawn
     this.showPressure = true;
@@ -502,9 +503,24 @@ export class ChartSet {
     return { shapes, annotations };
   }
 
-  downloadPng(chart) {
+  /** The chart as PNG, titled with what it shows, the stream (or file) and the time range. */
+  async downloadPng(chart) {
     const w = Math.max(900, chart.div.clientWidth || 900);
-    Plotly.downloadImage(chart.div, { format: "png", width: w, height: 360, filename: `${this.filename}-${chart.spec.id}` });
+    const [xa, xb] = this.range || [NaN, NaN];
+    const what = this.describe();
+    const span = Number.isFinite(xa) ? `t = ${fmtT(xa)}–${fmtT(xb)} s` : "";
+    const title = [chart.spec.title, what, span].filter(Boolean).join(" · ");
+    const slug = (x) => String(x).replace(/[^\w.-]+/g, "_").replace(/^_+|_+$/g, "");
+    const name = [this.filename, slug(what), chart.spec.id, Number.isFinite(xa) ? `t${Math.round(xa)}-${Math.round(xb)}s` : ""]
+      .filter(Boolean).join("-");
+    this._quiet = true;
+    try {
+      await Plotly.relayout(chart.div, { title: { text: title, x: 0.01, font: { size: 14 } }, "margin.t": 60 });
+      await Plotly.downloadImage(chart.div, { format: "png", width: w, height: 400, filename: name });
+    } finally {
+      await Plotly.relayout(chart.div, { title: { text: "" }, "margin.t": 10 });
+      this._quiet = false;
+    }
   }
 
   resize() { for (const c of this.charts) if (!c.card.hidden) Plotly.Plots.resize(c.div); }

@@ -65,6 +65,7 @@ export class LiveView {
 
     this.charts = new ChartSet($("#live-charts"), {
       prefix: "live", filename: "hydrofdi-live", onUserRange: (r) => this.onUserRange(r),
+      describe: () => (this.streamId ? `stream ${this.streamId}` : ""),
     });
     this._wire();
     this._loop = this._loop.bind(this);

@@ -35,6 +35,29 @@ function diagnosisCell(d) {
   return td;
 }
 
+/**
+ * A server warning for the page's reader: what it means and what to do on this page, in words;
+ * the statistician's wording (the server's own text) a click away.
+ */
+export function readerWarning(w) {
+  const text = String(w);
+  const ljung = /^([\w.]+): calibration block means are not white/.exec(text) ||
+    (/Ljung-Box/.test(text) ? [null, null] : null);
+  if (ljung) {
+    const what = ljung[1] ? `the ${channelName(ljung[1])} residual` : "a residual";
+    return `While healthy, ${what} drifts slowly instead of scattering at random, so its alarm ` +
+      "threshold is less exact than designed: the detections stand, but false alarms may come more often " +
+      "than the design rate. To judge it better, upload a longer healthy recording of this rig.";
+  }
+  const short = /the recording is shorter than startup_s \+ calibration_s = ([\d.]+) s/.exec(text);
+  if (short) {
+    return `This recording is too short to learn this rig's healthy behaviour from (it needs ${short[1]} s), ` +
+      "so it was judged against a simulated healthy run of the preset. On this page: upload a recording " +
+      `that starts with at least ${short[1]} s of healthy running, or pick the rig's preset above before uploading.`;
+  }
+  return "";
+}
+
 export class RecordedView {
   constructor() {
     this.ring = null;
@@ -176,11 +199,17 @@ export class RecordedView {
       this.charts = new ChartSet($("#rec-charts"), {
         prefix: "rec", filename: "hydrofdi-recording", onUserRange: (r) => { this.range = r || this.full; this.draw(); },
         subtitles: { residual_sum: THESIS_SUB.recorded }, thesisChart: this.thesisChart,
+        describe: () => this.shownFile || "",
       });
     }
     const base = `/api/analyses/${encodeURIComponent(id)}`;
-    $("#dl-mcap").href = `${base}/results.mcap`;
-    $("#dl-csv").href = `${base}/results.csv`;
+    // Named after the upload, as the server's Content-Disposition names them.
+    const stem = (this.file || "").replace(/\.[^.]*$/, "").replace(/[^\w.-]+/g, "_").replace(/^[._]+|[._]+$/g, "") || id;
+    for (const [sel, name] of [["#dl-mcap", "results.mcap"], ["#dl-csv", "results.csv"]]) {
+      $(sel).href = `${base}/${name}`;
+      $(sel).download = `${stem}-${name}`;
+      $(sel).textContent = `${stem}-${name}`;
+    }
     const detections = result.detections || traces.detections || [];
     this.detections = detections;
     this.markers = [
@@ -230,9 +259,22 @@ export class RecordedView {
     const warn = $("#rec-warnings");
     warn.replaceChildren();
     for (const w of result.warnings || []) {
-      const p = document.createElement("p");
-      p.textContent = `⚠ ${w}`;
-      warn.append(p);
+      const words = readerWarning(w);
+      if (!words) {
+        const p = document.createElement("p");
+        p.textContent = `⚠ ${w}`;
+        warn.append(p);
+        continue;
+      }
+      const box = document.createElement("details");
+      box.className = "reader-warning";
+      const summary = document.createElement("summary");
+      summary.textContent = `⚠ ${words}`;
+      const detail = document.createElement("p");
+      detail.className = "muted";
+      detail.textContent = `The detail: ${w}`;
+      box.append(summary, detail);
+      warn.append(box);
     }
     const tbody = $("#det-table tbody");
     tbody.replaceChildren();

@@ -72,6 +72,8 @@ def test_upload_matches_cli(client: httpx.Client, recording: Path) -> None:
     mcap = client.get(f"{base}/results.mcap")
     assert csv.status_code == 200 and csv.text.count("\n") > 1000
     assert mcap.status_code == 200 and mcap.content.startswith(MAGIC)
+    assert 'filename="short-results.mcap"' in mcap.headers["content-disposition"]  # named after the upload
+    assert 'filename="short-results.csv"' in csv.headers["content-disposition"]
     assert client.get(f"{base}/other.txt").status_code == 404
 
 

@@ -78,3 +78,22 @@ def test_stop_asks_for_the_default_stream_and_the_page_then_says_stopped(watched
     assert page.get_attribute("#banner", "data-state") == "stopped"
     assert page.inner_text("#banner-state") == "STOPPED" and other in page.inner_text("#banner-text")
     assert "NORMAL" not in page.inner_text("#banner")
+
+
+def test_the_tabs_and_the_stream_picker_fit_a_390_px_phone(watched_page, server):
+    page, _ = watched_page
+    page.set_viewport_size({"width": 390, "height": 844})
+    _open(page, server, STREAM)
+    boxes = page.evaluate("""() => ['#tab-live', '#tab-recorded', '#tab-scenarios', '#stream-select', '#stream-stop', '#banner']
+        .map(s => { const r = document.querySelector(s).getBoundingClientRect(); return [s, r.left, r.right]; })""")
+    for name, left, right in boxes:
+        assert left >= 0 and right <= 390, (name, left, right)  # nothing cut off at the right edge
+
+
+def test_a_chart_png_is_titled_with_the_stream_and_the_time(watched_page, server):
+    page, _ = watched_page
+    _open(page, server, STREAM)
+    with page.expect_download() as download:
+        page.click("[data-chart=velocity] .chart-head button")
+    name = download.value.suggested_filename
+    assert STREAM in name and "velocity" in name and name.endswith(".png"), name

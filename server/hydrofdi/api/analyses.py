@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import re
 import shutil
+from pathlib import PurePath
 
 import numpy as np
 import orjson
@@ -99,8 +101,15 @@ def traces(request: Request, job_id: str,
 
 @router.get("/{job_id}/{name}")
 def result_file(request: Request, job_id: str, name: str) -> FileResponse:
-    """``results.mcap`` (``/fdi/...`` topics) or ``results.csv``."""
+    """``results.mcap`` (``/fdi/...`` topics) or ``results.csv``, named after the upload
+    (``pump-test.mcap`` gives ``pump-test-results.mcap``)."""
     if name not in RESULT_FILES:
         raise NotFoundError("file", name, f"there are {', '.join(RESULT_FILES)}")
     job = _done(request, job_id)
-    return FileResponse(job.folder / name, media_type=RESULT_FILES[name], filename=f"{job_id}-{name}")
+    return FileResponse(job.folder / name, media_type=RESULT_FILES[name], filename=download_name(job, name))
+
+
+def download_name(job: Job, name: str) -> str:
+    """``<upload stem>-<name>``: the uploaded file's name without its suffix (the id without one)."""
+    stem = re.sub(r"[^\w.-]+", "_", PurePath(job.filename or "").stem).strip("._") or job.id
+    return f"{stem}-{name}"
