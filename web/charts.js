@@ -29,7 +29,7 @@ export function passText(thesisChart, measuredS) {
   if (!thesisChart) return "";
   const lead = `${thesisChart.lead_s} s lead-in (the observer's start-up, not summed)`;
   if (Number.isFinite(measuredS) && Math.abs(measuredS - thesisChart.lead_s - thesisChart.pass_s) > 0.05) {
-    return `Pass: ${measuredS.toFixed(2)} s (one loop of the scenario, its own length), of which the first ${lead}.`;
+    return `Pass: ${measuredS.toFixed(2)} s, one loop of the scenario (its own length).`;
   }
   return `Pass: ${thesisChart.pass_s} s after a ${lead}; a new pass also starts whenever the rig starts over.`;
 }

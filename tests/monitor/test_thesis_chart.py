@@ -22,8 +22,10 @@ def test_the_reading_scales_and_signs_the_velocity_residual():
 def test_a_pass_is_the_verbatim_test_after_its_lead_in_with_one_decision():
     rng = np.random.default_rng(1)
     r = rng.normal(0.002, 0.001, 1400)
-    chart = ThesisChart(THESIS_SPRT_SIM, restart=False, sample_rate_hz=1000.0, lead_s=0.2, pass_s=1.0)
-    first, second = chart.run(np.arange(700.0), r[:700]), chart.run(np.arange(700.0, 1400), r[700:])
+    chart = ThesisChart(THESIS_SPRT_SIM, restart=False, sample_rate_hz=1000.0, pass_s=1.0)
+    lead = np.arange(1400) < 200  # the observer converging: the first 0.2 s
+    first = chart.run(np.arange(700.0), r[:700], lead_in=lead[:700])
+    second = chart.run(np.arange(700.0, 1400), r[700:], lead_in=lead[700:])
     total = np.concatenate([first.trace.statistic, second.trace.statistic])
     alarm = np.concatenate([first.trace.alarm, second.trace.alarm])
     assert np.isnan(total[:200]).all() and not alarm[:200].any()  # the lead-in: no sum, no lines
@@ -36,10 +38,11 @@ def test_a_pass_is_the_verbatim_test_after_its_lead_in_with_one_decision():
 def test_a_live_pass_starts_at_an_observer_restart_and_marks_one_decision_each():
     rng = np.random.default_rng(2)
     r = np.concatenate([rng.normal(0, 1e-5, 300), rng.normal(0.004, 1e-4, 300)])  # healthy, then a fault
-    chart = ThesisChart(THESIS_SPRT_SIM, restart=True, sample_rate_hz=100.0, lead_s=0.1, pass_s=100.0)
+    chart = ThesisChart(THESIS_SPRT_SIM, restart=True, sample_rate_hz=100.0, pass_s=100.0)
     parts = [chart.run(np.arange(0, 300.0), r[:300])]
-    chart.new_pass()  # the loop starts over
-    parts += [chart.run(np.arange(a, a + 150.0), r[a:a + 150]) for a in (300, 450)]
+    chart.new_pass()  # the loop starts over, the observer paused for 10 samples
+    lead = np.arange(300) < 10
+    parts += [chart.run(np.arange(a, a + 150.0), r[a:a + 150], lead_in=lead[a - 300:a - 150]) for a in (300, 450)]
     alarm = np.concatenate([p.trace.alarm for p in parts])
     restart = np.concatenate([p.restart for p in parts])
     assert np.flatnonzero(restart).tolist() == [0, 300]

@@ -84,8 +84,9 @@ def test_the_tabs_and_the_stream_picker_fit_a_390_px_phone(watched_page, server)
     page, _ = watched_page
     page.set_viewport_size({"width": 390, "height": 844})
     _open(page, server, STREAM)
-    boxes = page.evaluate("""() => ['#tab-live', '#tab-recorded', '#tab-scenarios', '#stream-select', '#stream-stop', '#banner']
-        .map(s => { const r = document.querySelector(s).getBoundingClientRect(); return [s, r.left, r.right]; })""")
+    boxes = page.evaluate("""() => ['#tab-live', '#tab-recorded', '#tab-scenarios', '#stream-select',
+        '#stream-stop', '#banner'].map(s => {
+          const r = document.querySelector(s).getBoundingClientRect(); return [s, r.left, r.right]; })""")
     for name, left, right in boxes:
         assert left >= 0 and right <= 390, (name, left, right)  # nothing cut off at the right edge
 

@@ -110,7 +110,8 @@ class ScenarioInfo(Answer):
 class ThesisChartInfo(Answer):
     """How the thesis chart is drawn (``monitor/thesis_chart.py``)."""
 
-    lead_s: float = Field(description="each pass's lead-in (the observer's start-up), not summed, s")
+    lead_s: float = Field(description="a rig's lead-in before each pass (the observer's start-up), not summed, s; "
+                                      "none for a thesis run restarted from rest")
     pass_s: float = Field(description="a pass's length after its lead-in on a rig, s")
     reading: str = Field(description="what is summed, in words")
 

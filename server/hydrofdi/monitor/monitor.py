@@ -186,7 +186,9 @@ class Monitor:
             replace_gap_warning(self.warnings, self.residuals.gap_warning())
         res = run.batch
         settled = self.settle.run(t, res.u_v, kept.get("x")) & ~run.paused
-        chart = self.detection.thesis_chart.run(t, res.residuals["v"], self.calibration.t0_s)
+        t0_s = self.calibration.t0_s if self.calibration.t0_s is not None else float(t[0])
+        lead_in = run.paused | (t < t0_s + self.calibration.startup_s)  # the observer converging
+        chart = self.detection.thesis_chart.run(t, res.residuals["v"], lead_in=lead_in)
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
         if self.diagnoser.too_few_windows:

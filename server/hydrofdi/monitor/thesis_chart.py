@@ -10,8 +10,9 @@ combination on Figs. 8.8a-8.18; docs/decisions/011-thesis-reading.md
 shows the table behind the choice.
 
 The chart reads like the thesis's Figs. 8.7-8.18, in *passes*: a pass starts
-with a lead-in of :data:`THESIS_LEAD_S` (the observer's start-up, the 0.5 s
-``hydrofdi reproduce`` lets the plant run before its iteration 1), then the sum
+with a lead-in (the samples where the observer still converges, as the 0.5 s
+:data:`THESIS_LEAD_S` ``hydrofdi reproduce`` lets the plant run before its
+iteration 1; none for a thesis run restarted from rest), then the sum
 and both lines run from m = 1, and the first sample where the sum reaches the
 upper line is the pass's one "fault" decision (the sum goes on, as in the
 figures). A pass lasts :data:`RIG_PASS_S` after its lead-in; a live stream
@@ -76,8 +77,9 @@ class ResidualReading:
 THESIS_RESIDUAL = ResidualReading("cm/s", "magnitude")
 
 
-#: The lead-in of every pass, s: the samples before the test's iteration 1 (the observer's
-#: start-up), as ``hydrofdi reproduce``'s reading lets the plant run before its iteration 1.
+#: The lead-in of ``hydrofdi reproduce``'s reading, s: the plant runs this long before the test's
+#: iteration 1. Live and in a file the lead-in is the observer's start-up (the monitor's
+#: ``startup_s``, also 0.5 s, and again after each restart that pauses detection).
 THESIS_LEAD_S = 0.5
 #: A pass's length on a rig, s: the test starts afresh this often (and at every observer restart,
 #: so a looped thesis scenario's pass is one loop, the scenario's own length).
@@ -93,46 +95,45 @@ class ThesisChartRun:
 
 
 @njit(cache=True)
-def _pass_kernel(x: np.ndarray, carry: np.ndarray, h_low: float, h_high: float, slope: float,
-                 lead: int, length: int, out_s: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray,
+def _pass_kernel(x: np.ndarray, lead_in: np.ndarray, carry: np.ndarray, h_low: float, h_high: float,
+                 slope: float, length: int, out_s: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray,
                  out_alarm: np.ndarray, out_dec: np.ndarray, out_restart: np.ndarray) -> None:
-    """Eqs. 7.25/7.26 with the thesis's rule over passes of ``lead`` + ``length`` samples.
+    """Eqs. 7.25/7.26 with the thesis's rule over passes of ``length`` samples after a lead-in.
 
-    In a pass, the first ``lead`` samples are the lead-in (NaN: no sum, no lines); then the
-    sum and both lines run from m = 1, and the first sample where the sum reaches the upper
-    line is the pass's one decision of "fault" (``out_alarm``). ``carry`` = [sum, m, samples
-    into the pass, decided, new pass pending] is updated in place.
+    A pass's lead-in is its first samples where ``lead_in`` holds (NaN: no sum, no lines);
+    then the sum and both lines run from m = 1, and the first sample where the sum reaches
+    the upper line is the pass's one decision of "fault" (``out_alarm``). ``carry`` =
+    [sum, m, decided, new pass pending] is updated in place.
     """
-    total, m, k, decided, pending = carry[0], carry[1], carry[2], carry[3], carry[4]
+    total, m, decided, pending = carry[0], carry[1], carry[2], carry[3]
     for i in range(x.shape[0]):
         out_restart[i] = pending != 0.0
         if pending != 0.0:
-            total, m, k, decided, pending = 0.0, 0.0, 0.0, 0.0, 0.0
-        k += 1.0
+            total, m, decided, pending = 0.0, 0.0, 0.0, 0.0
         out_alarm[i] = False
         out_dec[i] = 0
-        if k <= lead:
+        if m == 0.0 and lead_in[i]:
             out_s[i] = np.nan
             out_lo[i] = np.nan
             out_hi[i] = np.nan
-        else:
-            total += x[i]
-            m += 1.0
-            lo = h_low + m * slope
-            hi = h_high + m * slope
-            out_s[i] = total
-            out_lo[i] = lo
-            out_hi[i] = hi
-            if total >= hi:
-                out_dec[i] = 1
-                if decided == 0.0:
-                    out_alarm[i] = True
-                    decided = 1.0
-            elif total <= lo:
-                out_dec[i] = -1
-        if k >= lead + length:
+            continue
+        total += x[i]
+        m += 1.0
+        lo = h_low + m * slope
+        hi = h_high + m * slope
+        out_s[i] = total
+        out_lo[i] = lo
+        out_hi[i] = hi
+        if total >= hi:
+            out_dec[i] = 1
+            if decided == 0.0:
+                out_alarm[i] = True
+                decided = 1.0
+        elif total <= lo:
+            out_dec[i] = -1
+        if m >= length:
             pending = 1.0
-    carry[0], carry[1], carry[2], carry[3], carry[4] = total, m, k, decided, pending
+    carry[0], carry[1], carry[2], carry[3] = total, m, decided, pending
 
 
 class ThesisChart:
@@ -144,42 +145,44 @@ class ThesisChart:
     restart : whether :meth:`new_pass` (called at an observer restart) starts a new pass
         (live); a file's analysis passes False and its passes follow the clock only.
     reading : how the velocity residual is fed to the test.
-    sample_rate_hz, lead_s, pass_s : the samples' rate, each pass's lead-in and its length.
+    sample_rate_hz, pass_s : the samples' rate and a pass's length after its lead-in.
     """
 
     def __init__(self, options: dict[str, Any], restart: bool, reading: ResidualReading = THESIS_RESIDUAL,
-                 sample_rate_hz: float = 1000.0, lead_s: float = THESIS_LEAD_S, pass_s: float = RIG_PASS_S) -> None:
-        if not (lead_s >= 0.0 and pass_s > 0.0):
-            raise ParameterError("pass_s", pass_s, "a pass longer than 0 s after a lead-in of 0 s or more")
+                 sample_rate_hz: float = 1000.0, pass_s: float = RIG_PASS_S) -> None:
+        if not pass_s > 0.0:
+            raise ParameterError("pass_s", pass_s, "a pass longer than 0 s")
         self.test = ThesisSPRT(**options)
         self.restart = restart
         self.reading = reading
-        self.lead_s, self.pass_s = lead_s, pass_s
-        self._lead = int(round(lead_s * sample_rate_hz))
+        self.pass_s = pass_s
         self._length = max(1, int(round(pass_s * sample_rate_hz)))
-        self._carry = np.array([0.0, 0.0, 0.0, 0.0, 1.0])  # the first sample starts a pass
+        self._carry = np.array([0.0, 0.0, 0.0, 1.0])  # the first sample starts a pass
 
     def new_pass(self) -> None:
         """The rig started over (an observer restart): with ``restart``, the next sample begins a pass."""
         if self.restart:
-            self._carry[4] = 1.0
+            self._carry[3] = 1.0
 
     def describe(self) -> dict[str, Any]:
-        """The chart's reading, lead-in and pass length, for the page and the API."""
-        return {"reading": self.reading.describe(), "unit": self.reading.unit, "lead_s": self.lead_s,
-                "pass_s": self.pass_s, "restarts_with_observer": self.restart}
+        """The chart's reading and pass length, for the page and the API."""
+        return {"reading": self.reading.describe(), "unit": self.reading.unit, "pass_s": self.pass_s,
+                "restarts_with_observer": self.restart}
 
-    def run(self, t_s: np.ndarray, r_m_s: np.ndarray, t0_s: float | None = None) -> ThesisChartRun:
+    def run(self, t_s: np.ndarray, r_m_s: np.ndarray, t0_s: float | None = None,
+            lead_in: np.ndarray | None = None) -> ThesisChartRun:
         """The chart of samples ``t_s`` with velocity residual ``r_m_s`` (m/s, measured − observed).
 
-        ``t0_s`` (the stream's first time) is accepted for callers of the
+        ``lead_in`` (bool per sample, default none): where the observer is still converging;
+        a pass's first such samples are its lead-in. ``t0_s`` is accepted for callers of the
         earlier segmented chart and not needed any more.
         """
         e = np.ascontiguousarray(self.reading.apply(r_m_s))
         n = len(e)
+        lead = np.zeros(n, np.bool_) if lead_in is None else np.ascontiguousarray(lead_in, np.bool_)
         test = self.test
         total, lower, upper = np.empty(n), np.empty(n), np.empty(n)
         alarm, decision, restarted = np.empty(n, np.bool_), np.empty(n, np.int8), np.empty(n, np.bool_)
-        _pass_kernel(e, self._carry, min(test.h0, test.h1), max(test.h0, test.h1), test.slope,
-                     self._lead, self._length, total, lower, upper, alarm, decision, restarted)
+        _pass_kernel(e, lead, self._carry, min(test.h0, test.h1), max(test.h0, test.h1), test.slope,
+                     self._length, total, lower, upper, alarm, decision, restarted)
         return ThesisChartRun(DetectorTrace(total, lower, upper, alarm, decision), restarted)
