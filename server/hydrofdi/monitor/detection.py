@@ -35,7 +35,7 @@ class ActiveDetector:
     Parameters
     ----------
     params : the rig's model (the sample rate, the thesis SPRT of its preset).
-    restart_thesis_chart : live: Wald's repeated thesis test (see ``thesis_chart.py``).
+    restart_thesis_chart : live: a new thesis-chart pass at each observer restart (``thesis_chart.py``).
     thesis_alarms : also alarm where the thesis's test decides "fault" (see :func:`merge_alarms`).
 
     It starts with the default detector; :meth:`choose` another.

@@ -51,7 +51,7 @@ class Monitor:
     clear_after_s : alarm-free time after which a fault counts as cleared, s.
     initial_estimate, nonlinearity_at : the observer's start z(0) (``None``: from the first
         sample) and where eq. 7.1's nonlinearity is evaluated (:class:`~.gaps.ResidualStream`).
-    restart_thesis_chart, thesis_alarms : live: Wald's repeated thesis test; also alarm where
+    restart_thesis_chart, thesis_alarms : live: a thesis-chart pass at each observer restart; also alarm where
         the thesis's test decides "fault" (:class:`~.detection.ActiveDetector`).
     """
 
