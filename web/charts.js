@@ -28,7 +28,8 @@ export const THESIS_ON_NOISE = "The thesis's test, as written, decides â€œfaultâ
 export function passText(thesisChart, measuredS) {
   if (!thesisChart) return "";
   const lead = `${thesisChart.lead_s} s lead-in (the observer's start-up, not summed)`;
-  if (Number.isFinite(measuredS) && Math.abs(measuredS - thesisChart.lead_s - thesisChart.pass_s) > 0.05) {
+  const rig = [thesisChart.pass_s, thesisChart.pass_s + thesisChart.lead_s].some((x) => Math.abs(measuredS - x) < 0.05);
+  if (Number.isFinite(measuredS) && !rig) {
     return `Pass: ${measuredS.toFixed(2)} s, one loop of the scenario (its own length).`;
   }
   return `Pass: ${thesisChart.pass_s} s after a ${lead}; a new pass also starts whenever the rig starts over.`;
