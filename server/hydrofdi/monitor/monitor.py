@@ -34,7 +34,7 @@ from hydrofdi.monitor.gaps import ResidualStream, replace_gap_warning
 from hydrofdi.monitor.residuals import ResidualBatch
 from hydrofdi.monitor.settle import SettleTracker
 from hydrofdi.monitor.stage import Detection
-from hydrofdi.monitor.thesis_chart import ThesisChartRun
+from hydrofdi.monitor.thesis_chart import ThesisChartRun, lead_in
 
 Samples = dict[str, np.ndarray]
 
@@ -186,9 +186,7 @@ class Monitor:
             replace_gap_warning(self.warnings, self.residuals.gap_warning())
         res = run.batch
         settled = self.settle.run(t, res.u_v, kept.get("x")) & ~run.paused
-        t0_s = self.calibration.t0_s if self.calibration.t0_s is not None else float(t[0])
-        lead_in = run.paused | (t < t0_s + self.calibration.startup_s)  # the observer converging
-        chart = self.detection.thesis_chart.run(t, res.residuals["v"], lead_in=lead_in)
+        chart = self.detection.thesis_chart.run(t, res.residuals["v"], lead_in=lead_in(t, run.paused, self.calibration))
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
         if self.diagnoser.too_few_windows:

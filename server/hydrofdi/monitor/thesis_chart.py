@@ -136,6 +136,14 @@ def _pass_kernel(x: np.ndarray, lead_in: np.ndarray, carry: np.ndarray, h_low: f
     carry[0], carry[1], carry[2], carry[3] = total, m, decided, pending
 
 
+def lead_in(t_s: np.ndarray, paused: np.ndarray, calibration: Any) -> np.ndarray:
+    """Where the observer still converges: ``paused`` (after a restart), and the stream's
+    first ``calibration.startup_s`` from ``calibration.t0_s`` (the batch's first t if unset)."""
+    t0_s = float(calibration.t0_s if calibration.t0_s is not None else t_s[0])
+    start: np.ndarray = np.asarray(t_s) < t0_s + float(calibration.startup_s)
+    return np.asarray(paused, bool) | start
+
+
 class ThesisChart:
     """The thesis's SPRT on the read residual, in passes (module docstring).
 
