@@ -140,8 +140,8 @@ def lead_in(t_s: np.ndarray, paused: np.ndarray, calibration: Any) -> np.ndarray
     """Where the observer still converges: ``paused`` (after a restart), and the stream's
     first ``calibration.startup_s`` from ``calibration.t0_s`` (the batch's first t if unset)."""
     t0_s = float(calibration.t0_s if calibration.t0_s is not None else t_s[0])
-    start: np.ndarray = np.asarray(t_s) < t0_s + float(calibration.startup_s)
-    return np.asarray(paused, bool) | start
+    lead: np.ndarray = np.asarray(paused, bool) | (np.asarray(t_s) < t0_s + float(calibration.startup_s))
+    return lead
 
 
 class ThesisChart:
