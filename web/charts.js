@@ -86,9 +86,10 @@ export const CHART_SPECS = [
     sub: THESIS_SUB.live,
     yTitle: "Σ |residual| (cm/s)", annotate: true, fitY: true, decisions: true,
     traces: [
-      { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6 },
-      { key: "line_upper", ...THESIS_LINES.upper, width: 2 },
-      { key: "line_lower", ...THESIS_LINES.lower, width: 2 },
+      // Each pass is its own ramp: the lines break where a pass starts.
+      { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6, breakOnRestart: true },
+      { key: "line_upper", ...THESIS_LINES.upper, width: 2, breakOnRestart: true },
+      { key: "line_lower", ...THESIS_LINES.lower, width: 2, breakOnRestart: true },
     ],
   },
   {
