@@ -7,21 +7,33 @@ import { fmtInt, fmtT } from "./util.js";
 
 const Plotly = window.Plotly;
 
-// Off-screen charts are redrawn this often at most (in view: every frame), so a
-// chart below the fold is never blank nor left on another stream's axis.
-const OFFSCREEN_REDRAW_MS = 1000;
-
 // Modebar buttons that send the chart or its data off the machine (Plotly's
 // cloud and Chart Studio), and the ones this page does not use (PNG has its own button).
 const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStudio", "lasso2d", "select2d", "toImage"];
 
 // The thesis chart's subtitle: what the sum is on a live stream and in a file analysis. The
 // residual is read as monitor/thesis_chart.py's THESIS_RESIDUAL reads it (|v residual| in cm/s;
-// docs/decisions/011-thesis-reading.md); ✕ marks where the test decided "fault".
+// docs/decisions/011-thesis-reading.md) in passes, as `hydrofdi reproduce` reads it: each pass
+// starts with a lead-in (the observer's start-up), then the sum and both lines from m = 1;
+// ✕ marks where the test first decides "fault" in that pass.
 export const THESIS_SUB = {
-  live: "Σ |measured − observed velocity| (cm/s) against L0 (eq. 7.25) and L1 (eq. 7.26), cf. Figs. 8.7–8.18; live: Wald's repeated test, started afresh after each decision; ✕ = fault decided",
-  recorded: "Σ |measured − observed velocity| (cm/s) against L0 (eq. 7.25) and L1 (eq. 7.26), cf. Figs. 8.7–8.18; one thesis run over the whole recording; ✕ = the sum reaches the upper line",
+  live: "Σ |measured − observed velocity| (cm/s) from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18; ✕ = where the test first decides “fault” in the pass",
+  recorded: "Σ |measured − observed velocity| (cm/s) from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18 and `hydrofdi reproduce`; ✕ = where the test first decides “fault” in the pass",
 };
+
+// Said beside the thesis chart when its test decides "fault" where the monitor says normal.
+export const THESIS_ON_NOISE = "The thesis's test, as written, decides “fault” on this rig's healthy noise (its σ and θ are the thesis's simulation's); the alarm comes from the monitor, not from this chart.";
+
+/** The pass length in words, from the vocabulary's `thesis_chart` ({lead_s, pass_s}). */
+export function passText(thesisChart, measuredS) {
+  if (!thesisChart) return "";
+  const lead = `${thesisChart.lead_s} s lead-in (the observer's start-up, not summed)`;
+  const rig = [thesisChart.pass_s, thesisChart.pass_s + thesisChart.lead_s].some((x) => Math.abs(measuredS - x) < 0.05);
+  if (Number.isFinite(measuredS) && !rig) {
+    return `Pass: ${measuredS.toFixed(2)} s, one loop of the scenario (its own length).`;
+  }
+  return `Pass: ${thesisChart.pass_s} s after a ${lead}; a new pass also starts whenever the rig starts over.`;
+}
 
 // The thesis chart's lines: told apart by colour and dash. With θ1 < θ0 (both thesis
 // parameter sets, §8.2 and §8.4) L0 (a_m) is the upper line and L1 (r_m) the lower one.
@@ -29,8 +41,6 @@ export const THESIS_LINES = {
   upper: { name: "L0, eq. 7.25", color: "#a3201a", dash: "dash" },
   lower: { name: "L1, eq. 7.26", color: "#2c6e49", dash: "dot" },
 };
-// At most this many thesis decisions are marked in view (the newest).
-const MAX_DECISION_MARKS = 600;
 
 export const COLORS = {
   measured: "#1f4e9c",
@@ -76,9 +86,10 @@ export const CHART_SPECS = [
     sub: THESIS_SUB.live,
     yTitle: "Σ |residual| (cm/s)", annotate: true, fitY: true, decisions: true,
     traces: [
-      { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6 },
-      { key: "line_upper", ...THESIS_LINES.upper, width: 2 },
-      { key: "line_lower", ...THESIS_LINES.lower, width: 2 },
+      // Each pass is its own ramp: the lines break where a pass starts.
+      { key: "residual_sum", name: "cumulative residual sum", color: COLORS.sum, width: 1.6, breakOnRestart: true },
+      { key: "line_upper", ...THESIS_LINES.upper, width: 2, breakOnRestart: true },
+      { key: "line_lower", ...THESIS_LINES.lower, width: 2, breakOnRestart: true },
     ],
   },
   {
@@ -160,18 +171,14 @@ function extent(y) {
 }
 
 /**
- * The thesis chart's y-range from the drawn [sum, upper line, lower line]: both lines whole,
- * the sum from its lowest point up to at most twice the lines' span above the upper line
- * (a restart transient tens of times taller would squash the lines into a hair; above
- * that the sum leaves the picture through the top, as it leaves the thesis's figures).
+ * The thesis chart's y-range from the drawn [sum, upper line, lower line]: it follows the sum
+ * (all of it, as the thesis's figures show it) and holds both lines whole.
  */
 export function thesisRange(sum, upper, lower) {
   const [ulo, uhi] = extent(upper.y), [llo, lhi] = extent(lower.y), [slo, shi] = extent(sum.y);
-  const lineLo = Math.min(ulo, llo), lineHi = Math.max(uhi, lhi);
-  if (!(lineHi >= lineLo)) return null;
-  const span = Math.max(lineHi - lineLo, 1e-9);
-  const lo = Math.min(lineLo, slo), hi = Math.max(lineHi, Math.min(shi, lineHi + 2 * span));
-  const pad = 0.06 * (hi - lo);
+  const lo = Math.min(ulo, llo, slo), hi = Math.max(uhi, lhi, shi);
+  if (!(hi >= lo)) return null;
+  const pad = 0.06 * Math.max(hi - lo, 1e-9);
   return [lo - pad, hi + pad];
 }
 
@@ -190,30 +197,20 @@ export class ChartSet {
     this.prefix = opts.prefix || "chart";
     this.filename = opts.filename || "hydrofdi";
     this.onUserRange = opts.onUserRange || (() => {});
+    this.describe = opts.describe || (() => ""); // the stream or file shown, for PNG titles
     this.charts = [];
     this.range = null; // the x range last drawn
     this.showPressure = true;
     this.pxPerColumn = opts.pxPerColumn || 2; // one min/max pair per 2 px: sharp enough, half the SVG work
     this.note = null;
     this.subtitles = opts.subtitles || {};
-    this.last = null; // the arguments of the last draw, for off-screen charts that wait their turn
-    this.catchUp = null;
+    this.thesisChart = opts.thesisChart || null; // the vocabulary's {lead_s, pass_s}
     this._build();
   }
 
   _build() {
-    // Charts scrolled out of view are redrawn at most once a second (each
-    // Plotly.react costs a few ms); they are brought up to date as soon as they
-    // scroll back in.
-    this.onVisible = null;
-    this.observer = "IntersectionObserver" in window ? new IntersectionObserver((entries) => {
-      let shown = false;
-      for (const e of entries) {
-        const c = this.charts.find((x) => x.card === e.target);
-        if (c) { c.inView = e.isIntersecting; shown = shown || e.isIntersecting; }
-      }
-      if (shown && this.onVisible) this.onVisible();
-    }, { rootMargin: "200px 0px" }) : null;
+    // Every chart is drawn on every draw, in view or not: they share one x-range, so a line
+    // (a detection, a clear) stands at the same place down the page.
     this.note = document.createElement("div");
     this.note.className = "chart-note";
     this.note.hidden = true;
@@ -242,12 +239,14 @@ export class ChartSet {
       div.id = `${this.prefix}-${spec.id}`;
       div.setAttribute("role", "img");
       div.setAttribute("aria-label", `${spec.title} chart`);
-      card.append(head, div);
+      const note = document.createElement("p");
+      note.className = "chart-words";
+      note.hidden = true;
+      card.append(head, note, div);
       if (spec.id === "p_a") this.container.append(this.note);
       this.container.append(card);
       const buffers = spec.traces.map(() => [0, 1].map(() => ({ x: null, y: null })));
-      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, config: this._config(spec), inView: true, drawnAt: 0 };
-      if (this.observer) this.observer.observe(card);
+      const chart = { spec, card, div, buffers, flip: 0, columns: 0, sub, note, config: this._config(spec) };
       png.addEventListener("click", () => this.downloadPng(chart));
       this.charts.push(chart);
       Plotly.newPlot(div, this._emptyTraces(spec), this._layout(spec, null, [], []), chart.config);
@@ -325,6 +324,16 @@ export class ChartSet {
     if (show) for (const c of this.charts) if (c.spec.pressure) Plotly.Plots.resize(c.div);
   }
 
+  /** The thesis chart's words: its pass length, and whether its test fires on healthy noise. */
+  _thesisNote(chart, found) {
+    const parts = [passText(this.thesisChart, found.passS)];
+    if (found.onNoise > 0) parts.unshift(THESIS_ON_NOISE);
+    const text = parts.filter(Boolean).join(" ");
+    chart.note.dataset.onNoise = found.onNoise > 0 ? "1" : "0";
+    if (chart.note.textContent !== text) chart.note.textContent = text;
+    chart.note.hidden = !text;
+  }
+
   setSubtitle(id, text) {
     const c = this.charts.find((x) => x.spec.id === id);
     if (c && c.sub.textContent !== text) c.sub.textContent = text;
@@ -334,11 +343,8 @@ export class ChartSet {
    * Draw `ring` over x range [xa, xb].
    * markers: [{type: "fault-detected"|"fault-cleared", t_s, sample, channel}]
    */
-  draw(ring, xa, xb, markers = [], all = false) {
+  draw(ring, xa, xb, markers = []) {
     if (!(xb > xa)) { xb = xa + 1; }
-    this.last = { ring, xa, xb, markers };
-    const now = performance.now();
-    let wait = Infinity;
     this.range = [xa, xb];
     const n = ring.length;
     let i0 = 0, i1 = n - 1;
@@ -350,11 +356,6 @@ export class ChartSet {
     const visibleMarkers = markers.filter((m) => m.t_s >= xa && m.t_s <= xb).slice(-40);
     for (const chart of this.charts) {
       if (chart.card.hidden) continue;
-      if (!chart.inView && !all && now - chart.drawnAt < OFFSCREEN_REDRAW_MS) {
-        wait = Math.min(wait, OFFSCREEN_REDRAW_MS - (now - chart.drawnAt));
-        continue;
-      }
-      chart.drawnAt = now;
       const spec = chart.spec;
       const width = chart.div.clientWidth || 800;
       const columns = Math.max(50, Math.round((width - 90) / this.pxPerColumn));
@@ -372,7 +373,11 @@ export class ChartSet {
           connectgaps: false,
         };
       });
-      if (spec.decisions) data.push(this._decisionTrace(ring, i0, i1, xa, xb, columns));
+      if (spec.decisions) {
+        const found = this._decisionTrace(ring, i0, i1, xa, xb);
+        data.push(found.trace);
+        this._thesisNote(chart, found);
+      }
       const { shapes, annotations } = this._markers(spec, visibleMarkers, bands);
       const layout = this._layout(spec, [xa, xb], shapes, annotations);
       const yRange = spec.fitY ? thesisRange(data[0], data[1], data[2]) : null;
@@ -384,57 +389,66 @@ export class ChartSet {
         this._quiet = false;
       }
     }
-    // An off-screen chart that waited gets the latest data when its turn comes,
-    // even if nothing else asks for a redraw (a paused view).
-    if (wait < Infinity && !this.catchUp) {
-      this.catchUp = setTimeout(() => {
-        this.catchUp = null;
-        // (Not while the view is hidden: showing it again redraws everything.)
-        if (this.last && this.container.offsetParent !== null) this.draw(this.last.ring, this.last.xa, this.last.xb, this.last.markers);
-      }, wait + 5);
-    }
   }
 
   /**
-   * The thesis test's "fault" decisions in view: each sample where the sum reaches the
-   * upper line coming from below (a new run of the repeated test, or an up-crossing of
-   * the single run of a file): the first of each pixel column, the newest MAX_DECISION_MARKS.
+   * The thesis test's "fault" decisions in view: in each pass, the first sample where the sum
+   * reaches the upper line. A pass starts where the server marked `thesis_restart`, or (a file's
+   * thinned traces) where the lines start again after the lead-in's gap or fall back. Also
+   * returns how many of them fall in a pass where the monitor saw no fault, and the passes' length.
    */
-  _decisionTrace(ring, i0, i1, xa, xb, columns) {
+  _decisionTrace(ring, i0, i1, xa, xb) {
     const xs = [], ys = [];
     const S = ring.cols.residual_sum, U = ring.cols.line_upper, T = ring.cols.t, cap = ring.capacity, h = ring.head;
     const R = ring.present.thesis_restart ? ring.cols.thesis_restart : null;
-    const k = columns / (xb - xa);
-    let lastCol = NaN;
+    const D = ring.present.decision ? ring.cols.decision : null;
+    let onNoise = 0;
+    const starts = [];
     if (ring.length && ring.present.residual_sum && ring.present.line_upper) {
-      for (let i = Math.max(i0, 0); i <= i1; i++) {
+      let lastU = NaN; // without the server's marks (a file's thinned traces): the lines fall back
+      const newPass = (i) => {
         const p = (h + i) % cap;
-        if (!(S[p] >= U[p]) || T[p] < xa || T[p] > xb) continue;
-        const q = (h + i - 1 + cap) % cap;
-        const col = Math.floor((T[p] - xa) * k);
-        if (col !== lastCol && (i === 0 || (R && R[p] === 1) || !(S[q] >= U[q]))) {
-          xs.push(T[p]); ys.push(S[p]); lastCol = col;
-        }
+        if (R) return i === 0 || R[p] === 1;
+        const u = U[p];
+        if (!Number.isFinite(u)) return i === 0;
+        const fell = i === 0 || u < lastU;
+        lastU = u;
+        return fell;
+      };
+      let from = R ? Math.max(i0, 0) : 0;
+      while (from > 0 && !newPass(from)) from--; // back to the start of the pass in view
+      let decided = false, marked = false, fault = false;
+      const endPass = () => { if (marked && !fault) onNoise++; };
+      for (let i = from; i <= i1; i++) {
+        const p = (h + i) % cap;
+        if (newPass(i)) { endPass(); decided = marked = fault = false; starts.push(T[p]); }
+        if (D && D[p] === 2) fault = true; // the monitor saw a fault in this pass
+        if (decided || !(S[p] >= U[p])) continue;
+        decided = true;
+        if (T[p] < xa || T[p] > xb) continue;
+        xs.push(T[p]); ys.push(S[p]); marked = true;
       }
+      endPass();
     }
-    const keep = xs.length - MAX_DECISION_MARKS;
+    let passS = NaN;
+    if (starts.length >= 3) passS = starts[starts.length - 2] - starts[starts.length - 3];
+    else if (starts.length === 2) passS = starts[1] - starts[0];
     return {
-      type: "scatter", mode: "markers", name: "thesis test: fault (sum reached the upper line)",
-      x: keep > 0 ? xs.slice(keep) : xs, y: keep > 0 ? ys.slice(keep) : ys,
-      marker: { symbol: "x", size: 8, color: COLORS.detect, line: { width: 1.5, color: COLORS.detect } },
-      hovertemplate: "fault decided · t = %{x:.3f} s<extra>thesis test</extra>",
+      trace: {
+        type: "scatter", mode: "markers", name: "thesis test: fault (first decision of the pass)",
+        x: xs, y: ys,
+        marker: { symbol: "x", size: 10, color: COLORS.detect, line: { width: 2, color: COLORS.detect } },
+        hovertemplate: "the test decides fault · t = %{x:.3f} s<extra>thesis test</extra>",
+      },
+      onNoise, passS,
     };
   }
 
   /** Empty every chart (another stream): nothing of the previous one stays, not even its axis. */
   reset() {
-    clearTimeout(this.catchUp);
-    this.catchUp = null;
-    this.last = null;
     this._quiet = true;
     try {
       for (const c of this.charts) {
-        c.drawnAt = 0;
         Plotly.react(c.div, this._emptyTraces(c.spec), this._layout(c.spec, null, [], []), c.config);
       }
     } finally {
@@ -491,9 +505,24 @@ export class ChartSet {
     return { shapes, annotations };
   }
 
-  downloadPng(chart) {
+  /** The chart as PNG, titled with what it shows, the stream (or file) and the time range. */
+  async downloadPng(chart) {
     const w = Math.max(900, chart.div.clientWidth || 900);
-    Plotly.downloadImage(chart.div, { format: "png", width: w, height: 360, filename: `${this.filename}-${chart.spec.id}` });
+    const [xa, xb] = this.range || [NaN, NaN];
+    const what = this.describe();
+    const span = Number.isFinite(xa) ? `t = ${fmtT(xa)}–${fmtT(xb)} s` : "";
+    const title = [chart.spec.title, what, span].filter(Boolean).join(" · ");
+    const slug = (x) => String(x).replace(/[^\w.-]+/g, "_").replace(/^_+|_+$/g, "");
+    const name = [this.filename, slug(what), chart.spec.id, Number.isFinite(xa) ? `t${Math.round(xa)}-${Math.round(xb)}s` : ""]
+      .filter(Boolean).join("-");
+    this._quiet = true;
+    try {
+      await Plotly.relayout(chart.div, { title: { text: title, x: 0.01, font: { size: 14 } }, "margin.t": 60 });
+      await Plotly.downloadImage(chart.div, { format: "png", width: w, height: 400, filename: name });
+    } finally {
+      await Plotly.relayout(chart.div, { title: { text: "" }, "margin.t": 10 });
+      this._quiet = false;
+    }
   }
 
   resize() { for (const c of this.charts) if (!c.card.hidden) Plotly.Plots.resize(c.div); }

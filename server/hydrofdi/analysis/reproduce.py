@@ -37,7 +37,8 @@ from hydrofdi.model.simulate import SimulationResult, simulate
 from hydrofdi.monitor.detectors import thesis_options
 from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.monitor.residuals import ResidualBatch, ResidualGenerator
-from hydrofdi.monitor.thesis_chart import RESIDUAL_SIGNS, RESIDUAL_UNITS, THESIS_RESIDUAL, ResidualReading
+from hydrofdi.monitor.thesis_chart import (RESIDUAL_SIGNS, RESIDUAL_UNITS, THESIS_LEAD_S, THESIS_RESIDUAL,
+                                           ResidualReading)
 from hydrofdi.observe.observer import plant_initial_estimate, thesis_initial_estimate
 from hydrofdi.observe.velocity import LeastSquaresVelocity
 
@@ -65,7 +66,7 @@ class Reading:
     unit: str = THESIS_RESIDUAL.unit
     sign: str = THESIS_RESIDUAL.sign
     onset: str = "scenario"
-    lead_s: float = 0.5
+    lead_s: float = THESIS_LEAD_S  # the live and recorded charts' lead-in too
     command: str = "scenario"
     observer_start: str = "plant"
     rig_velocity: str = "centred-20"
@@ -256,13 +257,25 @@ def row(run: Run) -> dict:
             "monitor_channel": run.monitor_channel, "onset_iteration": onset_iteration(run), "why": why(run)}
 
 
+def cell(r: dict, key: str) -> str:
+    """One table cell; where there is no number, words say why (no fault, none quoted, never detected)."""
+    value = r[key]
+    if value is not None:
+        return str(value)
+    if key == "thesis_iteration":
+        return "thesis quotes none"
+    if key in ("iteration", "monitor_iteration"):
+        return "never detected" if r["onset_iteration"] is not None else "no fault, none"
+    return "none" if key == "monitor_channel" else ""
+
+
 def table(rows: list[dict]) -> str:
     """The rows as the Markdown table ``reproduce`` prints and writes to ``table.md``."""
     header = ("fig", "scenario", "thesis", "ours: thesis-sprt", "ours: monitor", "via", "why they differ")
     keys = ("figure", "scenario", "thesis_iteration", "iteration", "monitor_iteration", "monitor_channel", "why")
     lines = [" | ".join(header), " | ".join("---" for _ in header)]
     for r in rows:
-        lines.append(" | ".join("-" if r[k] is None else str(r[k]) for k in keys))
+        lines.append(" | ".join(cell(r, k) for k in keys))
     return "\n".join(lines)
 
 

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import re
 import shutil
+from pathlib import PurePath
 
 import numpy as np
 import orjson
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import FileResponse
 
+from hydrofdi.api.schemas import AS_BUILT, AnalysisInfo, AnalysisStatus, NewAnalysis
 from hydrofdi.analysis.traces import chart
 from hydrofdi.api.errors import NotReadyError
 from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
@@ -41,7 +44,8 @@ def _done(request: Request, job_id: str) -> Job:
     return job
 
 
-@router.post("", status_code=202, responses={400: {"description": "not MCAP or not multipart"},
+@router.post("", status_code=202, response_model=NewAnalysis, **AS_BUILT,
+             responses={400: {"description": "not MCAP or not multipart"},
                                              413: {"description": "over HYDROFDI_MAX_UPLOAD_MB"},
                                              507: {"description": "analyses waiting take "
                                                                   "HYDROFDI_ANALYSES_MAX_GB"},
@@ -86,7 +90,7 @@ def _rig_options(request: Request, fields: dict[str, str]) -> dict:
     return options
 
 
-@router.get("")
+@router.get("", response_model=list[AnalysisInfo], **AS_BUILT)
 def list_analyses(request: Request) -> list[dict]:
     """Every analysis kept, oldest first: ``{id, status, filename, size_bytes, created}``."""
     return _jobs(request).list()
@@ -99,7 +103,7 @@ def delete_analysis(request: Request, job_id: str) -> None:
     _jobs(request).delete(job_id)
 
 
-@router.get("/{job_id}")
+@router.get("/{job_id}", response_model=AnalysisStatus, **AS_BUILT)
 def status(request: Request, job_id: str) -> dict:
     """``{status, progress, error, result}``; ``result`` is ``hydrofdi analyze --json``'s object."""
     return _job(request, job_id).to_json()
@@ -118,8 +122,15 @@ def traces(request: Request, job_id: str,
 
 @router.get("/{job_id}/{name}")
 def result_file(request: Request, job_id: str, name: str) -> FileResponse:
-    """``results.mcap`` (``/fdi/...`` topics) or ``results.csv``."""
+    """``results.mcap`` (``/fdi/...`` topics) or ``results.csv``, named after the upload
+    (``pump-test.mcap`` gives ``pump-test-results.mcap``)."""
     if name not in RESULT_FILES:
         raise NotFoundError("file", name, f"there are {', '.join(RESULT_FILES)}")
     job = _done(request, job_id)
-    return FileResponse(job.folder / name, media_type=RESULT_FILES[name], filename=f"{job_id}-{name}")
+    return FileResponse(job.folder / name, media_type=RESULT_FILES[name], filename=download_name(job, name))
+
+
+def download_name(job: Job, name: str) -> str:
+    """``<upload stem>-<name>``: the uploaded file's name without its suffix (the id without one)."""
+    stem = re.sub(r"[^\w.-]+", "_", PurePath(job.filename or "").stem).strip("._") or job.id
+    return f"{stem}-{name}"

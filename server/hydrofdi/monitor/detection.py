@@ -36,7 +36,7 @@ class ActiveDetector:
     Parameters
     ----------
     params : the rig's model (the sample rate, the thesis SPRT of its preset).
-    restart_thesis_chart : live: Wald's repeated thesis test (see ``thesis_chart.py``).
+    restart_thesis_chart : live: a new thesis-chart pass at each observer restart (``thesis_chart.py``).
     thesis_alarms : also alarm where the thesis's test decides "fault" (see :func:`merge_alarms`).
 
     It starts with the default detector; :meth:`choose` another.
@@ -63,7 +63,8 @@ class ActiveDetector:
         self.options = detector_options(name, options, self.params)
         self.name = name
         chart_options = thesis_options(self.params) if self.calibrated else self.options
-        self.thesis_chart = ThesisChart(chart_options, self.restart_thesis_chart)
+        self.thesis_chart = ThesisChart(chart_options, self.restart_thesis_chart,
+                                        sample_rate_hz=self.params.sample_rate_hz)
         self.stage = None
 
     def build(self, calibrations: dict[str, ChannelCalibration], healthy: Healthy | None) -> list[str]:
@@ -76,7 +77,8 @@ class ActiveDetector:
         return self.stage.warnings
 
     def restart(self) -> None:
-        """The stream jumped: the stage forgets its partial work."""
+        """The stream jumped: the stage forgets its partial work, the thesis chart starts a pass."""
+        self.thesis_chart.new_pass()
         if self.stage is not None:
             self.stage.restart()
 

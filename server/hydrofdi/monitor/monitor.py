@@ -35,7 +35,7 @@ from hydrofdi.monitor.gaps import ResidualStream, replace_gap_warning
 from hydrofdi.monitor.residuals import ResidualBatch
 from hydrofdi.monitor.settle import SettleTracker
 from hydrofdi.monitor.stage import Detection
-from hydrofdi.monitor.thesis_chart import ThesisChartRun
+from hydrofdi.monitor.thesis_chart import ThesisChartRun, lead_in
 
 Samples = dict[str, np.ndarray]
 
@@ -52,7 +52,7 @@ class Monitor:
     clear_after_s : alarm-free time after which a fault counts as cleared, s.
     initial_estimate, nonlinearity_at : the observer's start z(0) (``None``: from the first
         sample) and where eq. 7.1's nonlinearity is evaluated (:class:`~.gaps.ResidualStream`).
-    restart_thesis_chart, thesis_alarms : live: Wald's repeated thesis test; also alarm where
+    restart_thesis_chart, thesis_alarms : live: a thesis-chart pass at each observer restart; also alarm where
         the thesis's test decides "fault" (:class:`~.detection.ActiveDetector`).
     """
 
@@ -185,7 +185,7 @@ class Monitor:
             replace_gap_warning(self.warnings, self.residuals.gap_warning())
         res = run.batch
         settled = self.settle.run(t, res.u_v, kept.get("x")) & ~run.paused
-        chart = self.detection.thesis_chart.run(t, res.residuals["v"], self.calibration.t0_s)
+        chart = self.detection.thesis_chart.run(t, res.residuals["v"], lead_in=lead_in(t, run.paused, self.calibration))
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
         self.balance_totals.add(balances.a, balances.gram, balances.t_end_s)

@@ -9,13 +9,20 @@ neither names the unit). ``bench/reproduce_search.py`` tried every
 combination on Figs. 8.8a-8.18; docs/decisions/011-thesis-reading.md
 shows the table behind the choice.
 
-A file analysis (``restart=False``) runs the test once over the whole
-recording, exactly as the thesis's figures do. A live stream
-(``restart=True``) runs Wald's repeated test: after each decision (the sum
-reaching either line: fault or no fault) the test starts afresh at the next
-sample, so a stream hours long stays readable and a fault shows as sums that
-leave through the upper line again and again. ``ThesisChartRun.restart`` marks
-the first sample of each run; the decision is the sample before it.
+The chart reads like the thesis's Figs. 8.7-8.18, in *passes*: a pass starts
+with a lead-in (the samples where the observer still converges, as the 0.5 s
+:data:`THESIS_LEAD_S` ``hydrofdi reproduce`` lets the plant run before its
+iteration 1; none for a thesis run restarted from rest), then the sum
+and both lines run from m = 1, and the first sample where the sum reaches the
+upper line is the pass's one "fault" decision (the sum goes on, as in the
+figures). A pass lasts :data:`RIG_PASS_S` after its lead-in; a live stream
+also starts one at every observer restart, so a looped thesis scenario's pass
+is one loop, the scenario's own length. ``ThesisChartRun.restart`` marks the
+first sample of each pass.
+
+On a rig with noise the test as written decides "fault" in most passes of
+healthy data (its σ and θ are the thesis's simulation's, not the rig's); the
+page says so beside the chart instead of reading those decisions as alarms.
 """
 
 from __future__ import annotations
@@ -70,26 +77,46 @@ class ResidualReading:
 THESIS_RESIDUAL = ResidualReading("cm/s", "magnitude")
 
 
+#: The lead-in of ``hydrofdi reproduce``'s reading, s: the plant runs this long before the test's
+#: iteration 1. Live and in a file the lead-in is the observer's start-up (the monitor's
+#: ``startup_s``, also 0.5 s, and again after each restart that pauses detection).
+THESIS_LEAD_S = 0.5
+#: A pass's length on a rig, s: the test starts afresh this often (and at every observer restart,
+#: so a looped thesis scenario's pass is one loop, the scenario's own length).
+RIG_PASS_S = 10.0
+
+
 @dataclass(frozen=True)
 class ThesisChartRun:
-    """The chart for one batch: the test's trace, and where a new run of it began."""
+    """The chart for one batch: the test's trace, and where a new pass of it began."""
 
     trace: DetectorTrace
-    restart: np.ndarray  # bool per sample
+    restart: np.ndarray  # bool per sample: the first sample of a pass
 
 
 @njit(cache=True)
-def _repeated_kernel(x: np.ndarray, carry: np.ndarray, h_low: float, h_high: float, slope: float,
-                     out_s: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray, out_alarm: np.ndarray,
-                     out_dec: np.ndarray, out_restart: np.ndarray) -> None:
-    """Eqs. 7.25/7.26 with the thesis's rule, restarted after each decision.
+def _pass_kernel(x: np.ndarray, lead_in: np.ndarray, carry: np.ndarray, h_low: float, h_high: float,
+                 slope: float, length: int, out_s: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray,
+                 out_alarm: np.ndarray, out_dec: np.ndarray, out_restart: np.ndarray) -> None:
+    """Eqs. 7.25/7.26 with the thesis's rule over passes of ``length`` samples after a lead-in.
 
-    ``carry`` = [sum, m, restart pending] is updated in place.
+    A pass's lead-in is its first samples where ``lead_in`` holds (NaN: no sum, no lines);
+    then the sum and both lines run from m = 1, and the first sample where the sum reaches
+    the upper line is the pass's one decision of "fault" (``out_alarm``). ``carry`` =
+    [sum, m, decided, new pass pending] is updated in place.
     """
-    total, m, pending = carry[0], carry[1], carry[2]
+    total, m, decided, pending = carry[0], carry[1], carry[2], carry[3]
     for i in range(x.shape[0]):
         out_restart[i] = pending != 0.0
-        pending = 0.0
+        if pending != 0.0:
+            total, m, decided, pending = 0.0, 0.0, 0.0, 0.0
+        out_alarm[i] = False
+        out_dec[i] = 0
+        if m == 0.0 and lead_in[i]:
+            out_s[i] = np.nan
+            out_lo[i] = np.nan
+            out_hi[i] = np.nan
+            continue
         total += x[i]
         m += 1.0
         lo = h_low + m * slope
@@ -97,38 +124,73 @@ def _repeated_kernel(x: np.ndarray, carry: np.ndarray, h_low: float, h_high: flo
         out_s[i] = total
         out_lo[i] = lo
         out_hi[i] = hi
-        out_alarm[i] = total >= hi
-        out_dec[i] = 1 if total >= hi else (-1 if total <= lo else 0)
-        if out_dec[i] != 0:
-            total, m, pending = 0.0, 0.0, 1.0
-    carry[0], carry[1], carry[2] = total, m, pending
+        if total >= hi:
+            out_dec[i] = 1
+            if decided == 0.0:
+                out_alarm[i] = True
+                decided = 1.0
+        elif total <= lo:
+            out_dec[i] = -1
+        if m >= length:
+            pending = 1.0
+    carry[0], carry[1], carry[2], carry[3] = total, m, decided, pending
+
+
+def lead_in(t_s: np.ndarray, paused: np.ndarray, calibration: Any) -> np.ndarray:
+    """Where the observer still converges: ``paused`` (after a restart), and the stream's
+    first ``calibration.startup_s`` from ``calibration.t0_s`` (the batch's first t if unset)."""
+    t0_s = float(calibration.t0_s if calibration.t0_s is not None else t_s[0])
+    lead: np.ndarray = np.asarray(paused, bool) | (np.asarray(t_s) < t0_s + float(calibration.startup_s))
+    return lead
 
 
 class ThesisChart:
-    """The thesis's SPRT on the read residual; Wald's repeated test when ``restart``."""
+    """The thesis's SPRT on the read residual, in passes (module docstring).
 
-    def __init__(self, options: dict[str, Any], restart: bool, reading: ResidualReading = THESIS_RESIDUAL) -> None:
+    Parameters
+    ----------
+    options : the thesis test's α, β, σ, θ0, θ1 (:class:`~hydrofdi.detect.ThesisSPRT`).
+    restart : whether :meth:`new_pass` (called at an observer restart) starts a new pass
+        (live); a file's analysis passes False and its passes follow the clock only.
+    reading : how the velocity residual is fed to the test.
+    sample_rate_hz, pass_s : the samples' rate and a pass's length after its lead-in.
+    """
+
+    def __init__(self, options: dict[str, Any], restart: bool, reading: ResidualReading = THESIS_RESIDUAL,
+                 sample_rate_hz: float = 1000.0, pass_s: float = RIG_PASS_S) -> None:
+        if not pass_s > 0.0:
+            raise ParameterError("pass_s", pass_s, "a pass longer than 0 s")
         self.test = ThesisSPRT(**options)
         self.restart = restart
         self.reading = reading
-        self._carry = np.array([0.0, 0.0, 1.0])  # the first sample starts a run
+        self.pass_s = pass_s
+        self._length = max(1, int(round(pass_s * sample_rate_hz)))
+        self._carry = np.array([0.0, 0.0, 0.0, 1.0])  # the first sample starts a pass
 
-    def run(self, t_s: np.ndarray, r_m_s: np.ndarray, t0_s: float | None = None) -> ThesisChartRun:
+    def new_pass(self) -> None:
+        """The rig started over (an observer restart): with ``restart``, the next sample begins a pass."""
+        if self.restart:
+            self._carry[3] = 1.0
+
+    def describe(self) -> dict[str, Any]:
+        """The chart's reading and pass length, for the page and the API."""
+        return {"reading": self.reading.describe(), "unit": self.reading.unit, "pass_s": self.pass_s,
+                "restarts_with_observer": self.restart}
+
+    def run(self, t_s: np.ndarray, r_m_s: np.ndarray, t0_s: float | None = None,
+            lead_in: np.ndarray | None = None) -> ThesisChartRun:
         """The chart of samples ``t_s`` with velocity residual ``r_m_s`` (m/s, measured − observed).
 
-        ``t0_s`` (the stream's first time) is accepted for callers of the
+        ``lead_in`` (bool per sample, default none): where the observer is still converging;
+        a pass's first such samples are its lead-in. ``t0_s`` is accepted for callers of the
         earlier segmented chart and not needed any more.
         """
         e = np.ascontiguousarray(self.reading.apply(r_m_s))
         n = len(e)
-        if not self.restart:
-            restarted = np.zeros(n, bool)
-            if n and self._carry[2]:
-                restarted[0], self._carry[2] = True, 0.0
-            return ThesisChartRun(self.test.run(e), restarted)
+        lead = np.zeros(n, np.bool_) if lead_in is None else np.ascontiguousarray(lead_in, np.bool_)
         test = self.test
         total, lower, upper = np.empty(n), np.empty(n), np.empty(n)
         alarm, decision, restarted = np.empty(n, np.bool_), np.empty(n, np.int8), np.empty(n, np.bool_)
-        _repeated_kernel(e, self._carry, min(test.h0, test.h1), max(test.h0, test.h1), test.slope,
-                         total, lower, upper, alarm, decision, restarted)
+        _pass_kernel(e, lead, self._carry, min(test.h0, test.h1), max(test.h0, test.h1), test.slope,
+                     self._length, total, lower, upper, alarm, decision, restarted)
         return ThesisChartRun(DetectorTrace(total, lower, upper, alarm, decision), restarted)
