@@ -138,9 +138,27 @@ def test_health_answers_the_points_the_store_keeps(server, client):
     assert list(health) == ["C_i"]
     report = health["C_i"]
     assert report["unit"] == "m^3/(s*Pa)"
-    assert [p["t"] for p in report["points"]] == [(t0 + timedelta(days=d)).isoformat() for d in range(3)]
+    assert [datetime.fromisoformat(p["t"].replace("Z", "+00:00")) for p in report["points"]] == [
+        t0 + timedelta(days=d) for d in range(3)]
+    assert all(p["t"].endswith("Z") for p in report["points"]), "ISO 8601 UTC"
     assert [p["estimate"] for p in report["points"]] == [1e-12, 2e-12, 3e-12]
     assert report["points"][1]["interval"] == [1e-12, None]  # an end where no value fits is null
     later = client.get("/api/rigs/short/health", params={"since": (t0 + timedelta(days=1, hours=1)).isoformat()})
     assert [p["estimate"] for p in later.json()["C_i"]["points"]] == [3e-12]
     assert client.get("/api/rigs/short/health", params={"parameter": "q.gain"}).status_code == 422
+
+
+def test_the_rigs_answers_fit_the_schemas_openapi_publishes(server, client):
+    """``/docs`` documents the rigs: each answer of the rig routes fits its published schema."""
+    from test_api_schemas import _answer_schema, fits
+
+    wait_until(lambda: client.get("/api/rigs/short").status_code == 200, "the stream's rig")
+    doc = client.get("/openapi.json").json()
+    for path, url in (("/api/rigs", "/api/rigs"), ("/api/rigs/{rig_id}", "/api/rigs/short"),
+                      ("/api/rigs/{rig_id}/history", "/api/rigs/short/history"),
+                      ("/api/rigs/{rig_id}/health", "/api/rigs/short/health")):
+        schema = _answer_schema(doc, path)
+        assert schema != {}, f"{path} has no schema"
+        answer = client.get(url).json()
+        assert fits(answer, schema, doc, path) == [], (path, answer)
+    assert "RigDetail" in doc["components"]["schemas"] and "HealthReport" in doc["components"]["schemas"]

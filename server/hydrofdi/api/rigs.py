@@ -11,6 +11,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query, Request
 
+from hydrofdi.api.schemas import AS_BUILT, RigDetail, RigHistory, RigInfo, RigLimits, HealthReport
 from hydrofdi.rigs import reports
 from hydrofdi.rigs.commissioning import commission_request
 from hydrofdi.rigs.store import MAX_PER_PAGE, RigStore
@@ -22,19 +23,19 @@ def _store(request: Request) -> RigStore:
     return request.app.state.rigs
 
 
-@router.get("")
+@router.get("", response_model=list[RigInfo], **AS_BUILT)
 def list_rigs(request: Request) -> list[dict]:
     """Every rig: ``id, preset, commissioned_at, last_seen, state`` (ISO 8601 UTC times)."""
     return reports.rigs_report(_store(request))
 
 
-@router.get("/{rig_id}")
+@router.get("/{rig_id}", response_model=RigDetail, **AS_BUILT)
 def get_rig(request: Request, rig_id: str) -> dict:
     """One rig with a summary of its baseline and its limits (the defaults, with those set)."""
     return reports.rig_report(_store(request), rig_id)
 
 
-@router.get("/{rig_id}/history")
+@router.get("/{rig_id}/history", response_model=RigHistory, **AS_BUILT)
 def get_history(request: Request, rig_id: str,
                 since: Annotated[str | None, Query(description="ISO 8601, e.g. 2026-03-01T00:00:00Z")] = None,
                 until: Annotated[str | None, Query(description="ISO 8601")] = None,
@@ -45,7 +46,7 @@ def get_history(request: Request, rig_id: str,
                                   reports.parse_time(until, "until"), page, per_page)
 
 
-@router.get("/{rig_id}/health")
+@router.get("/{rig_id}/health", response_model=dict[str, HealthReport], **AS_BUILT)
 def get_health(request: Request, rig_id: str,
                parameter: Annotated[str | None, Query(description=reports.PARAMETER_NAMES)] = None,
                since: Annotated[str | None, Query(description="ISO 8601")] = None,
@@ -55,7 +56,7 @@ def get_health(request: Request, rig_id: str,
                                   span_days)
 
 
-@router.put("/{rig_id}/limits")
+@router.put("/{rig_id}/limits", response_model=RigLimits, **AS_BUILT)
 def put_limits(request: Request, rig_id: str, body: Annotated[Any, Body()]) -> dict:
     """Set limits ``{parameter: value}`` (SI units); answers the rig's limits after."""
     store = _store(request)

@@ -146,3 +146,80 @@ class AnalysisStatus(Answer):
     progress: float | None = Field(None, description="0-1")
     error: str | None = None
     result: dict[str, Any] | None = None
+
+
+class RigInfo(Answer):
+    """A rig the server knows (``GET /api/rigs``); times ISO 8601 UTC."""
+
+    id: str = Field(description="the rig's id: the stream id of its ingest or MQTT stream")
+    preset: str | None = Field(None, description="its parameter set (thesis-sim, thesis-rig)")
+    commissioned_at: str | None = Field(None, description="when its current baseline was recorded; null: never")
+    last_seen: str | None = Field(None, description="its last sample or analysis")
+    state: str | None = Field(None, description="its stream's last state (calibrating, normal, fault, stopped)")
+
+
+class RigBaseline(Answer):
+    recorded_at: str | None = None
+    source: str | None = Field(None, description="the recording it was learned on")
+    preset: str | None = None
+    version: int | None = None
+    size_bytes: int | None = None
+
+
+class RigDetail(RigInfo):
+    """One rig (``GET /api/rigs/{id}``): its baseline in brief and its limits."""
+
+    baseline: RigBaseline | None = Field(None, description="null when never commissioned")
+    limits: dict[str, float] = Field(default_factory=dict, description="per parameter, SI units: the "
+                                     "preset's defaults with those set for the rig")
+    limits_set: dict[str, float] = Field(default_factory=dict, description="the limits set for the rig")
+
+
+class HistoryItem(Answer):
+    kind: str = Field(description="episode, event, analysis or commissioning")
+    at: str = Field(description="when, ISO 8601 UTC (an episode's start)")
+
+
+class RigHistory(Answer):
+    """A page of a rig's history, newest first (``GET /api/rigs/{id}/history``)."""
+
+    rig: str
+    page: int
+    per_page: int
+    total: int
+    items: list[HistoryItem]
+
+
+class HealthSample(Answer):
+    t: str = Field(description="ISO 8601 UTC")
+    estimate: float | None = None
+    interval: list[float | None] | None = Field(None, description="[low, high], 95 %")
+
+
+class HealthTrend(Answer):
+    per_day: float | None = Field(None, description="the parameter's change a day; null: no trend")
+    interval: list[float | None] | None = None
+    state: str | None = Field(None, description='"rising", "falling" or "no trend"')
+    summary: str | None = None
+
+
+class HealthForecast(Answer):
+    reaches_limit_at: str | None = Field(None, description="ISO 8601 UTC, at this rate")
+    interval: list[str] | None = Field(None, description="[earliest, latest], ISO 8601 UTC")
+    limit: float | None = Field(None, description="the limit it reaches (a gain's or bias's side)")
+    summary: str | None = None
+
+
+class HealthReport(Answer):
+    """One parameter's health (``GET /api/rigs/{id}/health``): points, trend and forecast."""
+
+    unit: str
+    limit: float | None = None
+    points: list[HealthSample]
+    trend: HealthTrend | None = None
+    forecast: HealthForecast | None = Field(None, description="null when the trend is flat or away from the limit")
+
+
+class RigLimits(Answer):
+    limits: dict[str, float]
+    limits_set: dict[str, float]
