@@ -28,7 +28,7 @@ for the diagnosis object.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -37,8 +37,6 @@ from hydrofdi.detect.tails import chi2_isf_1dof
 from hydrofdi.model.balances import (
     THETA_NAMES,
     equations_for,
-    spool_positions,
-    window_rows,
 )
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.horizons import EvidenceRing
@@ -47,6 +45,15 @@ from hydrofdi.monitor.hypotheses import (
     Signatures,
     hypotheses_for,
     residuals,
+)
+from hydrofdi.monitor.valve_fit import (
+    CalibrationRecord,
+    Rows,
+    Valve,
+    chamber_misfit,
+    learn_valve,
+    spool_positions_with,
+    start_position,
 )
 
 WINDOW_S = 0.1
@@ -94,6 +101,7 @@ class Healthy:
     windows: int
     alarm_whitening: np.ndarray  # the same for the balances that raise alarms (ALARM_EQUATIONS)
     alarm_kappa: float
+    valve: Valve = Valve()  # the spool τ and dead band the balances use (valve_fit.py)
 
     def value(self, name: str, default: float) -> float:
         """θ₀'s entry ``name`` averaged over the balances that hold it."""
@@ -216,6 +224,10 @@ class Windows:
         self.params = params
         self.n = n
         self.names = ["t", *[c for c in ("x", "v", "p_a", "p_b", "p_s") if c in channels], "u"]
+        self.valve = Valve()  # the learned one once calibration has fitted it
+        self.last_u = np.zeros(0)  # the command of the last cut, from where its spool started
+        self.last_x_sp0 = 0.0
+        self.last_restarted = True
         self.restart()
 
     def restart(self) -> None:
@@ -229,8 +241,9 @@ class Windows:
         velocity used, per sample), or None while none is complete; keeps the rest."""
         fresh = {k: np.asarray(kept[k], float) for k in self.names}
         fresh["_v"] = np.asarray(v, float)
+        restarted = self._buffer is None
         if self._buffer is None:
-            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0])
+            self._x_sp = start_position(float(fresh["u"][0]), self.params, self.valve)
             buf = fresh
         else:
             buffered = self._buffer
@@ -241,12 +254,18 @@ class Windows:
             return None
         used = w * self.n + 1
         s = {k: buf[k][:used] for k in buf}
-        x_sp = spool_positions(s["u"], self.params, self._x_sp)
-        self._x_sp = float(x_sp[-1])
+        self.last_u, self.last_x_sp0, self.last_restarted = s["u"], self._x_sp, restarted
+        x_sp = self.respool()
         self._buffer = {k: buf[k][used - 1:] for k in buf}
         v_all = s.pop("_v")
         s.pop("u")
         return s, x_sp, v_all
+
+    def respool(self) -> np.ndarray:
+        """The last cut's spool positions with the current ``valve`` (again, once it is learned)."""
+        x_sp = spool_positions_with(self.last_u, self.params, self.valve, self.last_x_sp0)
+        self._x_sp = float(x_sp[-1])
+        return x_sp
 
 
 class Diagnoser:
@@ -265,7 +284,7 @@ class Diagnoser:
         self.healthy: Healthy | None = None
         self.alarms_enabled = True
         self.too_few_windows = False  # the calibration window closed with too few to fit
-        self._cal_rows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {e: [] for e in self.equations}
+        self._record = CalibrationRecord(params, self.n, self.equations)
         self._evidence = EvidenceRing(HORIZONS_S, WINDOW_S, len(self.hypotheses))
         self._not_impulse = np.array([0.0 if hyp.impulse else 1.0 for hyp in self.hypotheses])
         self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._evidence.counts))
@@ -290,7 +309,7 @@ class Diagnoser:
         settles; what was learned stays."""
         self._windows.restart()
         self._evidence.clear()
-        self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
+        self._skip = int(np.ceil(SPOOL_SETTLE * self._windows.valve.time_constant_s(self.params) / WINDOW_S))
 
     def adopt(self, other: Diagnoser, alarms: bool) -> None:
         """Take the balances ``other`` learned, if it can fit them (a healthy recording's; or a
@@ -298,6 +317,7 @@ class Diagnoser:
         model's, not this rig's)."""
         if other.calibrate():
             self.healthy = other.healthy
+            self._windows.valve = other._windows.valve
             self.alarms_enabled = alarms
 
     def run(self, kept: dict[str, np.ndarray], v: np.ndarray,
@@ -318,10 +338,10 @@ class Diagnoser:
         free[:skipped] = False
         self._skip -= skipped
         if self.healthy is None:
-            rows = window_rows(s, x_sp, v_all, self.params, self.n, self.equations)
-            self._keep_for_calibration(rows, t_end, calibrating, free)
+            self._keep_for_calibration(s, v_all, t_end, calibrating, free)
             if calibrating is None or t_end[-1] < calibrating[1] or not self.calibrate():
                 return nothing
+            x_sp = self._windows.respool()  # with the valve just learned
             free = free & (t_end - WINDOW_S >= calibrating[1])  # judged from the window's end on
         return self._judge(s, x_sp, v_all, t_end, free)
 
@@ -340,26 +360,38 @@ class Diagnoser:
         """Fit on the windows kept so far (once); False if there were too few."""
         if self.healthy is not None or not self.enabled:
             return self.healthy is not None
-        count = sum(len(part[0]) for part in self._cal_rows.get(self.equations[0], ()))
-        if count < MIN_CAL_WINDOWS:
+        if self._record.windows < MIN_CAL_WINDOWS:
             self.too_few_windows = True
             return False
-        rows = {e: (np.concatenate([p[0] for p in parts]), np.vstack([p[1] for p in parts]))
-                for e, parts in self._cal_rows.items()}
-        self.healthy = fit_healthy(rows, self.params, self.equations)
-        self._cal_rows = {}
+        valve = learn_valve(self._record, self._chamber_misfit)
+        self.healthy = replace(fit_healthy(self._record.rows(valve), self.params, self.equations), valve=valve)
+        self._windows.valve = valve
+        self._record = CalibrationRecord(self.params, self.n, self.equations)
         return True
 
-    def _keep_for_calibration(self, rows: dict[str, tuple[np.ndarray, np.ndarray]], t_end: np.ndarray,
+    def _chamber_misfit(self, rows: Rows) -> float:
+        """var(r_A) + var(r_B) of a θ₀ fit on ``rows`` (what learn_valve minimises)."""
+        low = np.linalg.inv(fit_healthy(rows, self.params, self.equations).whitening)
+        return chamber_misfit(low @ low.T, self.equations)
+
+    @property
+    def valve_note(self) -> str | None:
+        """What calibration learned of the valve, where it is not the model's (a warning)."""
+        return self.healthy.valve.note(self.params) if self.healthy is not None else None
+
+    def valve_summary(self) -> dict[str, float | None] | None:
+        """The valve the balances use (``Valve.summary``), None before calibration."""
+        return self.healthy.valve.summary(self.params) if self.healthy is not None else None
+
+    def _keep_for_calibration(self, s: dict[str, np.ndarray], v_all: np.ndarray, t_end: np.ndarray,
                               calibrating: tuple[float, float] | None, free: np.ndarray) -> None:
         if calibrating is None:
             return
         begin, end = calibrating
         t_start = t_end - WINDOW_S
         inside = (t_start >= begin) & (t_end < end) & free
-        if inside.any():
-            for e in self.equations:
-                self._cal_rows[e].append((rows[e][0][inside], rows[e][1][inside]))
+        w = self._windows
+        self._record.keep(s, w.last_u, v_all, inside, w.last_restarted)
 
     def _judge(self, s: dict[str, np.ndarray], x_sp: np.ndarray, v_all: np.ndarray, t_end: np.ndarray,
                free: np.ndarray) -> BalanceRun:

@@ -191,6 +191,8 @@ class Monitor:
         self.episodes.extend(balances)
         if self.diagnoser.too_few_windows:
             warn_once(self.warnings, TOO_FEW_WINDOWS)
+        if (valve_note := self.diagnoser.valve_note) is not None:
+            warn_once(self.warnings, valve_note)
         start = self.calibration.detection_start(self, res, settled) if self.detection.calibrated else None
         settled = settled if self.settle.enabled else np.ones(len(t), bool)
         detection = self.detection.run(res, chart, settled, start, run.first_index, self.fault)
@@ -236,8 +238,10 @@ class Monitor:
         return self.detection.summary()
 
     def calibration_summary(self) -> dict[str, Any]:
-        """What calibration learned, per channel, with the thresholds in use."""
-        return self.calibration.summary(self.detection.stage)
+        """What calibration learned, per channel, with the thresholds in use, and the valve
+        (spool time constant, dead band) the balances learned (None before they are)."""
+        valve = self.diagnoser.valve_summary() if self.diagnoser is not None else None
+        return {**self.calibration.summary(self.detection.stage), "valve": valve}
 
 
 def _probe(monitor: Monitor, samples: Samples, calibration_s: float, same_observer: bool) -> Monitor:
