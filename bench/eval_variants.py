@@ -18,9 +18,8 @@ logger-100hz       the twin's own samples taken at 100 Hz (every 10th at 1 kHz, 
 noise-x2           the twin with its sensor noise doubled
 calibration-file   the twin with the fault present from the first sample, the monitor
                    calibrated on a healthy run of its own (``analyze --calibration``)
-harder-learned-    the harder plant, the monitor given the spool time constant that fits
-spool              its calibration seconds best (:func:`learned_spool`: what learning it
-                   in calibration would give)
+harder-learned-    the harder plant, the monitor's model given the spool time constant its
+spool              calibration learns (:func:`learned_spool`), which it then learns again
 =================  ==================================================================
 
 :data:`CONDITIONS` are the runs beside the size table, per preset on the
@@ -67,7 +66,6 @@ VARIANTS: dict[str, Variant] = {
     "calibration-file": Variant(calibration_file=True),
     "harder-learned-spool": Variant(plant=HARDER, learn_spool=True),
 }
-SPOOL_GRID = (0.7, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5)  # spool time constant / the model's, tried in calibration
 
 # name: (description, run_twin options, fault spec or list of them or None, seconds)
 CONDITIONS: dict[str, tuple[str, dict, object, float]] = {
@@ -122,22 +120,13 @@ def new_monitor(variant: str, name: str, rate_hz: float, seed: int,
 
 
 def learned_spool(params, samples: dict[str, np.ndarray]) -> float:
-    """The spool time constant (as a factor of ``params``') that makes the chamber balances of
-    the calibration seconds fit best: the least sum of their healthy variances over
-    :data:`SPOOL_GRID`. A prototype of learning it in calibration (decision 042)."""
+    """The spool time constant (as a factor of ``params``') that calibration learns on
+    ``samples``' first 11 s (``hydrofdi.monitor.valve_fit``); 1.0 where it learns none."""
     head = {k: v[samples["t"] < samples["t"][0] + 11.0] for k, v in samples.items()}
-    best, best_factor = np.inf, 1.0
-    for factor in SPOOL_GRID:
-        monitor = Monitor(params.replace(spool_time_constant_s=params.spool_time_constant_s * factor))
-        feed(monitor, head)
-        healthy = monitor.diagnoser.healthy if monitor.diagnoser is not None else None
-        if healthy is None:
-            continue
-        eqs = monitor.diagnoser.equations
-        misfit = sum(_spread(healthy.whitening, eqs.index(e)) ** 2 for e in ("A", "B") if e in eqs)
-        if misfit < best:
-            best, best_factor = misfit, factor
-    return best_factor
+    monitor = Monitor(params)
+    feed(monitor, head)
+    healthy = monitor.diagnoser.healthy if monitor.diagnoser is not None else None
+    return healthy.valve.spool_factor if healthy is not None else 1.0
 
 
 def feed(monitor: Monitor, samples: dict[str, np.ndarray]) -> list[dict]:

@@ -18,7 +18,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
-from eval_variants import CONDITIONS, PRESETS, SPOOL_GRID, feed, learned_spool, named, run_condition  # noqa: E402
+from eval_variants import CONDITIONS, PRESETS, feed, learned_spool, named, run_condition  # noqa: E402
 from instruments import RIG, record  # noqa: E402
 from plant_twin import HARDER, run_twin  # noqa: E402
 
@@ -71,9 +71,9 @@ def test_leak_through_real_instruments_is_found_and_named(name, size_lpm):
     assert named(d, truth)
 
 
-@pytest.mark.xfail(strict=True, reason="the diagnosis's balances take the model's spool time constant: on a "
-                   "spool 1.5 times slower their healthy misfit is 7 times larger and a 0.15 L/min leak is missed")
 def test_small_leak_on_the_harder_plant_within_10_s():
+    """Calibration learns the spool's time constant (1.5 times the model's), so the chamber
+    balances fit as on the twin and a 0.15 L/min leak shows."""
     fault = {"fault": "cross-port-leak", "value": 0.15 * LPM, "onset_s": 15.0}
     samples, truth = run_twin("thesis-sim", 30.0, seed=1, fault=fault, **HARDER)
     monitor, events = _alarms("thesis-sim", samples)
@@ -93,14 +93,13 @@ def test_small_leak_on_the_harder_plant_is_found_once_the_spool_is_known():
 
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_spool_time_constant_is_learned_from_the_calibration_seconds(name):
-    """The study's prototype of learning τ: on the harder plant (τ 1.5 times the model's) the
-    chamber balances fit best at 1.5; on the twin (1.05 times) at the grid's 1.0."""
+    """On the harder plant (τ 1.5 times the model's) calibration learns 1.5 within 10 %; on the
+    twin (1.05 times) 1.0 within 10 %."""
     params = preset(name).replace(channels=PRESETS[name])
     harder, _ = run_twin(name, 12.0, seed=2, **HARDER)
     twin, _ = run_twin(name, 12.0, seed=2)
-    assert HARDER["spool_factor"] in SPOOL_GRID
-    assert learned_spool(params, harder) == HARDER["spool_factor"]
-    assert learned_spool(params, twin) == 1.0
+    assert learned_spool(params, harder) == pytest.approx(HARDER["spool_factor"], rel=0.1)
+    assert learned_spool(params, twin) == pytest.approx(1.0, rel=0.1)
 
 
 @pytest.mark.parametrize("key", ["load-step-800", "spring-and-force", "duty-change"])

@@ -41,6 +41,8 @@ DEAD_BAND_GRID_V = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
 # A learned value replaces the model's only if it leaves less than this fraction of the
 # model's misfit (on the twin, which is the model's valve within 5 %, the grid's 1.0 wins).
 BETTER = 0.9
+# The calibration warns of a learned τ further than this from the model's, or of any dead band.
+NOTE_FACTOR = 0.1
 
 Rows = dict[str, tuple[np.ndarray, np.ndarray]]
 
@@ -60,11 +62,6 @@ class Valve:
         """The spool time constant (s) of eq. 6.9 the balances use."""
         return float(params.spool_time_constant_s * self.spool_factor)
 
-    @property
-    def is_model(self) -> bool:
-        """Whether this is the model's valve (nothing learned that differs from it)."""
-        return self.spool_factor == 1.0 and self.dead_band_v == 0.0
-
     def summary(self, params: Params) -> dict[str, float | None]:
         """What the calibration summary reports."""
         return {"spool_time_constant_s": self.time_constant_s(params), "spool_factor": self.spool_factor,
@@ -72,8 +69,10 @@ class Valve:
                 "model_misfit_m3_s": self.model_misfit_m3_s}
 
     def note(self, params: Params) -> str | None:
-        """A warning that says what calibration learned of the valve, None if the model's."""
-        if self.is_model or self.misfit_m3_s is None or self.model_misfit_m3_s is None:
+        """A warning that says what calibration learned of the valve, None where it is the
+        model's within :data:`NOTE_FACTOR`."""
+        near = abs(self.spool_factor - 1.0) <= NOTE_FACTOR and self.dead_band_v == 0.0
+        if near or self.misfit_m3_s is None or self.model_misfit_m3_s is None:
             return None
         return (f"the valve is not the model's: calibration learned a spool time constant of "
                 f"{self.time_constant_s(params) * 1e3:.1f} ms ({self.spool_factor:.2f} x the model's) and a dead "
