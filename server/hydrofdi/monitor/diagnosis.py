@@ -315,9 +315,9 @@ class Diagnoser:
         """Take the balances ``other`` learned, if it can fit them (a healthy recording's; or a
         prior's, ``alarms`` False: then they diagnose but raise no alarm, their θ₀ being the
         model's, not this rig's)."""
-        if other.calibrate():
+        if other.calibrate() and other.healthy is not None:
             self.healthy = other.healthy
-            self._windows.valve = other._windows.valve
+            self._windows.valve = other.healthy.valve
             self.alarms_enabled = alarms
 
     def run(self, kept: dict[str, np.ndarray], v: np.ndarray,
@@ -375,9 +375,11 @@ class Diagnoser:
         return chamber_misfit(low @ low.T, self.equations)
 
     @property
-    def valve_note(self) -> str | None:
-        """What calibration learned of the valve, where it is not the model's (a warning)."""
-        return self.healthy.valve.note(self.params) if self.healthy is not None else None
+    def notes(self) -> list[str]:
+        """Warnings of the balances' calibration: too few windows; a valve not the model's."""
+        notes = [TOO_FEW_WINDOWS] if self.too_few_windows else []
+        valve = self.healthy.valve.note(self.params) if self.healthy is not None else None
+        return notes if valve is None else [*notes, valve]
 
     def valve_summary(self) -> dict[str, float | None] | None:
         """The valve the balances use (``Valve.summary``), None before calibration."""

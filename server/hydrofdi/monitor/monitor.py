@@ -26,7 +26,7 @@ from hydrofdi.monitor.calibration import ChannelCalibration
 from hydrofdi.monitor.contract import DROP_REASONS, Intake, MalformedBatch, PhysicalLimits
 from hydrofdi.monitor.detection import ActiveDetector
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
-from hydrofdi.monitor.diagnosis import FALSE_ALARMS_PER_HOUR, TOO_FEW_WINDOWS, Diagnoser
+from hydrofdi.monitor.diagnosis import FALSE_ALARMS_PER_HOUR, Diagnoser
 from hydrofdi.monitor.episodes import Episodes
 from hydrofdi.monitor.fault_state import FaultState
 from hydrofdi.monitor.frame import Frame
@@ -189,10 +189,8 @@ class Monitor:
         chart = self.detection.thesis_chart.run(t, res.residuals["v"], self.calibration.t0_s)
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
-        if self.diagnoser.too_few_windows:
-            warn_once(self.warnings, TOO_FEW_WINDOWS)
-        if (valve_note := self.diagnoser.valve_note) is not None:
-            warn_once(self.warnings, valve_note)
+        for note in self.diagnoser.notes:
+            warn_once(self.warnings, note)
         start = self.calibration.detection_start(self, res, settled) if self.detection.calibrated else None
         settled = settled if self.settle.enabled else np.ones(len(t), bool)
         detection = self.detection.run(res, chart, settled, start, run.first_index, self.fault)
@@ -238,8 +236,7 @@ class Monitor:
         return self.detection.summary()
 
     def calibration_summary(self) -> dict[str, Any]:
-        """What calibration learned, per channel, with the thresholds in use, and the valve
-        (spool time constant, dead band) the balances learned (None before they are)."""
+        """What calibration learned: per channel, with the thresholds in use; the balances' valve."""
         valve = self.diagnoser.valve_summary() if self.diagnoser is not None else None
         return {**self.calibration.summary(self.detection.stage), "valve": valve}
 
