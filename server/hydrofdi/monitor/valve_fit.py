@@ -16,8 +16,8 @@ parabolic step between its best neighbours) and :data:`DEAD_BAND_GRID_V`, one
 after the other. Over τ the misfit has a sharp minimum at the truth (on the
 study's plant 1.5 times slower: 9.8, 5.0, 1.4, 5.1 ·10⁻⁷ m³/s at factors 1, 1.25,
 1.5, 1.75), so a grid is enough. A value is taken only where it fits better than
-the model's by :data:`BETTER`, so a plant that is the model's keeps the model's
-valve.
+the model's by :data:`BETTER`, so a valve close to the model's keeps the model's
+values.
 
 Use: a :class:`CalibrationRecord` keeps the samples of the calibration windows
 (``keep``); :func:`learn_valve` returns the :class:`Valve`; ``record.rows(valve)``
@@ -38,9 +38,12 @@ from hydrofdi.model.params import Params
 # Spool time constant / the model's, and valve dead bands (V), tried in calibration.
 SPOOL_GRID = (0.7, 0.85, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5)
 DEAD_BAND_GRID_V = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
-# A learned value replaces the model's only if it leaves less than this fraction of the
-# model's misfit (on the twin, which is the model's valve within 5 %, the grid's 1.0 wins).
-BETTER = 0.9
+# A learned value replaces the model's only where it leaves less than this fraction of the
+# misfit's variance with the model's valve. A spool within a few per cent of the model's is
+# kept: the twin's (1.05 times) fits at 1.03 with 0.64 (thesis-sim) and 0.86 (thesis-rig) of
+# the variance, and taking that made the intervals narrower still without naming any fault
+# better. A spool 1.5 times slower leaves 0.03 to 0.11 of it, a 0.2 V dead band 1e-4.
+BETTER = 0.5
 # The calibration warns of a learned τ further than this from the model's, or of any dead band.
 NOTE_FACTOR = 0.1
 
