@@ -237,8 +237,12 @@ class Monitor:
 
     def calibration_summary(self) -> dict[str, Any]:
         """What calibration learned: per channel, with the thresholds in use; the balances' valve."""
-        valve = self.diagnoser.valve_summary() if self.diagnoser is not None else None
-        return {**self.calibration.summary(self.detection.stage), "valve": valve}
+        return {**self.calibration.summary(self.detection.stage), "valve": _valve(self.diagnoser)}
+
+
+def _valve(diagnoser: Diagnoser | None) -> dict[str, float | None] | None:
+    """The valve the balances learned (``Diagnoser.valve_summary``), None before a stream starts."""
+    return diagnoser.valve_summary() if diagnoser is not None else None
 
 
 def _probe(monitor: Monitor, samples: Samples, calibration_s: float, same_observer: bool) -> Monitor:
