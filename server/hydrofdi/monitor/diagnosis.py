@@ -29,7 +29,7 @@ for the diagnosis object.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -38,8 +38,6 @@ from hydrofdi.detect.tails import chi2_isf_1dof
 from hydrofdi.model.balances import (
     THETA_NAMES,
     equations_for,
-    spool_positions,
-    window_rows,
 )
 from hydrofdi.model.params import Params
 from hydrofdi.monitor.balance_alarms import BalanceAlarm, BalanceRun, change_unit
@@ -51,6 +49,15 @@ from hydrofdi.monitor.hypotheses import (
     Signatures,
     hypotheses_for,
     residuals,
+)
+from hydrofdi.monitor.valve_fit import (
+    CalibrationRecord,
+    Rows,
+    Valve,
+    chamber_misfit,
+    learn_valve,
+    spool_positions_with,
+    start_position,
 )
 
 WINDOW_S = 0.1
@@ -100,6 +107,7 @@ class Healthy:
     alarm_whitening: np.ndarray  # the same for the balances that raise alarms (ALARM_EQUATIONS)
     alarm_kappa: float
     theta_cov: dict[str, np.ndarray] = field(default_factory=dict)  # per balance, θ₀'s sandwich covariance
+    valve: Valve = Valve()  # the spool τ and dead band the balances use (valve_fit.py)
 
     def value(self, name: str, default: float) -> float:
         """θ₀'s entry ``name`` averaged over the balances that hold it."""
@@ -215,6 +223,10 @@ class Windows:
         self.params = params
         self.n = n
         self.names = ["t", *[c for c in ("x", "v", "p_a", "p_b", "p_s") if c in channels], "u"]
+        self.valve = Valve()  # the learned one once calibration has fitted it
+        self.last_u = np.zeros(0)  # the command of the last cut, from where its spool started
+        self.last_x_sp0 = 0.0
+        self.last_restarted = True
         self.restart()
 
     def restart(self, spool_m: float | None = None) -> None:
@@ -230,8 +242,10 @@ class Windows:
         velocity used, per sample), or None while none is complete; keeps the rest."""
         fresh = {k: np.asarray(kept[k], float) for k in self.names}
         fresh["_v"] = np.asarray(v, float)
+        restarted = self._buffer is None
         if self._buffer is None:
-            self._x_sp = self.params.spool_gain_m_v * float(fresh["u"][0]) if self._spool_m is None else self._spool_m
+            self._x_sp = (start_position(float(fresh["u"][0]), self.params, self.valve)
+                          if self._spool_m is None else self._spool_m)
             buf = fresh
         else:
             buffered = self._buffer
@@ -242,12 +256,18 @@ class Windows:
             return None
         used = w * self.n + 1
         s = {k: buf[k][:used] for k in buf}
-        x_sp = spool_positions(s["u"], self.params, self._x_sp)
-        self._x_sp = float(x_sp[-1])
+        self.last_u, self.last_x_sp0, self.last_restarted = s["u"], self._x_sp, restarted
+        x_sp = self.respool()
         self._buffer = {k: buf[k][used - 1:] for k in buf}
         v_all = s.pop("_v")
         s.pop("u")
         return s, x_sp, v_all
+
+    def respool(self) -> np.ndarray:
+        """The last cut's spool positions with the current ``valve`` (again, once it is learned)."""
+        x_sp = spool_positions_with(self.last_u, self.params, self.valve, self.last_x_sp0)
+        self._x_sp = float(x_sp[-1])
+        return x_sp
 
 
 class Diagnoser:
@@ -266,7 +286,7 @@ class Diagnoser:
         self.healthy: Healthy | None = None
         self.alarms_enabled = True
         self.too_few_windows = False  # the calibration window closed with too few to fit
-        self._cal_rows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {e: [] for e in self.equations}
+        self._record = CalibrationRecord(params, self.n, self.equations)
         self._evidence = EvidenceRing(HORIZONS_S, WINDOW_S, len(self.hypotheses))
         self._not_impulse = np.array([0.0 if hyp.impulse else 1.0 for hyp in self.hypotheses])
         self.threshold = threshold_for(false_alarms_per_hour, len(self.hypotheses), len(self._evidence.counts))
@@ -296,14 +316,15 @@ class Diagnoser:
         self._windows.restart(spool_m)
         self._evidence.clear()
         self.noise.restart()
-        self._skip = int(np.ceil(SPOOL_SETTLE * self.params.spool_time_constant_s / WINDOW_S))
+        self._skip = int(np.ceil(SPOOL_SETTLE * self._windows.valve.time_constant_s(self.params) / WINDOW_S))
 
     def adopt(self, other: Diagnoser, alarms: bool) -> None:
         """Take the balances ``other`` learned, if it can fit them (a healthy recording's; or a
         prior's, ``alarms`` False: then they diagnose but raise no alarm, their θ₀ being the
         model's, not this rig's)."""
-        if other.calibrate():
+        if other.calibrate() and other.healthy is not None:
             self.healthy = other.healthy
+            self._windows.valve = other.healthy.valve
             self.alarms_enabled = alarms
 
     def run(self, kept: dict[str, np.ndarray], v: np.ndarray,
@@ -324,10 +345,10 @@ class Diagnoser:
         free[:skipped] = False
         self._skip -= skipped
         if self.healthy is None:
-            rows = window_rows(s, x_sp, v_all, self.params, self.n, self.equations)
-            self._keep_for_calibration(rows, t_end, calibrating, free)
+            self._keep_for_calibration(s, v_all, t_end, calibrating, free)
             if calibrating is None or t_end[-1] < calibrating[1] or not self.calibrate():
                 return nothing
+            x_sp = self._windows.respool()  # with the valve just learned
             free = free & (t_end - WINDOW_S >= calibrating[1])  # judged from the window's end on
         return self._judge(s, x_sp, v_all, t_end, free)
 
@@ -346,26 +367,40 @@ class Diagnoser:
         """Fit on the windows kept so far (once); False if there were too few."""
         if self.healthy is not None or not self.enabled:
             return self.healthy is not None
-        count = sum(len(part[0]) for part in self._cal_rows.get(self.equations[0], ()))
-        if count < MIN_CAL_WINDOWS:
+        if self._record.windows < MIN_CAL_WINDOWS:
             self.too_few_windows = True
             return False
-        rows = {e: (np.concatenate([p[0] for p in parts]), np.vstack([p[1] for p in parts]))
-                for e, parts in self._cal_rows.items()}
-        self.healthy = fit_healthy(rows, self.params, self.equations)
-        self._cal_rows = {}
+        valve = learn_valve(self._record, self._chamber_misfit)
+        self.healthy = replace(fit_healthy(self._record.rows(valve), self.params, self.equations), valve=valve)
+        self._windows.valve = valve
+        self._record = CalibrationRecord(self.params, self.n, self.equations)
         return True
 
-    def _keep_for_calibration(self, rows: dict[str, tuple[np.ndarray, np.ndarray]], t_end: np.ndarray,
+    def _chamber_misfit(self, rows: Rows) -> float:
+        """var(r_A) + var(r_B) of a θ₀ fit on ``rows`` (what learn_valve minimises)."""
+        low = np.linalg.inv(fit_healthy(rows, self.params, self.equations).whitening)
+        return chamber_misfit(low @ low.T, self.equations)
+
+    @property
+    def notes(self) -> list[str]:
+        """Warnings of the balances' calibration: too few windows; a valve not the model's."""
+        notes = [TOO_FEW_WINDOWS] if self.too_few_windows else []
+        valve = self.healthy.valve.note(self.params) if self.healthy is not None else None
+        return notes if valve is None else [*notes, valve]
+
+    def valve_summary(self) -> dict[str, float | None] | None:
+        """The valve the balances use (``Valve.summary``), None before calibration."""
+        return self.healthy.valve.summary(self.params) if self.healthy is not None else None
+
+    def _keep_for_calibration(self, s: dict[str, np.ndarray], v_all: np.ndarray, t_end: np.ndarray,
                               calibrating: tuple[float, float] | None, free: np.ndarray) -> None:
         if calibrating is None:
             return
         begin, end = calibrating
         t_start = t_end - WINDOW_S
         inside = (t_start >= begin) & (t_end < end) & free
-        if inside.any():
-            for e in self.equations:
-                self._cal_rows[e].append((rows[e][0][inside], rows[e][1][inside]))
+        w = self._windows
+        self._record.keep(s, w.last_u, v_all, inside, w.last_restarted)
 
     def _judge(self, s: dict[str, np.ndarray], x_sp: np.ndarray, v_all: np.ndarray, t_end: np.ndarray,
                free: np.ndarray) -> BalanceRun:

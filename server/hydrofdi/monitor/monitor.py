@@ -27,7 +27,7 @@ from hydrofdi.monitor.calibration import ChannelCalibration
 from hydrofdi.monitor.contract import DROP_REASONS, Intake, MalformedBatch, PhysicalLimits
 from hydrofdi.monitor.detection import ActiveDetector
 from hydrofdi.monitor.detectors import DEFAULT_DETECTOR
-from hydrofdi.monitor.diagnosis import FALSE_ALARMS_PER_HOUR, TOO_FEW_WINDOWS, Diagnoser
+from hydrofdi.monitor.diagnosis import FALSE_ALARMS_PER_HOUR, Diagnoser
 from hydrofdi.monitor.episodes import Episodes
 from hydrofdi.monitor.fault_state import FaultState
 from hydrofdi.monitor.frame import Frame
@@ -189,8 +189,8 @@ class Monitor:
         balances = self.diagnoser.run(kept, res.velocity_m_s, self.calibration.balance_window_s)
         self.episodes.extend(balances)
         self.balance_totals.add(balances.a, balances.gram, balances.t_end_s)
-        if self.diagnoser.too_few_windows:
-            warn_once(self.warnings, TOO_FEW_WINDOWS)
+        for note in self.diagnoser.notes:
+            warn_once(self.warnings, note)
         start = self.calibration.detection_start(self, res, settled) if self.detection.calibrated else None
         settled = settled if self.settle.enabled else np.ones(len(t), bool)
         detection = self.detection.run(res, chart, settled, start, run.first_index, self.fault)
@@ -237,8 +237,13 @@ class Monitor:
         return self.detection.summary()
 
     def calibration_summary(self) -> dict[str, Any]:
-        """What calibration learned, per channel, with the thresholds in use."""
-        return self.calibration.summary(self.detection.stage)
+        """What calibration learned: per channel, with the thresholds in use; the balances' valve."""
+        return {**self.calibration.summary(self.detection.stage), "valve": _valve(self.diagnoser)}
+
+
+def _valve(diagnoser: Diagnoser | None) -> dict[str, float | None] | None:
+    """The valve the balances learned (``Diagnoser.valve_summary``), None before a stream starts."""
+    return diagnoser.valve_summary() if diagnoser is not None else None
 
 
 def spool_of(estimate: np.ndarray | None) -> float | None:
