@@ -106,3 +106,17 @@ def test_an_uncommissioned_monitor_is_unchanged(healthy):
     monitor = Monitor(_params())
     _events(monitor, healthy)
     assert monitor.calibrations and next(iter(monitor.calibrations.values())).source == "data"
+
+
+def test_the_valve_calibration_learned_is_kept_in_the_baseline():
+    """A spool 1.5 times slower than the model's is learned on the healthy run; a monitor
+    started from the stored baseline uses that valve, not the model's."""
+    from plant_twin import HARDER
+
+    params = preset("thesis-sim")
+    healthy, _ = run_twin("thesis-sim", 20.0, seed=71, **HARDER)
+    stored = json.loads(json.dumps(learn_baseline(healthy, params)))
+    monitor = Monitor(params, "monitor", None)
+    start_monitor(monitor, stored)
+    learned = monitor.calibration.pending.balances.valve.spool_factor  # taken at the first batch
+    assert learned == pytest.approx(1.5, rel=0.1), learned

@@ -41,6 +41,7 @@ from hydrofdi.monitor.calibrating import BaselineMismatch, CalibratedStart
 from hydrofdi.monitor.calibration import ChannelCalibration
 from hydrofdi.monitor.diagnosis import Healthy as HealthyBalances
 from hydrofdi.monitor.monitor import Monitor
+from hydrofdi.monitor.valve_fit import Valve
 
 __all__ = ["BASELINE_VERSION", "BaselineMismatch", "learn_baseline", "start_monitor", "check_fits",
            "baseline_summary"]
@@ -182,6 +183,9 @@ def _balances_to_dict(balances: HealthyBalances | None) -> dict[str, Any] | None
             out[f.name] = {"array": _array(value)}
         elif isinstance(value, dict):
             out[f.name] = {"arrays": {k: _array(v) for k, v in value.items()}}
+        elif isinstance(value, Valve):  # what calibration learned of the valve (valve_fit.py)
+            out[f.name] = {"valve": {k: None if v is None else _number(v)
+                                     for k, v in dataclasses.asdict(value).items()}}
         else:
             out[f.name] = {"value": _number(value.item() if isinstance(value, np.generic) else value)}
     return out
@@ -196,6 +200,8 @@ def _balances_from_dict(stored: dict[str, Any] | None) -> HealthyBalances | None
             values[name] = _from_array(entry["array"])
         elif "arrays" in entry:
             values[name] = {k: _from_array(v) for k, v in entry["arrays"].items()}
+        elif "valve" in entry:
+            values[name] = Valve(**{k: float(v) if isinstance(v, str) else v for k, v in entry["valve"].items()})
         else:
             value = entry["value"]
             values[name] = float(value) if isinstance(value, str) else value
