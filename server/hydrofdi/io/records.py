@@ -30,6 +30,14 @@ MESSAGE_WALK = struct.Struct("<BQHIQ")  # the first 23 bytes, enough to route a 
 CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression len
 #: Largest uncompressed chunk read (bytes): hydrofdi writes 64 KiB-1 MiB, the mcap CLI 4 MiB.
 MAX_CHUNK_BYTES = 256 << 20
+#: Largest ratio of a chunk's records to its compressed bytes read, for chunks above
+#: :data:`RATIO_FREE_BYTES`: hydrofdi's own chunks reach about 85 (samples whose values do not
+#: change), JSON samples of a rig 5-10; 255 MiB of zeros in 8 KB is 32 000. Beyond it a
+#: chunk is named a decompression bomb before a byte of it is decompressed.
+MAX_COMPRESSION_RATIO = 1000
+#: Chunks up to this size (bytes of records) are read at any ratio: four times the mcap CLI's
+#: chunk, so a foreign file's chunk of a blank camera image is not refused.
+RATIO_FREE_BYTES = 16 << 20
 FOOTER_SIZE = 9 + 20  # record head + summary_start, summary_offset_start, crc
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 
@@ -249,6 +257,11 @@ def unpack_chunk(body: bytes | memoryview, validate_crc: bool = True) -> bytes:
     if size > MAX_CHUNK_BYTES:
         raise ValueError(f"it says it holds {size} bytes of records, more than the "
                          f"{MAX_CHUNK_BYTES >> 20} MiB hydrofdi accepts in one chunk")
+    if compression and size > max(RATIO_FREE_BYTES, MAX_COMPRESSION_RATIO * len(data)):
+        raise ValueError(f"it says its {len(data)} compressed bytes hold {size} bytes of records, "
+                         f"{size / max(len(data), 1):.0f} times as many: a decompression bomb, not "
+                         f"a recording (recordings compress at most {MAX_COMPRESSION_RATIO} times; "
+                         "it was not decompressed)")
     try:
         content = _decompress(data, compression, size)
     except (zstandard.ZstdError, RuntimeError, OverflowError, MemoryError) as error:
