@@ -30,6 +30,10 @@ from hydrofdi.io import unindexed
 from hydrofdi.io.scan import Block, Located, NotMcap, NotRegularFile, Scan, open_regular, prepare, scan
 
 Sink = tuple[list, list]  # (payloads, log times ns) of one topic
+#: Records of one chunk that are no Schema, Channel or Message (or a Message shorter than its
+#: own fields) counted and passed over; one more and the chunk is refused as no chunk of a
+#: recording (no writer puts any there; 256 MiB of zeros would be 30 million such records).
+MAX_STRAY_RECORDS = 10_000
 
 
 class RecordingFile:
@@ -130,7 +134,8 @@ def walk(buf: bytes, sinks: dict[int, Sink], on_record, located: Located | None 
     for messages of a channel neither in ``sinks`` nor in ``known`` (no
     Channel record declared it), ``("opcode", n)`` for records other than
     Schema, Channel and Message, ``("short", 5)`` for messages too short to
-    hold their own header; each with its count.
+    hold their own header; each with its count. ``ValueError`` too when those
+    two kinds come to more than :data:`MAX_STRAY_RECORDS` in one block.
     """
     skipped: Counter = Counter()
     if located is not None:
@@ -150,10 +155,15 @@ def _walk_records(buf: bytes, sinks: dict[int, Sink], on_record, known: Containe
     was measured 5-6 times as slow (0.23-0.40 s against 1.5-2.0 s for 100 000 samples),
     as it builds an object for every record. ``test_mcap_differential.py`` holds the two
     to the same messages."""
-    mv, n, pos = memoryview(buf), len(buf), 0
+    mv, n, pos, stray = memoryview(buf), len(buf), 0, 0
     walk23, head = rec.MESSAGE_WALK.unpack_from, rec.RECORD_HEAD.unpack_from
     try:
         while pos < n:
+            if stray > MAX_STRAY_RECORDS:
+                raise ValueError(f"it holds more than {MAX_STRAY_RECORDS} records that are no "
+                                 "Schema, Channel or Message (the one at byte "
+                                 f"{pos} of the chunk is opcode {buf[pos]:#04x}), which no writer "
+                                 "puts in a chunk: it is no chunk of a recording")
             if pos + 31 <= n:
                 opcode, length, channel_id, _, log_ns = walk23(buf, pos)
             else:
@@ -163,6 +173,7 @@ def _walk_records(buf: bytes, sinks: dict[int, Sink], on_record, known: Containe
                 raise ValueError(f"a record at byte {pos} of the chunk runs past its end")
             if opcode == rec.MESSAGE and length < unindexed.MESSAGE_FIELDS_BYTES:
                 skipped["short", rec.MESSAGE] += 1  # too short for a Message's own fields
+                stray += 1
             elif opcode == rec.MESSAGE:
                 sink = sinks.get(channel_id)
                 if sink is not None:
@@ -176,6 +187,7 @@ def _walk_records(buf: bytes, sinks: dict[int, Sink], on_record, known: Containe
                 on_record(rec.parse_channel(mv[pos + 9:end]))
             else:
                 skipped["opcode", opcode] += 1
+                stray += 1
             pos = end
     except struct.error as error:
         raise ValueError(f"a record head at byte {pos} of the chunk is cut ({error})") from None

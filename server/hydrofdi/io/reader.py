@@ -52,6 +52,9 @@ from hydrofdi.io.writer import METADATA_NAME
 
 #: Threads that load, decompress and decode chunks ahead of the consumer (one per core, at most 4).
 READ_THREADS = min(4, os.cpu_count() or 1)
+#: Payload bytes decoded into Python objects at a time (a dict a message, more for nested
+#: ones): 1 MiB is about 25 000 plain samples.
+DECODE_SLICE_BYTES = 1 << 20
 LAST_LOG_TIME_NS = 2**63 - 1  # the largest log time an int64 holds (MCAP allows up to 2^64 - 1)
 _DROP_TEXT = {"missing_field": "lacking a field", "nan": "with a NaN, null, inf or non-number",
               "non_increasing_t": "with a t not after the previous sample"}
@@ -247,28 +250,42 @@ class Recording:
         return buf, located, (self._log_times_ns(logs, "the samples' channel", block), columns)
 
     def _decode(self, plan: planning.Plan, topic: str, payloads: list, times: list, block: Block):
-        bad: list[int] = []
-        try:
-            objects = decode_objects(payloads, self._fast, bad)
-        except PayloadError as error:
-            raise RecordingError(self.path, f"message {error.index} of {topic} in "
-                                 f"{describe(block)} (byte {block.offset}) {error}") from None
-        if bad:
-            self.skipped["unreadable"] += len(bad)
-            if "unreadable" not in self._skip_examples:
-                try:
-                    decode_one(payloads[bad[0]], bad[0])
-                except PayloadError as error:
-                    self._skip_examples["unreadable"] = (
-                        f"message {bad[0]} of {topic} in {describe(block)} (byte "
-                        f"{block.offset}) {error}")
+        """(log times, {field: values}, missing) of one topic's messages of a block, decoded
+        :data:`DECODE_SLICE_BYTES` of payload at a time, so that the Python objects of a
+        slice are all that is ever built, however large the chunk."""
+        parts, kept = [], []
+        for lo, hi in _slices(payloads):
+            bad: list[int] = []
+            part = payloads[lo:hi]
+            try:
+                objects = decode_objects(part, self._fast, bad)
+            except PayloadError as error:
+                raise RecordingError(self.path, f"message {lo + error.index} of {topic} in "
+                                     f"{describe(block)} (byte {block.offset}) {error}") from None
+            if bad:
+                self._note_unreadable(topic, block, part, bad, lo)
             lost = set(bad)
-            times = [log for i, log in enumerate(times) if i not in lost]
-        values, missing = {}, np.zeros(len(objects), bool)
-        for field, path in plan.fields_of(topic):
-            values[field], lacking = column(objects, path, self._fast)
-            missing |= lacking
-        return self._log_times_ns(times, topic, block), values, missing
+            kept += [log for i, log in enumerate(times[lo:hi]) if i not in lost] if bad else times[lo:hi]
+            values, missing = {}, np.zeros(len(objects), bool)
+            for field, path in plan.fields_of(topic):
+                values[field], lacking = column(objects, path, self._fast)
+                missing |= lacking
+            del objects
+            parts.append((values, missing))
+        fields = [field for field, _ in plan.fields_of(topic)]
+        values = {f: np.concatenate([v[f] for v, _ in parts]) if parts else np.empty(0) for f in fields}
+        missing = np.concatenate([m for _, m in parts]) if parts else np.zeros(0, bool)
+        return self._log_times_ns(kept, topic, block), values, missing
+
+    def _note_unreadable(self, topic: str, block: Block, part: list, bad: list[int], lo: int) -> None:
+        self.skipped["unreadable"] += len(bad)
+        if "unreadable" not in self._skip_examples:
+            try:
+                decode_one(part[bad[0]], lo + bad[0])
+            except PayloadError as error:
+                self._skip_examples["unreadable"] = (
+                    f"message {lo + bad[0]} of {topic} in {describe(block)} (byte "
+                    f"{block.offset}) {error}")
 
     def _log_times_ns(self, times, topic: str, block: Block) -> np.ndarray:
         """``times`` (a list, or uint64 as the file has them) as int64 ns; RecordingError
@@ -385,6 +402,20 @@ def _flat_fields(plan: planning.Plan) -> list[tuple[str, str]] | None:
     if len(plan.topics) != 1 or any(len(path) != 1 for _, path in plan.fields_of(plan.primary)):
         return None
     return [(name, path[0]) for name, path in plan.fields_of(plan.primary)]
+
+
+def _slices(payloads: list) -> Generator[tuple[int, int], None, None]:
+    """(lo, hi) ranges of ``payloads`` of at most :data:`DECODE_SLICE_BYTES` each (one payload
+    larger than that is a range of its own)."""
+    if not payloads:
+        return
+    ends = np.cumsum(np.fromiter(map(len, payloads), np.int64, len(payloads)))
+    lo = 0
+    while lo < len(payloads):
+        base = ends[lo - 1] if lo else 0
+        hi = max(lo + 1, int(np.searchsorted(ends, base + DECODE_SLICE_BYTES, "right")))
+        yield lo, hi
+        lo = hi
 
 
 def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
