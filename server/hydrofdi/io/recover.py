@@ -138,9 +138,9 @@ def recover(in_path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -
 
 def _report(salvage: Salvage, in_path: str, out_path: str) -> RecoveryReport:
     topics: dict[str, int] = {}
+    of = salvage.topics  # made once: a file may declare 65 535 channels
     for cid, n in salvage.counts.items():
-        topic = salvage.topics[cid]
-        topics[topic] = topics.get(topic, 0) + n
+        topics[of[cid]] = topics.get(of[cid], 0) + n
     lost = salvage.size - salvage.stop if salvage.problem else 0
     return RecoveryReport(in_path, out_path, salvage.chunks, sum(salvage.counts.values()),
                           {t: n for t, n in topics.items() if n}, salvage.size, lost,
