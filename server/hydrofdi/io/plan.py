@@ -12,14 +12,18 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hydrofdi.errors import MissingChannelError, RecordingError, SpecError
 from hydrofdi.io.channels import FIELDS, SAMPLE_TOPIC, missing_fields, parse_channel_map, split_target
 from hydrofdi.io.blocks import RecordingFile, Sink
 from hydrofdi.io.decode import PayloadError, decode_one, leaf_paths
-from hydrofdi.io.scan import Scan
+from hydrofdi.io.scan import Located, Scan
 
 Source = tuple[str, tuple[str, ...]]  # (topic, path inside the JSON message)
 TOPICS_LISTED = 40  # topics an error message lists, of a file that has more
+#: Messages of each channel of a chunk looked at for its first readable one.
+PEEKED = 1024
 _NOT_JSON = ("hydrofdi reads JSON messages only (message encoding json, as Foxglove and "
              "the MCAP CLI write them); convert the topics to JSON, then name the fields "
              "with --map FIELD=TOPIC.PATH, e.g. --map u=/valve/cmd.data")
@@ -92,6 +96,20 @@ class _Unseen:
         return self.sinks.setdefault(cid, sink)
 
 
+def _first_of_each(located: Located | None) -> Located | None:
+    """The first :data:`PEEKED` messages of each channel of an indexed chunk (in file order),
+    so that planning a chunk of millions of messages costs a few of them."""
+    if located is None or len(located.chans) <= PEEKED:
+        return located
+    order = np.argsort(located.chans, kind="stable")
+    sorted_chans = located.chans[order]
+    group_start = np.flatnonzero(np.r_[True, sorted_chans[1:] != sorted_chans[:-1]])
+    rank = np.arange(len(order)) - np.repeat(group_start, np.diff(np.r_[group_start, len(order)]))
+    keep = np.sort(order[rank < PEEKED])
+    return located._replace(chans=located.chans[keep], starts=located.starts[keep],
+                            ends=located.ends[keep], logs=located.logs[keep])
+
+
 class _Peek:
     """First messages of each channel, found by walking blocks from the start.
 
@@ -124,7 +142,8 @@ class _Peek:
                     if channel.id not in self.first:
                         sinks.setdefault(channel.id, ([], []))
 
-                self.file.route(block, self.file.load(f, block), sinks, on_channel)  # type: ignore[arg-type]
+                buf, located = self.file.load(f, block)
+                self.file.route(block, (buf, _first_of_each(located)), sinks, on_channel)  # type: ignore[arg-type]
                 for cid, (payloads, _) in sinks.sinks.items():
                     if payloads:
                         self._keep_first(cid, payloads)

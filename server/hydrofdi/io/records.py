@@ -264,7 +264,10 @@ def unpack_chunk(body: bytes | memoryview, validate_crc: bool = True) -> bytes:
                          "it was not decompressed)")
     try:
         content = _decompress(data, compression, size)
-    except (zstandard.ZstdError, RuntimeError, OverflowError, MemoryError) as error:
+    except MemoryError:
+        raise ValueError(f"there is not enough memory to decompress its {size} bytes of records "
+                         "(free some, or raise the process's limit)") from None
+    except (zstandard.ZstdError, RuntimeError, OverflowError) as error:
         raise ValueError(f"{compression} decompression failed ({error or type(error).__name__})"
                          ) from error
     if len(content) != size:
