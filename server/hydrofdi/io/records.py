@@ -31,8 +31,8 @@ CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, com
 #: Largest uncompressed chunk read (bytes): hydrofdi writes 64 KiB-1 MiB, the mcap CLI 4 MiB.
 MAX_CHUNK_BYTES = 256 << 20
 #: Largest ratio of a chunk's records to its compressed bytes read, for chunks above
-#: :data:`RATIO_FREE_BYTES`: hydrofdi's own chunks reach about 85 (samples whose values do not
-#: change), JSON samples of a rig 5-10; 255 MiB of zeros in 8 KB is 32 000. Beyond it a
+#: :data:`RATIO_FREE_BYTES`: hydrofdi's own chunks measured 3.4-7.3 (7.3: samples whose values do
+#: not change), a stream of such samples alone 85; 255 MiB of zeros in 8 KB is 32 000. Beyond it a
 #: chunk is named a decompression bomb before a byte of it is decompressed.
 MAX_COMPRESSION_RATIO = 1000
 #: Chunks up to this size (bytes of records) are read at any ratio: four times the mcap CLI's
