@@ -27,6 +27,7 @@ import numpy as np
 from hydrofdi.errors import RecordingError
 from hydrofdi.io import records as rec
 from hydrofdi.io import unindexed
+from hydrofdi.io.message_walk import locate_messages
 from hydrofdi.io.scan import Block, Located, NotMcap, NotRegularFile, Scan, open_regular, prepare, scan
 
 Sink = tuple[list, list]  # (payloads, log times ns) of one topic
@@ -64,9 +65,13 @@ class RecordingFile:
             raise RecordingError(self.path, f"cannot be read any more ({os_text(error)})") from None
 
     def load(self, f: BinaryIO, block: Block):
-        """(records, located) of a block, see ``scan.prepare``; corrupt -> RecordingError."""
+        """(records, located) of a block, see ``scan.prepare``; a chunk without a usable index
+        that holds only messages is located too (``message_walk.py``); corrupt -> RecordingError."""
         try:
-            return prepare(f, block, self.validate_crc)
+            buf, located = prepare(f, block, self.validate_crc)
+            if located is None and block.is_chunk:
+                located = locate_messages(buf)
+            return buf, located
         except ValueError as error:
             raise self.corrupt(block, error) from None
         except OSError as error:

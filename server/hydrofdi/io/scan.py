@@ -290,9 +290,4 @@ def prepare(f: BinaryIO, block: Block, validate_crc: bool = True):
     (Loading one block ahead in a worker thread was measured: no gain.)
     """
     buf, index = load(f, block, validate_crc)
-    located = locate(buf, index) if index else None
-    if located is None and block.is_chunk:
-        from hydrofdi.io.message_walk import locate_messages  # compiled: loaded when first needed
-
-        located = locate_messages(buf)
-    return buf, located
+    return buf, (locate(buf, index) if index else None)
