@@ -13,7 +13,8 @@ import pytest
 from hydrofdi.errors import ParameterError
 from hydrofdi.live import runner as runner_module
 from hydrofdi.live.runner import LocalRunner
-from hydrofdi.live.stream import MAX_FAILURES_IN_A_ROW, Stream, check_stream_id, stream_id_base
+from hydrofdi.live.stream import MAX_FAILURES_IN_A_ROW, Stream, stream_id_base
+from hydrofdi.stream_ids import check_stream_id
 from hydrofdi.model.params import preset
 from hydrofdi.monitor.monitor import Monitor
 from live_support import ListViewer, batch

@@ -59,7 +59,7 @@ def rig_of(path: str, rig_from: str) -> str:
     name whose group ``rig`` (or first group, or whole match) is the rig's id.
     ParameterError saying which file and why when there is none."""
     from hydrofdi.io import open_recording
-    from hydrofdi.live.stream import check_stream_id
+    from hydrofdi.stream_ids import check_stream_id
 
     name = Path(path).name
     if rig_from == "metadata":

@@ -17,10 +17,10 @@ from hydrofdi.api.errors import NotReadyError
 from hydrofdi.api.jobs import UPLOAD_NAME, Job, JobStore
 from hydrofdi.api.uploads import receive_upload
 from hydrofdi.errors import NotFoundError, ParameterError
-from hydrofdi.live.stream import check_stream_id
 from hydrofdi.model.params import PRESETS
 from hydrofdi.monitor.detectors import DETECTOR_NAMES
 from hydrofdi.rigs.commissioning import parse_time
+from hydrofdi.stream_ids import check_stream_id
 
 router = APIRouter(prefix="/api/analyses")
 RESULT_FILES = {"results.mcap": "application/octet-stream", "results.csv": "text/csv"}

@@ -50,9 +50,10 @@ from hydrofdi.live.sources import SOURCES, IngestSource, Source, SourceContext, 
 from hydrofdi.live.sources.ingest import check_same
 from hydrofdi.monitor.monitor import Monitor
 from hydrofdi.live.stream import (
-    DEFAULT_DETECTOR, Stream, check_stream_id, stream_id_base,
+    DEFAULT_DETECTOR, Stream, stream_id_base,
 )
 from hydrofdi.runtime import run_in_thread, thread_pool
+from hydrofdi.stream_ids import check_stream_id
 
 log = logging.getLogger("hydrofdi.live")
 MONITOR_THREADS = 8  # a stream stuck in a heavy batch holds one; the others go on

@@ -56,7 +56,7 @@ from typing import Protocol
 import numpy as np
 import orjson
 
-from hydrofdi.errors import HydroFDIError, ParameterError
+from hydrofdi.errors import HydroFDIError
 from hydrofdi.live.frames import History, PublishedFrame, empty_frame
 from hydrofdi.live.recorder import Recorder
 from hydrofdi.live.runner import MonitorRunner
@@ -65,9 +65,6 @@ from hydrofdi.runtime import run_in_thread
 
 log = logging.getLogger("hydrofdi.live")
 
-STREAM_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}")
-STREAM_ID_RULE = ("1 to 64 characters, each a letter A-Z or a-z, a digit, '_', '.' or '-', "
-                  "not starting with '.' (so never '.' or '..', nor a hidden file's name)")
 MAX_FAILURES_IN_A_ROW = 3
 MAX_PENDING_S = 10.0  # stream time of accepted samples that may wait for a tick
 MIN_PENDING_SAMPLES = 10_000
@@ -77,13 +74,6 @@ EVENTS_KEPT = 200  # the last fault events a stream keeps for the events endpoin
 # (detector, options) -> a fresh runner; it may take a while (a calibration, a process to
 # start), so a stream calls it in a worker thread.
 RunnerFactory = Callable[[str, dict | None], MonitorRunner]
-
-
-def check_stream_id(value: object) -> str:
-    """``value`` if it is an allowed stream id; ParameterError saying what is allowed otherwise."""
-    if not isinstance(value, str) or not STREAM_ID.fullmatch(value):
-        raise ParameterError("stream_id", value, STREAM_ID_RULE)
-    return value
 
 
 def stream_id_base(name: str, room: int = 8) -> str:
@@ -406,4 +396,4 @@ def _text(message: dict) -> str:
     return orjson.dumps(message).decode()
 
 
-__all__ = ["Accepted", "RunnerFactory", "Stream", "Viewer", "check_stream_id", "stream_id_base"]
+__all__ = ["Accepted", "RunnerFactory", "Stream", "Viewer", "stream_id_base"]
