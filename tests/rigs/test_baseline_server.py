@@ -94,3 +94,24 @@ def test_a_commissioned_rig_finds_a_fault_present_from_its_first_sample(tmp_path
         assert "Traceback" not in server.log(), server.log()
     finally:
         stop_server(server)
+
+
+def test_a_rig_is_commissioned_on_the_last_healthy_minutes_of_its_live_stream(tmp_path: Path) -> None:
+    healthy, _ = run_twin(PRESET, 60.0, seed=63)
+    server = start_server(tmp_path, {"HYDROFDI_STREAMS": ""})
+    try:
+        asyncio.run(_send(server.ws_url, "rig-9", healthy))
+        with httpx.Client(base_url=server.url, timeout=60) as client:
+            too_long = client.post("/api/rigs/rig-9/commission", params={"minutes": 30})
+            assert too_long.status_code == 422, too_long.text
+            assert "HYDROFDI_COMMISSION_KEEP_S" in too_long.json()["detail"]
+            done = client.post("/api/rigs/rig-9/commission", params={"minutes": 0.25})
+            assert done.status_code == 200, done.text
+            rig = client.get("/api/rigs/rig-9").json()
+            assert rig["baseline"]["source"] == "live stream rig-9, its last 0.25 min", rig
+            assert rig["commissioned_at"] is not None
+            unknown = client.post("/api/rigs/nope/commission", params={"minutes": 1})
+            assert unknown.status_code in (404, 422), unknown.text
+        assert "Traceback" not in server.log(), server.log()
+    finally:
+        stop_server(server)

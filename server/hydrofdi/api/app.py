@@ -83,7 +83,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.rigs = RigStore.open(settings.database_url, settings.data_dir)
         app.state.streams = streams = StreamManager(settings)
-        app.state.rig_memory = RigMemory(app.state.rigs, streams, settings.health_every_s)
+        app.state.rig_memory = RigMemory(app.state.rigs, streams, settings.health_every_s,
+                                         commission_keep_s=settings.commission_keep_s)
         streams.commissioned = functools.partial(starter_for, app.state.rigs.baseline)
         app.state.jobs = JobStore(settings.data_dir / "analyses", settings.analyses_max_bytes,
                                   settings.dask_scheduler)

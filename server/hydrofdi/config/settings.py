@@ -69,6 +69,9 @@ class Settings(BaseSettings):
     health_every_s: Annotated[float, positive("seconds > 0")] = Field(
         60, description="how often a live rig's health parameters are stored, s (their trend and forecast "
         "are fitted again at most once an hour)")
+    commission_keep_s: Annotated[float, positive("seconds >= 0", zero=True)] = Field(
+        300, description="the last seconds a rig's own live stream (ingest, MQTT) ran healthy that the server "
+        "keeps, for `POST /api/rigs/{id}/commission?minutes=N` (about 56 kB a second at 1 kHz); 0 keeps none")
     max_upload_mb: Annotated[float, positive("a number of MiB > 0")] = Field(
         512, description="largest accepted upload, MiB; a larger one is answered 413")
     streams: Annotated[tuple[StreamSpec, ...], BeforeValidator(parse_streams)] = Field(

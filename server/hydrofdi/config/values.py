@@ -46,14 +46,15 @@ def _flag(value: object) -> bool:
 Flag = Annotated[bool, BeforeValidator(_flag)]
 
 
-def positive(allowed: str, whole: bool = False) -> BeforeValidator:
-    """A finite number > 0 (whole if ``whole``), else NotAllowed(``allowed``)."""
+def positive(allowed: str, whole: bool = False, zero: bool = False) -> BeforeValidator:
+    """A finite number > 0 (>= 0 with ``zero``; whole if ``whole``), else NotAllowed(``allowed``)."""
     def check(value: object) -> float:
         try:
             number = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
             raise NotAllowed(allowed) from None
-        if isinstance(value, bool) or not (math.isfinite(number) and number > 0) or (whole and number % 1):
+        big_enough = number >= 0 if zero else number > 0
+        if isinstance(value, bool) or not (math.isfinite(number) and big_enough) or (whole and number % 1):
             raise NotAllowed(allowed)
         return int(number) if whole else number
     return BeforeValidator(check)

@@ -38,8 +38,9 @@ from typing import Any, Protocol
 
 import sqlalchemy as sa
 
-from hydrofdi.errors import HydroFDIError
+from hydrofdi.errors import HydroFDIError, ParameterError
 from hydrofdi.live.frames import PublishedFrame
+from hydrofdi.live.healthy_tail import HealthyTail, is_rigs_own
 from hydrofdi.live.stream import Stream
 from hydrofdi.rigs.reports import health_reports
 from hydrofdi.rigs.health import health_points as _health_points
@@ -49,6 +50,7 @@ from hydrofdi.rigs.writes import Writes
 log = logging.getLogger("hydrofdi.rigs")
 FLUSH_S = 0.5  # a write waits at most this long for others to join its batch
 HEALTH_EVERY_S = 60.0  # health points of a running rig, once a minute
+COMMISSION_KEEP_S = 300.0  # a rig's own stream keeps its last healthy seconds for commissioning
 STATE_EVERY_S = 1.0  # how often a stream's state is looked at
 RETRY_S = 1.0  # a batch the database refused is tried again after this long
 FORECAST_EVERY_S = 3600.0  # a rig's trend and forecast are fitted again at most this often
@@ -76,7 +78,8 @@ def health_points(stream: Stream) -> list:
 class _Watch:
     """What the memory remembers of one stream between frames."""
 
-    def __init__(self) -> None:
+    def __init__(self, tail: HealthyTail | None = None) -> None:
+        self.tail = tail  # a rig's own stream: its last healthy samples, for commissioning
         self.open_starts: dict[str, datetime] = {}  # an open episode's wall-clock start, by channel
         self.state: str | None = None
         self.state_checked = 0.0
@@ -91,8 +94,10 @@ class RigMemory:
     """
 
     def __init__(self, store: RigStore, registry: Registry, health_every_s: float = HEALTH_EVERY_S,
-                 sample_health: Callable[[Stream], list] = health_points) -> None:
+                 sample_health: Callable[[Stream], list] = health_points,
+                 commission_keep_s: float = COMMISSION_KEEP_S) -> None:
         self.store = store
+        self.commission_keep_s = commission_keep_s
         self.registry = registry
         self.health_every_s = health_every_s
         self.sample_health = sample_health
@@ -123,7 +128,8 @@ class RigMemory:
 
     # ---------------------------------------------------------------- on the event loop
     def watch(self, stream: Stream) -> None:
-        self._watched[stream.id] = _Watch()
+        keep = self.commission_keep_s > 0 and is_rigs_own(stream.source)
+        self._watched[stream.id] = _Watch(HealthyTail(self.commission_keep_s) if keep else None)
         self._put(Writes.ensure_rig, stream.id, stream.params.name, datetime.now(UTC))
         stream.listeners.append(self._on_frame)
 
@@ -151,9 +157,26 @@ class RigMemory:
             if state != watch.state:
                 watch.state = state
                 self._put(Writes.set_state, stream.id, state, now)
+        if watch.tail is not None:
+            watch.tail.add(samples, None if frame.events else watch.state)  # an event: start afresh
         if clock - watch.health_at >= self.health_every_s:
             watch.health_at = clock
             self._put(Writes.record_health, stream.id, now, self.sample_health(stream))
+
+    def healthy_samples(self, rig_id: str, seconds: float) -> dict | None:
+        """The last ``seconds`` rig ``rig_id``'s live stream ran healthy (:class:`HealthyTail`),
+        None when it has fewer. ParameterError when it has no live stream of its own here."""
+        watch = self._watched.get(rig_id)
+        if watch is None or watch.tail is None:
+            raise ParameterError("rig", rig_id, "a rig whose own live stream (ingest socket or MQTT) runs on "
+                                 "this server with HYDROFDI_COMMISSION_KEEP_S > 0; or upload a healthy "
+                                 "recording (multipart field 'file')")
+        return watch.tail.take(seconds)
+
+    def healthy_seconds(self, rig_id: str) -> float:
+        """How many seconds of healthy live samples are kept for the rig."""
+        watch = self._watched.get(rig_id)
+        return 0.0 if watch is None or watch.tail is None else watch.tail.seconds
 
     def _remember(self, rig_id: str, watch: _Watch, event: dict, now: datetime) -> None:
         self._put(Writes.record_event, rig_id, event, now)

@@ -17,6 +17,7 @@ Example
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -99,8 +100,8 @@ async def commission_request(request: Any, store: Any, rig_id: str) -> dict[str,
     recording; optional text fields ``recorded_at`` (ISO 8601) and ``preset``) is received
     into a temporary folder under the server's data folder, and the rig commissioned on it
     (in a worker thread: learning takes a second or two). Answers :func:`commission`'s dict.
-    ``?minutes=N`` (the last minutes of the rig's live stream) is refused with a message
-    saying to upload a healthy recording instead: a stream keeps only seconds of samples."""
+    With ``?minutes=N`` instead, the rig is commissioned on the last N minutes its own live
+    stream ran healthy on this server (``hydrofdi.live.healthy_tail``)."""
     import asyncio
     import shutil
     import tempfile
@@ -108,9 +109,7 @@ async def commission_request(request: Any, store: Any, rig_id: str) -> dict[str,
     from hydrofdi.api.uploads import receive_upload  # the server's own upload receiver
 
     if request.query_params.get("minutes") is not None:
-        raise ParameterError("minutes", request.query_params.get("minutes"),
-                             "none: commission from a healthy recording (multipart field 'file'); "
-                             "a live stream keeps only its last seconds of samples")
+        return await _from_live_stream(request, store, rig_id, request.query_params["minutes"])
     settings = request.app.state.settings
     Path(settings.data_dir).mkdir(parents=True, exist_ok=True)
     folder = Path(tempfile.mkdtemp(prefix="commission-", dir=settings.data_dir))
@@ -122,3 +121,27 @@ async def commission_request(request: Any, store: Any, rig_id: str) -> dict[str,
                                        preset=preset, source=f"upload {filename}")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+async def _from_live_stream(request: Any, store: Any, rig_id: str, minutes_text: str) -> dict[str, Any]:
+    """Commission ``rig_id`` on the last ``minutes_text`` minutes its live stream ran healthy."""
+    import asyncio
+
+    try:
+        minutes = float(minutes_text)
+    except ValueError:
+        minutes = math.nan
+    if not (math.isfinite(minutes) and minutes > 0):
+        raise ParameterError("minutes", minutes_text, "a number of minutes > 0")
+    memory = request.app.state.rig_memory
+    samples = memory.healthy_samples(rig_id, minutes * 60.0)
+    if samples is None:
+        kept = memory.healthy_seconds(rig_id)
+        keep_s = request.app.state.settings.commission_keep_s
+        raise ParameterError("minutes", minutes_text, f"at most {kept / 60:.3g}: rig {rig_id}'s stream has run "
+                             f"healthy (state normal, no fault) for the last {kept:.0f} s here, and at most "
+                             f"{keep_s:g} s are kept (HYDROFDI_COMMISSION_KEEP_S)")
+    stream = request.app.state.streams.streams[rig_id]
+    return await asyncio.to_thread(commission, store, rig_id, samples, datetime.now(UTC), params=stream.params,
+                                   source=f"live stream {rig_id}, its last {minutes:g} min")
+
