@@ -35,6 +35,8 @@ KERNEL_MODULES = (
     "detect/cusum.py",
     "detect/sprt.py",
     "io/fastjson.py",
+    "io/gather.py",
+    "io/message_walk.py",
     "io/moves.py",
     "io/rows.py",
     "model/balances.py",

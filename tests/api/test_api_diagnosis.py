@@ -27,7 +27,7 @@ LEAK_M3_S_PA, ONSET_S, DURATION_S = 1e-11, 12.0, 15.0
 BATCH = 250  # samples per ingest message (0.25 s at 1 kHz)
 SIZE_FACTOR = 1.5  # the tolerance on a leak's size
 KEYS = {"fault", "sensor", "parameter", "estimate", "unit", "interval", "summary", "evidence", "window_s",
-        "candidates"}
+        "candidates", "others"}
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ from hydrofdi.monitor.contract import (
     DROP_REASONS, Intake, MalformedBatch, PhysicalLimits, as_arrays, batch_problem, clean,
 )
 from hydrofdi.monitor.monitor import Monitor
+from hydrofdi.monitor.thesis_chart import THESIS_LEAD_S
 
 
 def test_values_beyond_the_physics_are_dropped_and_counted():
@@ -31,7 +32,8 @@ def test_one_impossible_command_does_not_stop_a_stream():
     u[700] = 1e308
     frame = monitor.process({"t": t, "u": u, "x": np.full(2000, 0.3)})
     assert len(frame) == 1999 and monitor.state()["dropped"]["out_of_range"] == 1
-    assert np.isfinite(frame.observed["v"]).all() and np.isfinite(frame.residual_sum).all()
+    settled = frame.t_s >= THESIS_LEAD_S  # the thesis chart draws no sum in its pass's lead-in
+    assert np.isfinite(frame.observed["v"]).all() and np.isfinite(frame.residual_sum[settled]).all()
 
 
 def test_a_first_batch_without_required_fields_does_not_fix_the_streams_fields():

@@ -44,6 +44,10 @@ DEAD_BAND_GRID_V = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
 # the variance, and taking that made the intervals narrower still without naming any fault
 # better. A spool 1.5 times slower leaves 0.03 to 0.11 of it, a 0.2 V dead band 1e-4.
 BETTER = 0.5
+# A dead band must do better still: on the thesis's own simulated rig (no dead band) a
+# 0.05 V band left 0.41 of the variance, from the start-up transients it smooths, and the
+# balances then alarmed at every restart from rest; a real 0.2 V band leaves 1e-4.
+DEAD_BAND_BETTER = 0.2
 # The calibration warns of a learned τ further than this from the model's, or of any dead band.
 NOTE_FACTOR = 0.1
 
@@ -166,7 +170,7 @@ def learn_valve(record: CalibrationRecord, misfit: Callable[[Rows], float]) -> V
     model = cost(1.0, 0.0)
     factor = _best_factor(cost, 0.0, model)
     band = min(DEAD_BAND_GRID_V, key=lambda d: cost(factor, d))
-    if band and cost(factor, band) > BETTER * cost(factor, 0.0):
+    if band and cost(factor, band) > DEAD_BAND_BETTER * cost(factor, 0.0):
         band = 0.0
     if band:
         factor = _best_factor(cost, band, cost(1.0, band))
