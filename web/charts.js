@@ -18,7 +18,7 @@ const REMOVED_BUTTONS = ["sendChartToCloud", "sendDataToCloud", "editInChartStud
 // ✕ marks where the test first decides "fault" in that pass.
 export const THESIS_SUB = {
   live: "Σ |measured − observed velocity| (cm/s) from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18; ✕ = where the test first decides “fault” in the pass",
-  recorded: "Σ |measured − observed velocity| (cm/s) from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18 and `hydrofdi reproduce`; ✕ = where the test first decides “fault” in the pass",
+  recorded: "Σ |measured − observed velocity| (cm/s) over the whole recording, from the start of each pass, against L0 (eq. 7.25) and L1 (eq. 7.26), as in Figs. 8.7–8.18 and `hydrofdi reproduce`; ✕ = where the test first decides “fault” in the pass",
 };
 
 // Said beside the thesis chart when its test decides "fault" where the monitor says normal.
