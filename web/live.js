@@ -545,13 +545,15 @@ export class LiveView {
       const tag = document.createElement("span");
       const det = e.type === "fault-detected";
       const load = e.type === "operating-change"; // no fault: the external load changed
-      tag.className = `tag ${det ? "det" : load ? "op" : "clr"}`;
-      tag.textContent = det ? "FAULT" : load ? "LOAD" : "CLEAR";
+      const lost = e.type === "samples-lost"; // the broker kept none of these samples
+      tag.className = `tag ${det ? "det" : load || lost ? "op" : "clr"}`;
+      tag.textContent = det ? "FAULT" : load ? "LOAD" : lost ? "LOST" : "CLEAR";
       const body = document.createElement("span");
       body.className = "ev-body";
       body.textContent = det
         ? `${detectionLabel(e).replace("fault detected · ", "")}${e.channel ? ` · ${channelName(e.channel)}` : ""}`
         : load ? `${e.summary} · t = ${fmtT(Number(e.t_s))} s`
+        : lost ? `${fmtInt(Number(e.samples))} samples never came · t ${fmtT(Number(e.from_t_s))} to ${fmtT(Number(e.to_t_s))} s`
         : `cleared · t = ${fmtT(Number(e.t_s))} s · sample ${fmtInt(Number(e.sample))}`;
       li.append(tag, body);
       const why = this._eventWhy(e);
@@ -628,7 +630,7 @@ export class LiveView {
       if (first > xa) { xa = first; xb = first + this.windowS; } // window not yet full: fill from the left
     }
     const t0 = performance.now();
-    this.charts.draw(ring, xa, xb, this.events.filter((e) => e.type !== "operating-change")); // no fault: no marker
+    this.charts.draw(ring, xa, xb, this.events.filter((e) => e.type !== "operating-change" && e.type !== "samples-lost")); // no fault: no marker
     this.drawCost = 0.8 * this.drawCost + 0.2 * (performance.now() - t0);
     if (this.state) this.charts.setSubtitle("statistic", `detector: ${this.state.detector || "–"}`);
   }
