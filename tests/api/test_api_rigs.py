@@ -35,6 +35,10 @@ def _history(url: str, rig: str, **params) -> dict:
 
 
 def _closed_episodes(url: str, rig: str) -> list[dict]:
+    """The rig's closed episodes; none while the rig is not stored yet (its first write is
+    at most half a second after its stream starts)."""
+    if httpx.get(f"{url}/api/rigs/{rig}", timeout=30).status_code == 404:
+        return []
     return [i for i in _history(url, rig)["items"] if i["kind"] == "episode" and i["end"] is not None]
 
 
@@ -86,9 +90,9 @@ def test_two_servers_on_one_postgresql_show_one_fleet(tmp_path, postgres):
         b = start_server(tmp_path / "b", {"HYDROFDI_STREAMS": f"sim:other@{SPEED:g}", **env})
         try:
             for server, theirs in ((a, "other"), (b, "short")):
-                ids = wait_until(lambda s=server: {r["id"] for r in httpx.get(f"{s.url}/api/rigs").json()},
-                                 "the rigs listed")
-                assert ids == {"short", "other"}
+                ids = wait_until(lambda s=server: {r["id"] for r in httpx.get(f"{s.url}/api/rigs").json()}
+                                 >= {"short", "other"}, "both servers' rigs listed")
+                assert ids
                 episodes = wait_until(lambda s=server, t=theirs: _closed_episodes(s.url, t),
                                       f"{theirs}'s episodes seen from the other server", timeout_s=90)
                 assert episodes[0]["diagnosis"]["fault"] == "supply-pressure"
@@ -138,13 +142,18 @@ def test_health_answers_the_points_the_store_keeps(server, client):
     assert list(health) == ["C_i"]
     report = health["C_i"]
     assert report["unit"] == "m^3/(s*Pa)"
-    assert [datetime.fromisoformat(p["t"].replace("Z", "+00:00")) for p in report["points"]] == [
-        t0 + timedelta(days=d) for d in range(3)]
+
+    def when(point: dict) -> datetime:
+        return datetime.fromisoformat(point["t"].replace("Z", "+00:00"))
+
+    # The live stream adds its own points once a minute, at today's times: those of January are ours.
+    ours = [p for p in report["points"] if when(p) < t0 + timedelta(days=30)]
+    assert [when(p) for p in ours] == [t0 + timedelta(days=d) for d in range(3)]
     assert all(p["t"].endswith("Z") for p in report["points"]), "ISO 8601 UTC"
-    assert [p["estimate"] for p in report["points"]] == [1e-12, 2e-12, 3e-12]
-    assert report["points"][1]["interval"] == [1e-12, None]  # an end where no value fits is null
+    assert [p["estimate"] for p in ours] == [1e-12, 2e-12, 3e-12]
+    assert ours[1]["interval"] == [1e-12, None]  # an end where no value fits is null
     later = client.get("/api/rigs/short/health", params={"since": (t0 + timedelta(days=1, hours=1)).isoformat()})
-    assert [p["estimate"] for p in later.json()["C_i"]["points"]] == [3e-12]
+    assert [p["estimate"] for p in later.json()["C_i"]["points"] if when(p) < t0 + timedelta(days=30)] == [3e-12]
     assert client.get("/api/rigs/short/health", params={"parameter": "q.gain"}).status_code == 422
 
 

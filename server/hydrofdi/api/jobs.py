@@ -368,13 +368,20 @@ class JobStore:
             if not job.cancelled:
                 log.exception("analysis %s could not run", job.id)
             status, value = "crashed", repr(error)
-        finally:
-            with self._lock:
-                self._running.pop(job.id, None)
+        # Until its final status is saved the job stays in _running (under the lock), so a
+        # DELETE in between stops it rather than finding it neither running nor finished.
+        with self._lock:
+            self._running.pop(job.id, None)
+            if not job.cancelled:
+                self._finish(job, status, value, upload)
         if job.cancelled:  # deleted while it ran: what its worker left goes too
             shutil.rmtree(job.folder, ignore_errors=True)
             log.info("analysis %s was deleted while it ran: stopped", job.id)
             return
+        self.enforce_retention()
+
+    def _finish(self, job: Job, status: str, value: dict | str, upload: str) -> None:
+        """Record the worker's answer in ``job`` and save it (the lock held)."""
         if status == "done":
             assert isinstance(value, dict), "a finished analysis answers its result"
             result = dict(value)
@@ -388,9 +395,7 @@ class JobStore:
             job.status, job.error = "failed", f"internal error while analysing: {value}"
         (job.folder / PROGRESS_NAME).unlink(missing_ok=True)
         job.save()
-        with self._lock:
-            self._futures.pop(job.id, None)
-        self.enforce_retention()
+        self._futures.pop(job.id, None)
 
     @staticmethod
     def _wait(job: Job, future) -> tuple[str, dict | str]:

@@ -133,7 +133,10 @@ async def _from_live_stream(request: Any, store: Any, rig_id: str, minutes_text:
         minutes = math.nan
     if not (math.isfinite(minutes) and minutes > 0):
         raise ParameterError("minutes", minutes_text, "a number of minutes > 0")
-    memory = request.app.state.rig_memory
+    memory = getattr(request.app.state, "rig_memory", None)
+    if memory is None:
+        raise ParameterError("minutes", minutes_text, "none on this server, which keeps no live samples: "
+                             "upload a healthy recording (multipart field 'file')")
     samples = memory.healthy_samples(rig_id, minutes * 60.0)
     if samples is None:
         kept = memory.healthy_seconds(rig_id)
