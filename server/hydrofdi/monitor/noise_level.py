@@ -46,23 +46,30 @@ class NoiseLevel:
     def factor(self, r: np.ndarray) -> float:
         """Take in the whitened residuals ``r`` (W, E) of the windows judged (all-zero rows, at
         an end stop, skipped); the factor on κ for them (1 until the reference is learned)."""
+        taken = False
         for row in r:
             if not row.any():
                 continue
             if self._previous is not None:
-                self._take(np.square(row - self._previous))
+                taken = self._take(np.square(row - self._previous)) or taken
             self._previous = row
+        if taken:  # the factor after the batch's last window: one median, not one a window
+            self._update()
         return self.last_factor
 
-    def _take(self, squared: np.ndarray) -> None:
+    def _take(self, squared: np.ndarray) -> bool:
+        """Keep one window's squared difference; whether it went to the recent ones."""
         if self.reference is None:
             self._reference_rows.append(squared)
             if len(self._reference_rows) >= REFERENCE_WINDOWS:
                 self.reference = np.median(np.array(self._reference_rows), axis=0)
                 self._reference_rows = []
-            return
+            return False
         self._recent.append(squared)
-        if len(self._recent) < RECENT_WINDOWS // 2:
+        return True
+
+    def _update(self) -> None:
+        if self.reference is None or len(self._recent) < RECENT_WINDOWS // 2:
             return
         now = np.median(np.array(self._recent), axis=0)
         judged = self.reference > 0

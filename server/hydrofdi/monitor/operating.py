@@ -56,14 +56,52 @@ class LoadWatch:
         self.pending: list[dict[str, Any]] = []
 
     def extend(self, run: BalanceRun) -> None:
-        """Judge the windows of ``run``; an event for each load change goes to ``pending``."""
+        """Judge the windows of ``run``; an event for each load change goes to ``pending``.
+
+        Each full horizon is judged as :meth:`_judge` does, the horizons' sums taken at once
+        from running sums; only where the load may lead is :meth:`_judge` itself called (a
+        window at a time cost half of ``analyze``'s time)."""
         healthy = self.diagnoser.healthy
-        if self.index is None or healthy is None:
+        if self.index is None or healthy is None or not len(run.t_end_s):
             return
-        for k, t_end in enumerate(run.t_end_s.tolist()):
-            self.recent.append((t_end, run.a[k], run.gram[k]))
-            if len(self.recent) == self.recent.maxlen:
-                self._judge(t_end, healthy.kappa)
+        width = self.recent.maxlen or 1
+        windows: list[tuple[float, np.ndarray, np.ndarray]] = [*self.recent, *zip(run.t_end_s.tolist(), run.a,
+                                                                                 run.gram)]
+        start, first = 0, len(self.recent)  # the horizon's first window; the first new one
+        while True:
+            emitted = False
+            for j in self._may_lead(windows, start, max(first, start + width - 1), healthy.kappa):
+                self.recent.clear()
+                self.recent.extend(windows[j - width + 1:j + 1])
+                before = len(self.pending)
+                self._judge(windows[j][0], healthy.kappa)
+                if len(self.pending) > before:  # a change: judged afresh from the next window
+                    start, first, emitted = j + 1, j + 1, True
+                    break
+            if not emitted:
+                break
+        self.recent.clear()
+        self.recent.extend(windows[max(start, len(windows) - width):])
+
+    def _may_lead(self, windows: list[tuple[float, np.ndarray, np.ndarray]], start: int, first_end: int,
+                  kappa: float) -> list[int]:
+        """The ends j >= ``first_end`` of full horizons from ``start`` on where the load leads
+        and passes the threshold (with a hair of slack for rounding: :meth:`_judge` decides)."""
+        k, width = self.index, self.recent.maxlen or 1
+        assert k is not None
+        if len(windows) - start < width or first_end >= len(windows):
+            return []
+        a = np.array([w[1] for w in windows[start:]])
+        gram = np.array([w[2] for w in windows[start:]])
+        run_a = np.concatenate([np.zeros((1, a.shape[1])), np.cumsum(a, axis=0)])
+        run_g = np.concatenate([np.zeros((1, *gram.shape[1:])), np.cumsum(gram, axis=0)])
+        ends = np.arange(max(first_end, start + width - 1), len(windows)) - start  # local indices
+        sum_a, sum_g = run_a[ends + 1] - run_a[ends + 1 - width], run_g[ends + 1] - run_g[ends + 1 - width]
+        sum_a = sum_a - sum_g[:, :, k] * self.level_n
+        d = np.diagonal(sum_g, axis1=1, axis2=2)
+        g = np.where(self.diagnoser.impulse, 0.0, glr(sum_a, d) / kappa)
+        lead = (d[:, k] > 0) & (np.argmax(g, axis=1) == k) & (g[:, k] > self.diagnoser.threshold * (1 - 1e-6))
+        return [int(j) for j in ends[lead] + start]
 
     def _judge(self, t_end_s: float, kappa: float) -> None:
         k = self.index
