@@ -120,11 +120,17 @@ class PahoRig:
         self.client.loop_stop()
 
 
-def _resubscribed_after_s(server: Server) -> float:
-    """Seconds from now (the broker listens again) until the server says it is subscribed."""
+def _subscriptions(server: Server) -> int:
+    return int(_metrics(server).get(("hydrofdi_mqtt_subscriptions_total",), 0))
+
+
+def _resubscribed_after_s(server: Server, before: int) -> float:
+    """Seconds from now (the broker listens again) until the server has subscribed again: more
+    subscriptions than ``before`` (``connected`` alone may still be the old connection's, not yet
+    seen to be gone)."""
     start = time.monotonic()
-    wait_until(lambda: _metrics(server).get(("hydrofdi_mqtt_connected",)) == 1, "the server subscribed again",
-               timeout_s=30, poll_s=0.01)
+    wait_until(lambda: _subscriptions(server) > before and _metrics(server).get(("hydrofdi_mqtt_connected",)) == 1,
+               "the server subscribed again", timeout_s=30, poll_s=0.01)
     return time.monotonic() - start
 
 
@@ -144,10 +150,11 @@ def test_a_5_s_broker_restart_loses_no_acknowledged_sample(tmp_path: Path, persi
     try:
         rig.start()
         wait_until(lambda: _state(server, "press1")["samples"] >= 10 * BATCH, "the stream under way", timeout_s=60)
+        before = _subscriptions(server)
         stop_broker(broker)  # a clean stop: mosquitto saves its sessions
         time.sleep(5.0)
         broker = start_broker(tmp_path, broker.port, config)
-        back_s = _resubscribed_after_s(server)
+        back_s = _resubscribed_after_s(server, before)
         time.sleep(2.0)
         rig.stop()
         published = len(rig.published)
@@ -184,6 +191,7 @@ def _outage(tmp: Path, broker: Broker, server: Server, stream_id: str, restart) 
     topic = TOPIC.format(stream_id)
     asyncio.run(_publish(broker, topic, [_batch(k) for k in range(10)]))
     wait_until(lambda: _state(server, stream_id)["samples"] == 10 * BATCH, "batches 0-9", timeout_s=60)
+    before = _subscriptions(server)
     os.kill(server.process.pid, signal.SIGSTOP)
     try:
         asyncio.run(_publish(broker, topic, [_batch(k) for k in range(10, 20)]))  # each awaits its PUBACK
@@ -192,7 +200,7 @@ def _outage(tmp: Path, broker: Broker, server: Server, stream_id: str, restart) 
         broker = restart(broker)
     finally:
         os.kill(server.process.pid, signal.SIGCONT)
-    _resubscribed_after_s(server)
+    _resubscribed_after_s(server, before)
     asyncio.run(_publish(broker, topic, [_batch(k) for k in range(25, 35)]))
     wait_until(lambda: _state(server, stream_id)["last_t_s"] == _batch(34)["t"][-1], "batch 34", timeout_s=30)
     return broker, _state(server, stream_id)

@@ -21,8 +21,9 @@ points: ``hydrofdi_rig_health`` the last estimate (SI unit of the parameter) and
 ``hydrofdi_rig_forecast_days`` the days until the trend reaches the rig's limit (absent
 when there is no trend or it never does; :mod:`hydrofdi.live.rig_memory`).
 
-Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_bad_payloads_total{stream}``,
-``hydrofdi_mqtt_resends_total{stream}``, ``hydrofdi_mqtt_session_present``,
+Besides: ``hydrofdi_mqtt_connected``, ``hydrofdi_mqtt_subscriptions_total`` (each reconnect
+adds one), ``hydrofdi_mqtt_bad_payloads_total{stream}``, ``hydrofdi_mqtt_resends_total{stream}``,
+``hydrofdi_mqtt_session_present``,
 ``hydrofdi_mqtt_lost_samples_total{stream}`` and ``hydrofdi_mqtt_last_loss_t_seconds{stream,edge}``
 (the span of ``t`` that never came; all with ``HYDROFDI_MQTT_URL``),
 ``hydrofdi_analyses{status}`` (queued, running, done, failed),
@@ -156,6 +157,8 @@ class HydrofdiCollector:
             return
         yield GaugeMetricFamily("hydrofdi_mqtt_connected", "1 while connected to the MQTT broker",
                                 value=float(bridge.connected))
+        yield CounterMetricFamily("hydrofdi_mqtt_subscriptions", "connections to the broker that got as far "
+                                  "as subscribed: each reconnect adds one", value=bridge.subscriptions)
         for name, counts, text in (("hydrofdi_mqtt_bad_payloads", bridge.bad_payloads,
                                     "MQTT messages that could not be used, dropped"),
                                    ("hydrofdi_mqtt_resends", bridge.duplicates,

@@ -206,6 +206,7 @@ class MqttBridge:
         digest = hashlib.sha1(",".join(sorted(topics)).encode()).hexdigest()[:8]
         self.identifier = identifier or f"hydrofdi-{socket.gethostname()}-{digest}"
         self.connected = False
+        self.subscriptions = 0  # connections that got as far as subscribed (a reconnect adds one)
         self.session_present: bool | None = None  # whether the broker had kept the session, last connect
         self.losses = LossTracker()
         self.bad_payloads: dict[str, int] = {}
@@ -402,6 +403,7 @@ class MqttBridge:
         for topic in self.topics:
             await client.subscribe(topic, qos=1)
         self.session_present, self.connected = present, True
+        self.subscriptions += 1
         self.losses.reconnected(present)
         kept = ("the broker kept this server's session: what the rigs published meanwhile comes now"
                 if present else "a new session")
