@@ -6,6 +6,7 @@ import json
 
 import pytest
 from mcap.writer import CompressionType, Writer
+from postgres_cluster import fresh_database, start_cluster
 
 from hydrofdi.io import recording_metadata as recording
 from hydrofdi.model.commands import parse_command
@@ -52,3 +53,19 @@ def raw_writer():
         return path
 
     return write
+
+
+@pytest.fixture(scope="session")
+def postgres():
+    """A running PostgreSQL (scripts/test.sh's, or one started for this session)."""
+    cluster = start_cluster()
+    yield cluster
+    cluster.stop()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path):
+    """The URL of an empty database: a SQLite file, then a fresh PostgreSQL database."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'rigs.sqlite3'}"
+    return fresh_database(request.getfixturevalue("postgres"))

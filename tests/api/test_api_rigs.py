@@ -10,8 +10,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import httpx
-import pytest
-from postgres_cluster import fresh_database, start_cluster
+from postgres_cluster import fresh_database
 from server_process import SPEED, start_server, stop_server, write_short_scenario
 from waiting import wait_until
 
@@ -20,12 +19,6 @@ from hydrofdi.rigs.store import DATABASE_FILE, RigStore
 
 QUIET = {"HYDROFDI_FOXGLOVE_PORT": "0", "HYDROFDI_MONITOR_PROCESSES": "0"}
 
-
-@pytest.fixture(scope="module")
-def postgres():
-    cluster = start_cluster()
-    yield cluster
-    cluster.stop()
 
 
 def _history(url: str, rig: str, **params) -> dict:

@@ -11,9 +11,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import aiomqtt
-import pytest
 from mqtt_support import start_broker, stop_broker
-from postgres_cluster import fresh_database, start_cluster
 from prometheus_client import generate_latest
 from server_process import write_short_scenario
 
@@ -31,19 +29,6 @@ TIMEOUT_S = 90.0
 LEAK_M3_S_PA = 2.5e-12
 
 
-@pytest.fixture(scope="module")
-def postgres():
-    cluster = start_cluster()
-    yield cluster
-    cluster.stop()
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def database_url(request, tmp_path):
-    """An empty database: a SQLite file, then a fresh PostgreSQL database (as tests/rigs/conftest.py)."""
-    if request.param == "sqlite":
-        return f"sqlite:///{tmp_path / 'rigs.sqlite3'}"
-    return fresh_database(request.getfixturevalue("postgres"))
 
 
 class Health:
