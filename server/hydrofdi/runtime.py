@@ -47,7 +47,6 @@ import contextlib
 import contextvars
 import gc
 import os
-import signal
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -181,11 +180,7 @@ def keep_out_of_full_collections() -> None:
 def leave_with_parent(parent_pid: int) -> None:
     """Run in a child process as it starts: exit when the process ``parent_pid`` that started
     it is gone. A server killed outright (SIGKILL, out of memory) cannot stop its children,
-    and an analysis worker (120-280 MB) would otherwise stay behind for good. It ignores
-    Ctrl+C, which the terminal sends to the whole process group: the parent ends it, and a
-    child interrupted in its queue read printed a KeyboardInterrupt traceback on every stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
+    and an analysis worker (120-280 MB) would otherwise stay behind for good."""
     def watch() -> None:
         while os.getppid() == parent_pid:
             time.sleep(PARENT_CHECK_S)
